@@ -1,0 +1,308 @@
+//! Driven dynamics: velocity Verlet with prescribed input displacements.
+//!
+//! Up to four input cases are advanced together as lanes of one run (see
+//! [`crate::kernel`]). The time loop is compiled twice, once for the
+//! portable baseline and once with AVX2 enabled, and the faster one is chosen
+//! at run time; both perform the same IEEE operations in the same order, so
+//! they give identical results.
+
+use crate::error::Error;
+use crate::kernel::{conservative_forces, Lanes, Neighbors};
+use crate::scene::{Direction, NeighborList, Scheme};
+use crate::system::System;
+
+/// What a run integrates.
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    /// Time step.
+    pub dt: f64,
+    /// Number of steps.
+    pub steps: usize,
+    /// Integration scheme.
+    pub scheme: Scheme,
+    /// Contact search.
+    pub neighbor_list: NeighborList,
+    /// Drive angular frequency.
+    pub omega: f64,
+    /// The two input particles.
+    pub inputs: [usize; 2],
+    /// The output particle.
+    pub output: usize,
+    /// Drive and read-out direction.
+    pub direction: Direction,
+}
+
+/// Receives every frame of a run, lane by lane, when recording.
+pub trait Observer {
+    /// Called after the drive is applied at `step` (positions of lane `lane`).
+    fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]);
+}
+
+/// The result of one lane.
+#[derive(Debug, Clone, Default)]
+pub struct LaneResult {
+    /// Output coordinate (along the drive direction) at each step.
+    pub output: Vec<f64>,
+    /// Largest overlap `1 - r/D` of any contact seen, and when (step).
+    pub max_overlap: (f64, usize),
+    /// Smallest wall gap `g/R` of any disk seen, and when (step).
+    pub min_wall_gap: (f64, usize),
+}
+
+/// The result of a run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// One per lane.
+    pub lanes: Vec<LaneResult>,
+    /// Neighbour-list builds.
+    pub list_builds: usize,
+    /// Final positions and velocities, lane 0 (for tests and diagnostics).
+    pub final_state: [Vec<f64>; 4],
+}
+
+/// The drive displacement of an input with amplitude `a` at step `n`, exactly
+/// as the published code computes it: `a * sin((omega*dt)*n)`.
+#[inline(always)]
+pub fn drive_offset(a: f64, omega: f64, dt: f64, n: usize) -> f64 {
+    a * ((omega * dt) * n as f64).sin()
+}
+
+/// Integrate `L` lanes from positions `(x0, y0)` at rest; `amps[l]` holds
+/// lane l's amplitudes of the two inputs.
+pub fn run<const L: usize>(
+    sys: &System,
+    x0: &[f64],
+    y0: &[f64],
+    cfg: &RunConfig,
+    amps: [[f64; 2]; L],
+    labels: [&str; L],
+    observer: Option<&mut dyn Observer>,
+) -> Result<RunResult, Error> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { run_avx2::<L>(sys, x0, y0, cfg, amps, labels, observer) };
+        }
+    }
+    run_impl::<L>(sys, x0, y0, cfg, amps, labels, observer)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn run_avx2<const L: usize>(
+    sys: &System,
+    x0: &[f64],
+    y0: &[f64],
+    cfg: &RunConfig,
+    amps: [[f64; 2]; L],
+    labels: [&str; L],
+    observer: Option<&mut dyn Observer>,
+) -> Result<RunResult, Error> {
+    run_impl::<L>(sys, x0, y0, cfg, amps, labels, observer)
+}
+
+#[inline(always)]
+fn run_impl<const L: usize>(
+    sys: &System,
+    x0: &[f64],
+    y0: &[f64],
+    cfg: &RunConfig,
+    amps: [[f64; 2]; L],
+    labels: [&str; L],
+    mut observer: Option<&mut dyn Observer>,
+) -> Result<RunResult, Error> {
+    let n = sys.n;
+    let dt = cfg.dt;
+    let dt2h = dt * dt / 2.0;
+    let half_dt = dt / 2.0;
+    let mut x: Lanes<L> = crate::kernel::to_lanes(x0);
+    let mut y: Lanes<L> = crate::kernel::to_lanes(y0);
+    let mut vx: Lanes<L> = vec![[0.0; L]; n];
+    let mut vy: Lanes<L> = vec![[0.0; L]; n];
+    let mut ax: Lanes<L> = vec![[0.0; L]; n];
+    let mut ay: Lanes<L> = vec![[0.0; L]; n];
+    let mut fx: Lanes<L> = vec![[0.0; L]; n];
+    let mut fy: Lanes<L> = vec![[0.0; L]; n];
+    let inv_m: Vec<f64> = sys.mass.iter().map(|m| 1.0 / m).collect();
+    let damping = sys.effects.damping;
+    // Second-order scheme: v_new = (v + dt/2 (a_old + a_c)) / (1 + B dt / 2m).
+    let implicit: Vec<f64> = match (cfg.scheme, damping) {
+        (Scheme::SecondOrder, Some(b)) => inv_m.iter().map(|im| 1.0 / (1.0 + b * dt * 0.5 * im)).collect(),
+        _ => vec![1.0; n],
+    };
+    let mut nb = Neighbors::<L>::new(sys, cfg.neighbor_list, &x, &y);
+    let [in1, in2] = cfg.inputs;
+    let (base1, base2) = match cfg.direction {
+        Direction::X => (x0[in1], x0[in2]),
+        Direction::Y => (y0[in1], y0[in2]),
+    };
+    let (fix1, fix2) = match cfg.direction {
+        Direction::X => (y0[in1], y0[in2]),
+        Direction::Y => (x0[in1], x0[in2]),
+    };
+    let mut lanes: Vec<LaneResult> = (0..L)
+        .map(|_| LaneResult {
+            output: Vec::with_capacity(cfg.steps),
+            max_overlap: (0.0, 0),
+            min_wall_gap: (f64::INFINITY, 0),
+        })
+        .collect();
+    let mut scratch_x = if observer.is_some() { vec![0.0; n] } else { Vec::new() };
+    let mut scratch_y = scratch_x.clone();
+    let out = cfg.output;
+    for step in 0..cfg.steps {
+        // 1. positions
+        for i in 0..n {
+            for l in 0..L {
+                x[i][l] = x[i][l] + vx[i][l] * dt + ax[i][l] * dt2h;
+                y[i][l] = y[i][l] + vy[i][l] * dt + ay[i][l] * dt2h;
+            }
+        }
+        // 2. drive
+        let s = ((cfg.omega * dt) * step as f64).sin();
+        for l in 0..L {
+            let (d1, d2) = (amps[l][0] * s + base1, amps[l][1] * s + base2);
+            match cfg.direction {
+                Direction::X => {
+                    x[in1][l] = d1;
+                    y[in1][l] = fix1;
+                    x[in2][l] = d2;
+                    y[in2][l] = fix2;
+                }
+                Direction::Y => {
+                    y[in1][l] = d1;
+                    x[in1][l] = fix1;
+                    y[in2][l] = d2;
+                    x[in2][l] = fix2;
+                }
+            }
+            let o = match cfg.direction {
+                Direction::X => x[out][l],
+                Direction::Y => y[out][l],
+            };
+            lanes[l].output.push(o);
+        }
+        if let Some(obs) = observer.as_deref_mut() {
+            for l in 0..L {
+                for i in 0..n {
+                    scratch_x[i] = x[i][l];
+                    scratch_y[i] = y[i][l];
+                }
+                obs.frame(l, step, &scratch_x, &scratch_y);
+            }
+        }
+        // 3. forces at the new positions
+        nb.update(sys, &x, &y);
+        conservative_forces::<L>(sys, &nb.pairs, &x, &y, &mut fx, &mut fy);
+        match (cfg.scheme, damping) {
+            (Scheme::Paper, Some(b)) => {
+                // damping from the velocity before this step
+                for i in 0..n {
+                    for l in 0..L {
+                        fx[i][l] -= b * vx[i][l];
+                        fy[i][l] -= b * vy[i][l];
+                    }
+                }
+                verlet_kick(&mut vx, &mut vy, &mut ax, &mut ay, &fx, &fy, &inv_m, half_dt);
+            }
+            (Scheme::SecondOrder, Some(b)) => {
+                for i in 0..n {
+                    let (im, c) = (inv_m[i], implicit[i]);
+                    for l in 0..L {
+                        let (ax_c, ay_c) = (fx[i][l] * im, fy[i][l] * im);
+                        vx[i][l] = (vx[i][l] + (ax[i][l] + ax_c) * half_dt) * c;
+                        vy[i][l] = (vy[i][l] + (ay[i][l] + ay_c) * half_dt) * c;
+                        ax[i][l] = ax_c - b * vx[i][l] * im;
+                        ay[i][l] = ay_c - b * vy[i][l] * im;
+                    }
+                }
+            }
+            (_, None) => verlet_kick(&mut vx, &mut vy, &mut ax, &mut ay, &fx, &fy, &inv_m, half_dt),
+        }
+        if step % 256 == 255 || step + 1 == cfg.steps {
+            check_finite(&x, &y, step, &labels)?;
+            track_extremes(sys, &nb, &x, &y, step, &mut lanes);
+        }
+    }
+    let final_state = [
+        crate::kernel::lane(&x, 0),
+        crate::kernel::lane(&y, 0),
+        crate::kernel::lane(&vx, 0),
+        crate::kernel::lane(&vy, 0),
+    ];
+    Ok(RunResult { lanes, list_builds: nb.builds, final_state })
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn verlet_kick<const L: usize>(
+    vx: &mut Lanes<L>,
+    vy: &mut Lanes<L>,
+    ax: &mut Lanes<L>,
+    ay: &mut Lanes<L>,
+    fx: &Lanes<L>,
+    fy: &Lanes<L>,
+    inv_m: &[f64],
+    half_dt: f64,
+) {
+    for i in 0..inv_m.len() {
+        let im = inv_m[i];
+        for l in 0..L {
+            let (nax, nay) = (fx[i][l] * im, fy[i][l] * im);
+            vx[i][l] += (ax[i][l] + nax) * half_dt;
+            vy[i][l] += (ay[i][l] + nay) * half_dt;
+            ax[i][l] = nax;
+            ay[i][l] = nay;
+        }
+    }
+}
+
+fn check_finite<const L: usize>(x: &Lanes<L>, y: &Lanes<L>, step: usize, labels: &[&str; L]) -> Result<(), Error> {
+    for i in 0..x.len() {
+        for l in 0..L {
+            if !x[i][l].is_finite() || !y[i][l].is_finite() {
+                return Err(Error::Numerical {
+                    context: format!("case {}", labels[l]),
+                    message: format!(
+                        "particle {i} left the finite numbers by step {step} (x = {}, y = {}); the time step is likely too large",
+                        x[i][l], y[i][l]
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Sampled every 256 steps: the deepest contact overlap and the closest
+/// approach to a wall, so that unphysical states can be reported.
+fn track_extremes<const L: usize>(
+    sys: &System,
+    nb: &Neighbors<L>,
+    x: &Lanes<L>,
+    y: &Lanes<L>,
+    step: usize,
+    lanes: &mut [LaneResult],
+) {
+    let b = sys.boundary;
+    for (l, lr) in lanes.iter_mut().enumerate() {
+        for p in &nb.pairs {
+            let (i, j) = (p.i as usize, p.j as usize);
+            let dx = b.wrap(x[i][l] - x[j][l]);
+            let dy = y[i][l] - y[j][l];
+            let ov = 1.0 - (dx * dx + dy * dy).sqrt() * p.inv_d;
+            if ov > lr.max_overlap.0 {
+                lr.max_overlap = (ov, step);
+            }
+        }
+        if sys.effects.walls {
+            for i in 0..sys.n {
+                let g = y[i][l].min(b.ly - y[i][l]) / sys.radius[i];
+                if g < lr.min_wall_gap.0 {
+                    lr.min_wall_gap = (g, step);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,69 @@
+//! Typed library errors. Every message names what was wrong and where.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in the library.
+#[derive(Debug, Error)]
+pub enum Error {
+    /// A scene file or preset is malformed or has an invalid value.
+    #[error("scene {origin}: {message}")]
+    Scene {
+        /// File path or "preset NAME".
+        origin: String,
+        /// What is wrong, naming the key and the value.
+        message: String,
+    },
+    /// A genome does not fit the scene.
+    #[error("genome {genome:?}: {message}")]
+    Genome {
+        /// The genome as given.
+        genome: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The simulation left the finite numbers or became unstable.
+    #[error("numerical failure in {context}: {message}")]
+    Numerical {
+        /// Where (e.g. "case 11").
+        context: String,
+        /// What happened, with the step and the values.
+        message: String,
+    },
+    /// The time step is beyond the stability limit of the integrator.
+    #[error("time step {dt:.6e} exceeds the stability limit 2/w_max = {limit:.6e} (w_max = {w_max:.6}); use a smaller `integration.dt` or dt = \"auto\"")]
+    UnstableStep {
+        /// The requested time step.
+        dt: f64,
+        /// The stability limit.
+        limit: f64,
+        /// The largest eigenfrequency.
+        w_max: f64,
+    },
+    /// A relaxation did not reach force balance.
+    #[error("relaxation ({method}) did not converge: residual force {residual:.3e} after {steps} steps (tolerance {tolerance:.1e})")]
+    Relaxation {
+        /// The method.
+        method: String,
+        /// Sum of |F| components at the end.
+        residual: f64,
+        /// Steps taken.
+        steps: usize,
+        /// The tolerance asked for.
+        tolerance: f64,
+    },
+    /// Invalid input that is not a scene or genome (a flag value, say).
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Shorthand.
+pub type Result<T> = std::result::Result<T, Error>;

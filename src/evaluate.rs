@@ -1,0 +1,472 @@
+//! One evaluation of a genome in a scene, computing only what the scene and
+//! the caller ask for.
+
+use crate::dynamics::{self, Observer, RunConfig, RunResult};
+use crate::error::Error;
+use crate::fitness;
+use crate::genome::Genome;
+use crate::measure::EstimatorSettings;
+use crate::modes::{self, BandGap, Modes};
+use crate::relax::{self, Relaxed};
+use crate::scene::{Case, Direction, FitnessKind, LoadedScene, Scene, TimeStep};
+use crate::system::System;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::time::Instant;
+
+/// What an evaluation actually computed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Work {
+    /// Relaxations run for this evaluation (0 when a shared one was reused).
+    pub relaxations: usize,
+    /// Input cases simulated (twin runs included).
+    pub cases: usize,
+    /// Symmetric eigensolves.
+    pub eigensolves: usize,
+    /// Time steps integrated, summed over cases.
+    pub steps: usize,
+}
+
+/// A fitness value with its name.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitnessValue {
+    /// Fitness name, e.g. "and-ness".
+    pub name: String,
+    /// Its value (higher is better).
+    pub value: f64,
+}
+
+/// Positions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Positions {
+    /// x by particle.
+    pub x: Vec<f64>,
+    /// y by particle.
+    pub y: Vec<f64>,
+}
+
+/// How the relaxation went.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RelaxInfo {
+    /// Method.
+    pub method: String,
+    /// Steps taken.
+    pub steps: usize,
+    /// Residual `sum |F|`.
+    pub residual: f64,
+    /// Whether it reached the tolerance.
+    pub converged: bool,
+}
+
+/// The perturbed-twin check of a chaotic response.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Twin {
+    /// Displacement applied to the relaxed packing (length).
+    pub eps: f64,
+    /// Largest relative change of a gain.
+    pub max_relative_change: f64,
+    /// `max_relative_change / (eps / D)`: how much the response amplifies
+    /// the perturbation. Of order 1-100 for a regular response.
+    pub amplification: f64,
+    /// Whether the evaluation is flagged chaotic (amplification above
+    /// [`CHAOS_AMPLIFICATION`]).
+    pub chaotic: bool,
+}
+
+/// Amplification above which an evaluation is flagged chaotic.
+pub const CHAOS_AMPLIFICATION: f64 = 1e6;
+
+/// Deepest contact overlap and closest wall approach seen in a case.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Extremes {
+    /// Largest `1 - r/D` of a contact.
+    pub max_overlap: f64,
+    /// Step at which it was seen (sampled every 256 steps).
+    pub max_overlap_step: usize,
+    /// Smallest `gap/R` of a disk to a wall (below 0: the centre crossed it).
+    pub min_wall_gap: f64,
+    /// Step at which it was seen.
+    pub min_wall_gap_step: usize,
+}
+
+/// The result of one evaluation. Its JSON form is the interface of
+/// `grainlogic evaluate --format json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// Scene name.
+    pub scene: String,
+    /// Preset name, if the scene is a preset.
+    pub preset: Option<String>,
+    /// The genome.
+    pub genome: String,
+    /// Drive frequency.
+    pub omega: f64,
+    /// Estimator used.
+    pub estimator: String,
+    /// Gains of the simulated cases, by key ("G11", "G10", "G01").
+    pub gains: BTreeMap<String, f64>,
+    /// The fitness.
+    pub fitness: FitnessValue,
+    /// The band gap, when modes were computed.
+    pub band_gap: Option<BandGap>,
+    /// Eigenfrequencies, when modes were computed.
+    pub eigenfrequencies: Option<Vec<f64>>,
+    /// The positions the dynamics started from.
+    pub relaxed: Positions,
+    /// How the relaxation went.
+    pub relaxation: RelaxInfo,
+    /// Time step used (0 when nothing was integrated).
+    pub dt: f64,
+    /// Steps per case.
+    pub steps: usize,
+    /// Per-case extremes, by case label.
+    pub extremes: BTreeMap<String, Extremes>,
+    /// The twin check, when asked for.
+    pub twin: Option<Twin>,
+    /// What was computed.
+    pub work: Work,
+    /// Wall-clock time of the evaluation (seconds).
+    pub seconds: f64,
+    /// The simulated signals, when asked for (not serialized).
+    #[serde(skip)]
+    pub traces: Option<Traces>,
+}
+
+/// Signals kept for recording and plotting.
+#[derive(Debug, Clone, Default)]
+pub struct Traces {
+    /// Output coordinate per step, by case.
+    pub output: BTreeMap<Case, Vec<f64>>,
+    /// Modes, when computed.
+    pub modes: Option<Modes>,
+}
+
+/// What to compute besides what the scene's fitness reads.
+#[derive(Default)]
+pub struct Options<'a> {
+    /// Compute the modes and band gap even if the fitness does not read them.
+    pub modes: bool,
+    /// Run a perturbed twin with this displacement.
+    pub twin: Option<f64>,
+    /// Keep the signals in [`Evaluation::traces`].
+    pub keep_traces: bool,
+    /// Receives every frame of every case.
+    pub observer: Option<&'a mut dyn Observer>,
+}
+
+/// Evaluates genomes in one scene, sharing what does not depend on the genome.
+pub struct Evaluator {
+    /// The scene and its origin.
+    pub loaded: LoadedScene,
+    shared: OnceLock<Arc<Relaxed>>,
+    relaxations: AtomicUsize,
+    eigensolves: AtomicUsize,
+}
+
+impl Evaluator {
+    /// An evaluator for a loaded scene.
+    pub fn new(loaded: LoadedScene) -> Evaluator {
+        Evaluator {
+            loaded,
+            shared: OnceLock::new(),
+            relaxations: AtomicUsize::new(0),
+            eigensolves: AtomicUsize::new(0),
+        }
+    }
+
+    /// The scene.
+    pub fn scene(&self) -> &Scene {
+        &self.loaded.scene
+    }
+
+    /// Relaxations run by this evaluator so far.
+    pub fn relaxations(&self) -> usize {
+        self.relaxations.load(Ordering::Relaxed)
+    }
+
+    /// Eigensolves run by this evaluator so far.
+    pub fn eigensolves(&self) -> usize {
+        self.eigensolves.load(Ordering::Relaxed)
+    }
+
+    /// Parse a genome for this scene, or a clear error.
+    pub fn genome(&self, s: &str) -> Result<Genome, Error> {
+        Genome::parse(s, self.scene()).map_err(|message| Error::Genome { genome: s.to_string(), message })
+    }
+
+    fn relaxed(&self, sys: &System, work: &mut Work) -> Arc<Relaxed> {
+        let scene = self.scene();
+        let run = || {
+            self.relaxations.fetch_add(1, Ordering::Relaxed);
+            Arc::new(relax::relax(
+                sys,
+                &scene.relaxation,
+                System::min_pair_k(scene),
+                scene.integration.neighbor_list,
+            ))
+        };
+        if scene.genome_moves_equilibrium() {
+            work.relaxations += 1;
+            return run();
+        }
+        let mut ran = false;
+        let r = self.shared.get_or_init(|| {
+            ran = true;
+            run()
+        });
+        if ran {
+            work.relaxations += 1;
+        }
+        r.clone()
+    }
+
+    fn modes(&self, sys: &System, x: &[f64], y: &[f64], which: &[crate::scene::EffectName], keep: bool, work: &mut Work) -> Result<Modes, Error> {
+        work.eigensolves += 1;
+        self.eigensolves.fetch_add(1, Ordering::Relaxed);
+        modes::modes(sys, x, y, which, keep)
+    }
+
+    /// Evaluate a genome.
+    pub fn evaluate(&self, genome: &Genome, mut opts: Options<'_>) -> Result<Evaluation, Error> {
+        let t0 = Instant::now();
+        let scene = self.scene();
+        genome
+            .check(scene)
+            .map_err(|message| Error::Genome { genome: genome.to_string(), message })?;
+        let mut work = Work::default();
+        let mut sys = System::new(scene, genome);
+        let relaxed = self.relaxed(&sys, &mut work);
+        sys.set_anchors(&relaxed.x, &relaxed.y);
+
+        let kind = scene.fitness.kind;
+        let want_modes = opts.modes || fitness::reads_modes(kind);
+        let mode_effects = scene.mode_effects();
+        let mut modes = None;
+        if want_modes {
+            modes = Some(self.modes(&sys, &relaxed.x, &relaxed.y, &mode_effects, opts.keep_traces, &mut work)?);
+        }
+        let cases = scene.simulated_cases();
+        let dt = if cases.is_empty() {
+            0.0
+        } else {
+            match scene.integration.dt {
+                TimeStep::Fraction(f) => f * sys.diameter,
+                TimeStep::Auto(_) => {
+                    let dyn_effects = sys.dynamic_effects();
+                    let w_max = match &modes {
+                        Some(m) if mode_effects == dyn_effects => m.frequencies.last().copied(),
+                        _ => self.modes(&sys, &relaxed.x, &relaxed.y, &dyn_effects, false, &mut work)?.frequencies.last().copied(),
+                    }
+                    .unwrap_or(1.0);
+                    scene.integration.auto_safety * 2.0 / w_max
+                }
+            }
+        };
+        let cfg = RunConfig {
+            dt,
+            steps: scene.integration.steps,
+            scheme: scene.integration.scheme,
+            neighbor_list: scene.integration.neighbor_list,
+            omega: scene.drive.omega,
+            inputs: scene.ports.inputs,
+            output: scene.ports.output,
+            direction: scene.ports.direction,
+        };
+        let mut gains = BTreeMap::new();
+        let mut extremes = BTreeMap::new();
+        let mut traces = opts.keep_traces.then(Traces::default);
+        let est = self.estimator_settings(dt);
+        if !cases.is_empty() {
+            let run = run_cases(&sys, &relaxed.x, &relaxed.y, &cfg, scene.drive.amplitude, &cases, opts.observer.take())?;
+            work.cases += cases.len();
+            work.steps += cases.len() * cfg.steps;
+            let inputs = input_amplitudes(&sys, &relaxed, &cfg, scene.drive.amplitude, &est)?;
+            for (c, lane) in cases.iter().zip(&run.lanes) {
+                gains.insert(c.gain_key().to_string(), gain(&est, &lane.output, *c, inputs)?);
+                extremes.insert(
+                    c.label().to_string(),
+                    Extremes {
+                        max_overlap: lane.max_overlap.0,
+                        max_overlap_step: lane.max_overlap.1,
+                        min_wall_gap: lane.min_wall_gap.0,
+                        min_wall_gap_step: lane.min_wall_gap.1,
+                    },
+                );
+            }
+            if let Some(t) = traces.as_mut() {
+                for (c, lane) in cases.iter().zip(run.lanes) {
+                    t.output.insert(*c, lane.output);
+                }
+            }
+        }
+        let value = fitness_value(kind, &gains, modes.as_ref().and_then(|m| m.band_gap));
+        let twin = match opts.twin {
+            Some(eps) if !cases.is_empty() => {
+                let (tx, ty) = perturbed(&relaxed, eps, &scene.ports.inputs);
+                let run = run_cases(&sys, &tx, &ty, &cfg, scene.drive.amplitude, &cases, None)?;
+                work.cases += cases.len();
+                work.steps += cases.len() * cfg.steps;
+                let inputs = input_amplitudes(&sys, &relaxed, &cfg, scene.drive.amplitude, &est)?;
+                let mut worst: f64 = 0.0;
+                for (c, lane) in cases.iter().zip(&run.lanes) {
+                    let g = gain(&est, &lane.output, *c, inputs)?;
+                    let g0 = gains[c.gain_key()];
+                    let rel = if g0 != 0.0 { ((g - g0) / g0).abs() } else { (g - g0).abs() };
+                    worst = worst.max(rel);
+                }
+                let amplification = worst / (eps / sys.diameter);
+                Some(Twin { eps, max_relative_change: worst, amplification, chaotic: amplification > CHAOS_AMPLIFICATION })
+            }
+            _ => None,
+        };
+        if let (Some(t), Some(m)) = (traces.as_mut(), modes.as_ref()) {
+            t.modes = Some(m.clone());
+        }
+        Ok(Evaluation {
+            scene: scene.name.clone(),
+            preset: self.loaded.preset.clone(),
+            genome: genome.to_string(),
+            omega: scene.drive.omega,
+            estimator: scene.measurement.estimator.name().to_string(),
+            gains,
+            fitness: FitnessValue { name: kind.name().to_string(), value },
+            band_gap: modes.as_ref().and_then(|m| m.band_gap),
+            eigenfrequencies: modes.as_ref().map(|m| m.frequencies.clone()),
+            relaxed: Positions { x: relaxed.x.clone(), y: relaxed.y.clone() },
+            relaxation: RelaxInfo {
+                method: relaxed.method.to_string(),
+                steps: relaxed.steps,
+                residual: relaxed.residual,
+                converged: relaxed.converged,
+            },
+            dt,
+            steps: if cases.is_empty() { 0 } else { cfg.steps },
+            extremes,
+            twin,
+            work,
+            seconds: t0.elapsed().as_secs_f64(),
+            traces,
+        })
+    }
+
+    /// The estimator settings of this scene at time step `dt`.
+    pub fn estimator_settings(&self, dt: f64) -> EstimatorSettings {
+        let s = self.scene();
+        let total = s.integration.steps as f64 * dt;
+        EstimatorSettings {
+            estimator: s.measurement.estimator,
+            dt,
+            omega: s.drive.omega,
+            window: s.measurement.window,
+            settle: s.measurement.settle.unwrap_or(0.5 * total),
+        }
+    }
+}
+
+/// The fitness of a set of gains and a band gap.
+pub fn fitness_value(kind: FitnessKind, gains: &BTreeMap<String, f64>, gap: Option<BandGap>) -> f64 {
+    let g = |k: &str| gains.get(k).copied().unwrap_or(0.0);
+    match kind {
+        FitnessKind::AndNess => fitness::and_ness(g("G11"), g("G10"), g("G01")),
+        FitnessKind::XorNess => fitness::xor_ness(g("G11"), g("G10"), g("G01")),
+        FitnessKind::G11 => g("G11"),
+        FitnessKind::BandGap => gap.map(|b| b.width).unwrap_or(0.0),
+    }
+}
+
+/// The drive signal of input `k` at amplitude `a`: its coordinate at each step.
+pub fn drive_signal(base: f64, a: f64, omega: f64, dt: f64, steps: usize) -> Vec<f64> {
+    (0..steps).map(|n| dynamics::drive_offset(a, omega, dt, n) + base).collect()
+}
+
+/// The estimated amplitude of each input when driven.
+fn input_amplitudes(sys: &System, relaxed: &Relaxed, cfg: &RunConfig, a: f64, est: &EstimatorSettings) -> Result<[f64; 2], Error> {
+    let _ = sys;
+    let mut out = [0.0; 2];
+    for (k, &i) in cfg.inputs.iter().enumerate() {
+        let base = match cfg.direction {
+            Direction::X => relaxed.x[i],
+            Direction::Y => relaxed.y[i],
+        };
+        out[k] = est.amplitude(&drive_signal(base, a, cfg.omega, cfg.dt, cfg.steps))?;
+    }
+    Ok(out)
+}
+
+/// The gain of one case: output amplitude over the sum of the driven inputs'
+/// amplitudes (an undriven input contributes 0).
+pub fn gain(est: &EstimatorSettings, output: &[f64], case: Case, inputs: [f64; 2]) -> Result<f64, Error> {
+    let bits = case.bits();
+    let denom: f64 = (0..2).filter(|&k| bits[k]).map(|k| inputs[k]).sum();
+    let out = est.amplitude(output)?;
+    Ok(fitness::safe_ratio(out, denom))
+}
+
+/// The relaxed packing with every non-input particle moved by `eps` in a
+/// fixed pseudo-random direction (deterministic).
+fn perturbed(r: &Relaxed, eps: f64, inputs: &[usize; 2]) -> (Vec<f64>, Vec<f64>) {
+    let (mut x, mut y) = (r.x.clone(), r.y.clone());
+    for i in 0..x.len() {
+        if inputs.contains(&i) {
+            continue;
+        }
+        let angle = 2.399963229728653 * i as f64; // golden angle
+        x[i] += eps * angle.cos();
+        y[i] += eps * angle.sin();
+    }
+    (x, y)
+}
+
+/// Run the given cases as lanes of one run.
+pub fn run_cases(
+    sys: &System,
+    x0: &[f64],
+    y0: &[f64],
+    cfg: &RunConfig,
+    amplitude: f64,
+    cases: &[Case],
+    observer: Option<&mut dyn Observer>,
+) -> Result<RunResult, Error> {
+    let amp = |c: Case| {
+        let b = c.bits();
+        [if b[0] { amplitude } else { 0.0 }, if b[1] { amplitude } else { 0.0 }]
+    };
+    let label = |c: Case| c.label();
+    let mut res = match cases {
+        [a] => dynamics::run::<1>(sys, x0, y0, cfg, [amp(*a)], [label(*a)], observer)?,
+        [a, b] => dynamics::run::<2>(sys, x0, y0, cfg, [amp(*a), amp(*b)], [label(*a), label(*b)], observer)?,
+        [a, b, c] => {
+            // Three cases run as four lanes (the fourth repeats the first),
+            // which vectorises better than three.
+            let mut wrapped = observer.map(|o| SkipLane { inner: o, skip: 3 });
+            let obs = wrapped.as_mut().map(|w| w as &mut dyn Observer);
+            dynamics::run::<4>(
+                sys,
+                x0,
+                y0,
+                cfg,
+                [amp(*a), amp(*b), amp(*c), amp(*a)],
+                [label(*a), label(*b), label(*c), label(*a)],
+                obs,
+            )?
+        }
+        _ => return Err(Error::Invalid(format!("cannot run {} cases at once", cases.len()))),
+    };
+    res.lanes.truncate(cases.len());
+    Ok(res)
+}
+
+struct SkipLane<'a> {
+    inner: &'a mut dyn Observer,
+    skip: usize,
+}
+
+impl Observer for SkipLane<'_> {
+    fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
+        if lane != self.skip {
+            self.inner.frame(lane, step, x, y);
+        }
+    }
+}

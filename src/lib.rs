@@ -1,0 +1,28 @@
+//! grainlogic: evolve acoustic logic gates in simulated granular metamaterials.
+//!
+//! The library holds everything; the `grainlogic` binary only parses
+//! arguments and prints. See `README.md` for the commands and
+//! `src/presets/` for the scenes that reproduce the published code.
+
+#![warn(missing_docs)]
+
+pub mod dynamics;
+pub mod error;
+pub mod evaluate;
+pub mod fitness;
+pub mod genome;
+pub mod kernel;
+pub mod measure;
+pub mod modes;
+pub mod relax;
+pub mod report;
+pub mod scene;
+pub mod system;
+
+pub use error::{Error, Result};
+pub use evaluate::{Evaluation, Evaluator, Options};
+pub use genome::Genome;
+pub use scene::{LoadedScene, Scene};
+
+/// The tool's version, as recorded in results and recordings.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
