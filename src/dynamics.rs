@@ -7,7 +7,7 @@
 //! they give identical results.
 
 use crate::error::Error;
-use crate::kernel::{conservative_forces, Lanes, Neighbors};
+use crate::kernel::{conservative_forces, LaneConstants, Lanes, Neighbors};
 use crate::scene::{Direction, NeighborList, Scheme};
 use crate::system::System;
 
@@ -41,7 +41,10 @@ pub trait Observer {
 /// The result of one lane.
 #[derive(Debug, Clone, Default)]
 pub struct LaneResult {
-    /// Output coordinate (along the drive direction) at each step.
+    /// Output coordinate (along the drive direction) at each step. Sample n
+    /// is taken, as the published code does, after the drift of step n (the
+    /// free disks are then at time `(n+1) dt`) and after the inputs are set
+    /// to their drive at `t_n = n dt`.
     pub output: Vec<f64>,
     /// Largest overlap `1 - r/D` of any contact seen, and when (step).
     pub max_overlap: (f64, usize),
@@ -124,14 +127,25 @@ fn run_impl<const L: usize>(
     let mut ay: Lanes<L> = vec![[0.0; L]; n];
     let mut fx: Lanes<L> = vec![[0.0; L]; n];
     let mut fy: Lanes<L> = vec![[0.0; L]; n];
-    let inv_m: Vec<f64> = sys.mass.iter().map(|m| 1.0 / m).collect();
+    let consts = LaneConstants::new::<L>(sys);
+    let inv_m = &consts.inv_mass;
     let damping = sys.effects.damping;
     // Second-order scheme: v_new = (v + dt/2 (a_old + a_c)) / (1 + B dt / 2m).
     let implicit: Vec<f64> = match (cfg.scheme, damping) {
         (Scheme::SecondOrder, Some(b)) => inv_m.iter().map(|im| 1.0 / (1.0 + b * dt * 0.5 * im)).collect(),
-        _ => vec![1.0; n],
+        _ => vec![1.0; inv_m.len()],
     };
     let mut nb = Neighbors::<L>::new(sys, cfg.neighbor_list, &x, &y);
+    // The run starts at rest; the first drift uses the forces of the
+    // starting configuration (zero, to the relaxation's tolerance, for a
+    // relaxed packing, whose published integration starts from a = 0).
+    conservative_forces::<L>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
+    for (a, (f, im)) in ax.as_flattened_mut().iter_mut().zip(fx.as_flattened().iter().zip(inv_m)) {
+        *a = f * im;
+    }
+    for (a, (f, im)) in ay.as_flattened_mut().iter_mut().zip(fy.as_flattened().iter().zip(inv_m)) {
+        *a = f * im;
+    }
     let [in1, in2] = cfg.inputs;
     let (base1, base2) = match cfg.direction {
         Direction::X => (x0[in1], x0[in2]),
@@ -153,12 +167,8 @@ fn run_impl<const L: usize>(
     let out = cfg.output;
     for step in 0..cfg.steps {
         // 1. positions
-        for i in 0..n {
-            for l in 0..L {
-                x[i][l] = x[i][l] + vx[i][l] * dt + ax[i][l] * dt2h;
-                y[i][l] = y[i][l] + vy[i][l] * dt + ay[i][l] * dt2h;
-            }
-        }
+        drift(x.as_flattened_mut(), vx.as_flattened(), ax.as_flattened(), dt, dt2h);
+        drift(y.as_flattened_mut(), vy.as_flattened(), ay.as_flattened(), dt, dt2h);
         // 2. drive
         let s = ((cfg.omega * dt) * step as f64).sin();
         for l in 0..L {
@@ -194,31 +204,28 @@ fn run_impl<const L: usize>(
         }
         // 3. forces at the new positions
         nb.update(sys, &x, &y);
-        conservative_forces::<L>(sys, &nb.pairs, &x, &y, &mut fx, &mut fy);
+        conservative_forces::<L>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
+        let (vxs, vys) = (vx.as_flattened_mut(), vy.as_flattened_mut());
+        let (axs, ays) = (ax.as_flattened_mut(), ay.as_flattened_mut());
+        let (fxs, fys) = (fx.as_flattened_mut(), fy.as_flattened_mut());
         match (cfg.scheme, damping) {
             (Scheme::Paper, Some(b)) => {
                 // damping from the velocity before this step
-                for i in 0..n {
-                    for l in 0..L {
-                        fx[i][l] -= b * vx[i][l];
-                        fy[i][l] -= b * vy[i][l];
-                    }
+                for k in 0..fxs.len() {
+                    fxs[k] -= b * vxs[k];
+                    fys[k] -= b * vys[k];
                 }
-                verlet_kick(&mut vx, &mut vy, &mut ax, &mut ay, &fx, &fy, &inv_m, half_dt);
+                kick(vxs, axs, fxs, inv_m, half_dt);
+                kick(vys, ays, fys, inv_m, half_dt);
             }
             (Scheme::SecondOrder, Some(b)) => {
-                for i in 0..n {
-                    let (im, c) = (inv_m[i], implicit[i]);
-                    for l in 0..L {
-                        let (ax_c, ay_c) = (fx[i][l] * im, fy[i][l] * im);
-                        vx[i][l] = (vx[i][l] + (ax[i][l] + ax_c) * half_dt) * c;
-                        vy[i][l] = (vy[i][l] + (ay[i][l] + ay_c) * half_dt) * c;
-                        ax[i][l] = ax_c - b * vx[i][l] * im;
-                        ay[i][l] = ay_c - b * vy[i][l] * im;
-                    }
-                }
+                kick_implicit(vxs, axs, fxs, inv_m, &implicit, b, half_dt);
+                kick_implicit(vys, ays, fys, inv_m, &implicit, b, half_dt);
             }
-            (_, None) => verlet_kick(&mut vx, &mut vy, &mut ax, &mut ay, &fx, &fy, &inv_m, half_dt),
+            (_, None) => {
+                kick(vxs, axs, fxs, inv_m, half_dt);
+                kick(vys, ays, fys, inv_m, half_dt);
+            }
         }
         if step % 256 == 255 || step + 1 == cfg.steps {
             check_finite(&x, &y, step, &labels)?;
@@ -234,27 +241,35 @@ fn run_impl<const L: usize>(
     Ok(RunResult { lanes, list_builds: nb.builds, final_state })
 }
 
+/// `p += v dt + a dt^2/2`.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn verlet_kick<const L: usize>(
-    vx: &mut Lanes<L>,
-    vy: &mut Lanes<L>,
-    ax: &mut Lanes<L>,
-    ay: &mut Lanes<L>,
-    fx: &Lanes<L>,
-    fy: &Lanes<L>,
-    inv_m: &[f64],
-    half_dt: f64,
-) {
-    for i in 0..inv_m.len() {
-        let im = inv_m[i];
-        for l in 0..L {
-            let (nax, nay) = (fx[i][l] * im, fy[i][l] * im);
-            vx[i][l] += (ax[i][l] + nax) * half_dt;
-            vy[i][l] += (ay[i][l] + nay) * half_dt;
-            ax[i][l] = nax;
-            ay[i][l] = nay;
-        }
+fn drift(p: &mut [f64], v: &[f64], a: &[f64], dt: f64, dt2h: f64) {
+    let (v, a) = (&v[..p.len()], &a[..p.len()]);
+    for k in 0..p.len() {
+        p[k] = p[k] + v[k] * dt + a[k] * dt2h;
+    }
+}
+
+/// `a_new = F/m; v += (a_old + a_new) dt/2; a_old = a_new`.
+#[inline(always)]
+fn kick(v: &mut [f64], a: &mut [f64], f: &[f64], inv_m: &[f64], half_dt: f64) {
+    let (a, f, inv_m) = (&mut a[..v.len()], &f[..v.len()], &inv_m[..v.len()]);
+    for k in 0..v.len() {
+        let na = f[k] * inv_m[k];
+        v[k] += (a[k] + na) * half_dt;
+        a[k] = na;
+    }
+}
+
+/// The second-order kick with trapezoidal damping: `v_new = (v + (a_old +
+/// a_c) dt/2) / (1 + B dt/2m)`, `a_old = a_c - B v_new / m`.
+#[inline(always)]
+fn kick_implicit(v: &mut [f64], a: &mut [f64], f: &[f64], inv_m: &[f64], implicit: &[f64], b: f64, half_dt: f64) {
+    let (a, f, inv_m, c) = (&mut a[..v.len()], &f[..v.len()], &inv_m[..v.len()], &implicit[..v.len()]);
+    for k in 0..v.len() {
+        let ac = f[k] * inv_m[k];
+        v[k] = (v[k] + (a[k] + ac) * half_dt) * c[k];
+        a[k] = ac - b * v[k] * inv_m[k];
     }
 }
 
@@ -297,8 +312,8 @@ fn track_extremes<const L: usize>(
             }
         }
         if sys.effects.walls {
-            for i in 0..sys.n {
-                let g = y[i][l].min(b.ly - y[i][l]) / sys.radius[i];
+            for (yi, r) in y.iter().zip(&sys.radius) {
+                let g = yi[l].min(b.ly - yi[l]) / r;
                 if g < lr.min_wall_gap.0 {
                     lr.min_wall_gap = (g, step);
                 }

@@ -200,12 +200,7 @@ impl Evaluator {
         let scene = self.scene();
         let run = || {
             self.relaxations.fetch_add(1, Ordering::Relaxed);
-            Arc::new(relax::relax(
-                sys,
-                &scene.relaxation,
-                System::min_pair_k(scene),
-                scene.integration.neighbor_list,
-            ))
+            Arc::new(relax::relax(sys, &scene.relaxation, System::min_pair_k(scene), scene.integration.neighbor_list))
         };
         if scene.genome_moves_equilibrium() {
             work.relaxations += 1;
@@ -222,7 +217,15 @@ impl Evaluator {
         r.clone()
     }
 
-    fn modes(&self, sys: &System, x: &[f64], y: &[f64], which: &[crate::scene::EffectName], keep: bool, work: &mut Work) -> Result<Modes, Error> {
+    fn modes(
+        &self,
+        sys: &System,
+        x: &[f64],
+        y: &[f64],
+        which: &[crate::scene::EffectName],
+        keep: bool,
+        work: &mut Work,
+    ) -> Result<Modes, Error> {
         work.eigensolves += 1;
         self.eigensolves.fetch_add(1, Ordering::Relaxed);
         modes::modes(sys, x, y, which, keep)
@@ -232,9 +235,7 @@ impl Evaluator {
     pub fn evaluate(&self, genome: &Genome, mut opts: Options<'_>) -> Result<Evaluation, Error> {
         let t0 = Instant::now();
         let scene = self.scene();
-        genome
-            .check(scene)
-            .map_err(|message| Error::Genome { genome: genome.to_string(), message })?;
+        genome.check(scene).map_err(|message| Error::Genome { genome: genome.to_string(), message })?;
         let mut work = Work::default();
         let mut sys = System::new(scene, genome);
         let relaxed = self.relaxed(&sys, &mut work);
@@ -253,11 +254,15 @@ impl Evaluator {
         } else {
             match scene.integration.dt {
                 TimeStep::Fraction(f) => f * sys.diameter,
-                TimeStep::Auto(_) => {
+                TimeStep::Auto => {
                     let dyn_effects = sys.dynamic_effects();
                     let w_max = match &modes {
                         Some(m) if mode_effects == dyn_effects => m.frequencies.last().copied(),
-                        _ => self.modes(&sys, &relaxed.x, &relaxed.y, &dyn_effects, false, &mut work)?.frequencies.last().copied(),
+                        _ => self
+                            .modes(&sys, &relaxed.x, &relaxed.y, &dyn_effects, false, &mut work)?
+                            .frequencies
+                            .last()
+                            .copied(),
                     }
                     .unwrap_or(1.0);
                     scene.integration.auto_safety * 2.0 / w_max
@@ -279,7 +284,8 @@ impl Evaluator {
         let mut traces = opts.keep_traces.then(Traces::default);
         let est = self.estimator_settings(dt);
         if !cases.is_empty() {
-            let run = run_cases(&sys, &relaxed.x, &relaxed.y, &cfg, scene.drive.amplitude, &cases, opts.observer.take())?;
+            let run =
+                run_cases(&sys, &relaxed.x, &relaxed.y, &cfg, scene.drive.amplitude, &cases, opts.observer.take())?;
             work.cases += cases.len();
             work.steps += cases.len() * cfg.steps;
             let inputs = input_amplitudes(&sys, &relaxed, &cfg, scene.drive.amplitude, &est)?;
@@ -317,7 +323,12 @@ impl Evaluator {
                     worst = worst.max(rel);
                 }
                 let amplification = worst / (eps / sys.diameter);
-                Some(Twin { eps, max_relative_change: worst, amplification, chaotic: amplification > CHAOS_AMPLIFICATION })
+                Some(Twin {
+                    eps,
+                    max_relative_change: worst,
+                    amplification,
+                    chaotic: amplification > CHAOS_AMPLIFICATION,
+                })
             }
             _ => None,
         };
@@ -382,7 +393,13 @@ pub fn drive_signal(base: f64, a: f64, omega: f64, dt: f64, steps: usize) -> Vec
 }
 
 /// The estimated amplitude of each input when driven.
-fn input_amplitudes(sys: &System, relaxed: &Relaxed, cfg: &RunConfig, a: f64, est: &EstimatorSettings) -> Result<[f64; 2], Error> {
+fn input_amplitudes(
+    sys: &System,
+    relaxed: &Relaxed,
+    cfg: &RunConfig,
+    a: f64,
+    est: &EstimatorSettings,
+) -> Result<[f64; 2], Error> {
     let _ = sys;
     let mut out = [0.0; 2];
     for (k, &i) in cfg.inputs.iter().enumerate() {

@@ -32,16 +32,38 @@ pub struct Pair<const L: usize> {
 }
 
 /// Per-lane Verlet neighbour lists, merged into one pair list with masks.
+///
+/// Forces are computed in two passes: one over the pairs, writing each
+/// pair's force to its own slot (independent iterations, so the square roots
+/// and divisions overlap), and one over the particles, summing their pairs'
+/// slots in registers. This avoids the chain of read-modify-writes on the
+/// same particle that a scatter loop has.
 #[derive(Debug, Clone)]
 pub struct Neighbors<const L: usize> {
     mode: NeighborList,
+    n: usize,
     cutoff2: f64,
     trigger2: f64,
     saved_x: Lanes<L>,
     saved_y: Lanes<L>,
-    lane_pairs: Vec<Vec<(u32, u32)>>,
-    /// The merged list.
+    /// Every pair i < j of the system with its constants; `mask` holds which
+    /// lanes list it.
+    all: Vec<Pair<L>>,
+    /// The merged list: the pairs some lane lists.
     pub pairs: Vec<Pair<L>>,
+    /// For particle i, `plus[i*plus_width..(i+1)*plus_width]` are the
+    /// indices into `pairs` where i is the first particle, padded with the
+    /// index of a zero slot so that every particle has the same count (a
+    /// fixed trip count the branch predictor learns).
+    plus: Vec<u32>,
+    plus_width: usize,
+    /// Likewise where i is the second particle.
+    minus: Vec<u32>,
+    minus_width: usize,
+    count_i: Vec<usize>,
+    count_j: Vec<usize>,
+    gx: Lanes<L>,
+    gy: Lanes<L>,
     /// Number of list builds over all lanes, the first ones included.
     pub builds: usize,
 }
@@ -49,33 +71,58 @@ pub struct Neighbors<const L: usize> {
 impl<const L: usize> Neighbors<L> {
     /// Build every lane's list at the given positions.
     ///
-    /// Both modes list the pairs closer than `1.2 D`. `Exact` rebuilds a lane
-    /// once some particle has moved more than half the skin `0.2 D` since the
-    /// last build, which guarantees no contact is missed; `Published` waits
-    /// for a move of the whole skin, as the published code does.
+    /// `Exact` lists the pairs closer than `1.5 D` and rebuilds a lane once
+    /// some particle has moved more than half the skin (`0.25 D`) since the
+    /// last build, which guarantees no contact is missed. `Published` lists
+    /// the pairs closer than `1.2 D` and waits for a move of the whole skin
+    /// (`0.2 D`), as the published code does, so it can miss contacts.
     pub fn new(sys: &System, mode: NeighborList, x: &Lanes<L>, y: &Lanes<L>) -> Self {
         let dmax = sys.max_pair_d();
-        let cutoff = 1.2 * dmax;
-        let skin = cutoff - dmax;
-        let trigger = match mode {
-            NeighborList::Exact => 0.5 * skin,
-            NeighborList::Published => skin,
+        let (cutoff, trigger) = match mode {
+            NeighborList::Exact => (1.5 * dmax, 0.25 * dmax),
+            NeighborList::Published => (1.2 * dmax, 0.2 * dmax),
         };
+        let n = sys.n;
+        let mut all = Vec::new();
+        if sys.effects.contact {
+            for i in 0..n {
+                for j in i + 1..n {
+                    let d = sys.pair_d(i, j);
+                    all.push(Pair {
+                        i: i as u32,
+                        j: j as u32,
+                        k: sys.pair_k(i, j),
+                        inv_d: 1.0 / d,
+                        d2: d * d,
+                        mask: [0.0; L],
+                    });
+                }
+            }
+        }
         let mut nb = Neighbors {
             mode,
+            n,
             cutoff2: cutoff * cutoff,
             trigger2: trigger * trigger,
             saved_x: x.clone(),
             saved_y: y.clone(),
-            lane_pairs: vec![Vec::new(); L],
+            all,
             pairs: Vec::new(),
+            plus: Vec::new(),
+            plus_width: 0,
+            minus: Vec::new(),
+            minus_width: 0,
+            count_i: vec![0; n],
+            count_j: vec![0; n],
+            gx: Vec::new(),
+            gy: Vec::new(),
             builds: 0,
         };
         if sys.effects.contact {
             for l in 0..L {
                 nb.build_lane(sys, l, x, y);
             }
-            nb.merge(sys);
+            nb.merge();
         }
         nb
     }
@@ -87,20 +134,13 @@ impl<const L: usize> Neighbors<L> {
 
     fn build_lane(&mut self, sys: &System, l: usize, x: &Lanes<L>, y: &Lanes<L>) {
         let b = &sys.boundary;
-        let list = &mut self.lane_pairs[l];
-        list.clear();
         let cutoff = self.cutoff2.sqrt();
-        for i in 0..sys.n {
-            for j in i + 1..sys.n {
-                let dy = y[j][l] - y[i][l];
-                if dy.abs() >= cutoff {
-                    continue;
-                }
-                let dx = b.wrap(x[j][l] - x[i][l]);
-                if dx.abs() < cutoff && dx * dx + dy * dy < self.cutoff2 {
-                    list.push((i as u32, j as u32));
-                }
-            }
+        for p in self.all.iter_mut() {
+            let (i, j) = (p.i as usize, p.j as usize);
+            let dy = y[j][l] - y[i][l];
+            let dx = b.wrap(x[j][l] - x[i][l]);
+            let listed = dy.abs() < cutoff && dx.abs() < cutoff && dx * dx + dy * dy < self.cutoff2;
+            p.mask[l] = if listed { 1.0 } else { 0.0 };
         }
         for i in 0..sys.n {
             self.saved_x[i][l] = x[i][l];
@@ -109,62 +149,159 @@ impl<const L: usize> Neighbors<L> {
         self.builds += 1;
     }
 
-    fn merge(&mut self, sys: &System) {
-        let mut all: Vec<(u32, u32)> = self.lane_pairs.iter().flatten().copied().collect();
-        all.sort_unstable();
-        all.dedup();
+    fn merge(&mut self) {
         self.pairs.clear();
-        for (i, j) in all {
-            let mut mask = [0.0; L];
-            for (l, m) in mask.iter_mut().enumerate() {
-                if self.lane_pairs[l].binary_search(&(i, j)).is_ok() {
-                    *m = 1.0;
-                }
-            }
-            let d = sys.pair_d(i as usize, j as usize);
-            self.pairs.push(Pair {
-                i,
-                j,
-                k: sys.pair_k(i as usize, j as usize),
-                inv_d: 1.0 / d,
-                d2: d * d,
-                mask,
-            });
+        self.pairs.extend(self.all.iter().filter(|p| p.mask.iter().any(|&m| m != 0.0)));
+        let n = self.n;
+        let zero_slot = self.pairs.len() as u32;
+        let (ci, cj) = (&mut self.count_i, &mut self.count_j);
+        ci.fill(0);
+        cj.fill(0);
+        for p in &self.pairs {
+            ci[p.i as usize] += 1;
+            cj[p.j as usize] += 1;
         }
+        self.plus_width = ci.iter().copied().max().unwrap_or(0);
+        self.minus_width = cj.iter().copied().max().unwrap_or(0);
+        self.plus.clear();
+        self.plus.resize(n * self.plus_width, zero_slot);
+        self.minus.clear();
+        self.minus.resize(n * self.minus_width, zero_slot);
+        ci.fill(0);
+        cj.fill(0);
+        for (q, p) in self.pairs.iter().enumerate() {
+            let (i, j) = (p.i as usize, p.j as usize);
+            self.plus[i * self.plus_width + ci[i]] = q as u32;
+            ci[i] += 1;
+            self.minus[j * self.minus_width + cj[j]] = q as u32;
+            cj[j] += 1;
+        }
+        // One slot more than pairs: the zero slot the padding points to.
+        self.gx.clear();
+        self.gx.resize(self.pairs.len() + 1, [0.0; L]);
+        self.gy.clear();
+        self.gy.resize(self.pairs.len() + 1, [0.0; L]);
     }
 
     /// Rebuild the lanes whose particles have moved far enough; returns
     /// whether any list changed.
-    #[inline]
+    #[inline(always)]
     pub fn update(&mut self, sys: &System, x: &Lanes<L>, y: &Lanes<L>) -> bool {
         if !sys.effects.contact {
             return false;
         }
         let b = &sys.boundary;
-        let mut moved = [0.0f64; L];
-        for i in 0..sys.n {
-            for l in 0..L {
-                let dx = b.wrap(x[i][l] - self.saved_x[i][l]);
-                let dy = y[i][l] - self.saved_y[i][l];
-                let d2 = dx * dx + dy * dy;
-                moved[l] = if d2 > moved[l] { d2 } else { moved[l] };
+        let inclusive = self.mode == NeighborList::Published;
+        let trigger2 = self.trigger2;
+        let past = |d2: f64| {
+            if inclusive {
+                d2 >= trigger2
+            } else {
+                d2 > trigger2
             }
+        };
+        let (xs, ys) = (x.as_flattened(), y.as_flattened());
+        let (sx, sy) = (self.saved_x.as_flattened(), self.saved_y.as_flattened());
+        let moved2 = |k: usize| {
+            let dx = b.wrap(xs[k] - sx[k]);
+            let dy = ys[k] - sy[k];
+            dx * dx + dy * dy
+        };
+        // Fast path: a vectorisable count of particles past the trigger.
+        let mut count = 0u32;
+        for k in 0..xs.len() {
+            count += u32::from(past(moved2(k)));
         }
-        let mut any = false;
-        for (l, &m) in moved.iter().enumerate() {
-            let rebuild = match self.mode {
-                NeighborList::Exact => m > self.trigger2,
-                NeighborList::Published => m >= self.trigger2,
-            };
-            if rebuild {
+        if count == 0 {
+            return false;
+        }
+        let mut rebuild = [false; L];
+        for k in 0..xs.len() {
+            rebuild[k % L] |= past(moved2(k));
+        }
+        for (l, &r) in rebuild.iter().enumerate() {
+            if r {
                 self.build_lane(sys, l, x, y);
-                any = true;
             }
         }
-        if any {
-            self.merge(sys);
+        self.merge();
+        true
+    }
+
+    /// Contact forces of every lane into `fx`, `fy` (added).
+    #[inline(always)]
+    pub fn contact_forces(
+        &mut self,
+        x: &Lanes<L>,
+        y: &Lanes<L>,
+        fx: &mut Lanes<L>,
+        fy: &mut Lanes<L>,
+        b: &crate::system::Boundary,
+    ) {
+        pair_forces(&self.pairs, x, y, &mut self.gx, &mut self.gy, b);
+        let (gx, gy) = (&self.gx, &self.gy);
+        let (wp, wm) = (self.plus_width, self.minus_width);
+        for i in 0..self.n {
+            let mut sx = fx[i];
+            let mut sy = fy[i];
+            for &q in &self.plus[i * wp..(i + 1) * wp] {
+                let q = q as usize;
+                for l in 0..L {
+                    sx[l] += gx[q][l];
+                    sy[l] += gy[q][l];
+                }
+            }
+            for &q in &self.minus[i * wm..(i + 1) * wm] {
+                let q = q as usize;
+                for l in 0..L {
+                    sx[l] -= gx[q][l];
+                    sy[l] -= gy[q][l];
+                }
+            }
+            fx[i] = sx;
+            fy[i] = sy;
         }
-        any
+    }
+}
+
+/// Per-lane copies of the per-particle constants the force loop reads, so
+/// that every per-particle loop runs over flat, vectorisable arrays.
+#[derive(Debug, Clone)]
+pub struct LaneConstants {
+    /// Disk stiffness, index `i*L + l`.
+    pub stiffness: Vec<f64>,
+    /// Inverse disk radius.
+    pub inv_radius: Vec<f64>,
+    /// Tether stiffness `kt/R^2` (empty without a tether).
+    pub tether: Vec<f64>,
+    /// Tether anchors x.
+    pub anchor_x: Vec<f64>,
+    /// Tether anchors y.
+    pub anchor_y: Vec<f64>,
+    /// Inverse masses.
+    pub inv_mass: Vec<f64>,
+}
+
+impl LaneConstants {
+    /// Expand a system's constants to `L` lanes.
+    pub fn new<const L: usize>(sys: &System) -> LaneConstants {
+        let expand = |v: &[f64]| v.iter().flat_map(|&a| [a; L]).collect::<Vec<f64>>();
+        let (tether, anchor_x, anchor_y) = match sys.effects.tether {
+            Some(kt) => (
+                expand(&sys.radius.iter().map(|&r| effects::tether_stiffness(kt, r)).collect::<Vec<_>>()),
+                expand(&sys.anchor_x),
+                expand(&sys.anchor_y),
+            ),
+            None => (Vec::new(), Vec::new(), Vec::new()),
+        };
+        LaneConstants {
+            stiffness: expand(&sys.stiffness),
+            inv_radius: expand(&sys.radius.iter().map(|r| 1.0 / r).collect::<Vec<_>>()),
+            tether,
+            anchor_x,
+            anchor_y,
+            inv_mass: expand(&sys.mass.iter().map(|m| 1.0 / m).collect::<Vec<_>>()),
+        }
     }
 }
 
@@ -174,58 +311,32 @@ impl<const L: usize> Neighbors<L> {
 #[inline(always)]
 pub fn conservative_forces<const L: usize>(
     sys: &System,
-    pairs: &[Pair<L>],
+    c: &LaneConstants,
+    nb: &mut Neighbors<L>,
     x: &Lanes<L>,
     y: &Lanes<L>,
     fx: &mut Lanes<L>,
     fy: &mut Lanes<L>,
 ) {
-    let n = sys.n;
-    let (fx, fy) = (&mut fx[..n], &mut fy[..n]);
-    let (x, y) = (&x[..n], &y[..n]);
-    for i in 0..n {
-        fx[i] = [0.0; L];
-        fy[i] = [0.0; L];
-    }
     let b = sys.boundary;
+    fx.as_flattened_mut().fill(0.0);
+    fy.as_flattened_mut().fill(0.0);
     if sys.effects.contact {
-        for p in pairs {
-            let (i, j) = (p.i as usize, p.j as usize);
-            let (xi, xj, yi, yj) = (x[i], x[j], y[i], y[j]);
-            let mut gx = [0.0; L];
-            let mut gy = [0.0; L];
-            for l in 0..L {
-                let dx = b.wrap(xi[l] - xj[l]);
-                let dy = yi[l] - yj[l];
-                let f = effects::contact_force_factor(p.k, p.inv_d, p.d2, dx * dx + dy * dy) * p.mask[l];
-                gx[l] = f * dx;
-                gy[l] = f * dy;
-            }
-            for l in 0..L {
-                fx[i][l] += gx[l];
-                fy[i][l] += gy[l];
-                fx[j][l] -= gx[l];
-                fy[j][l] -= gy[l];
-            }
-        }
+        nb.contact_forces(x, y, fx, fy, &b);
     }
+    let (xs, ys) = (x.as_flattened(), y.as_flattened());
+    let (fxs, fys) = (fx.as_flattened_mut(), fy.as_flattened_mut());
     if sys.effects.walls {
-        for i in 0..n {
-            let (k, r) = (sys.stiffness[i], sys.radius[i]);
-            for l in 0..L {
-                let yv = y[i][l];
-                fy[i][l] += effects::wall_force(k, r, yv) - effects::wall_force(k, r, b.ly - yv);
-            }
+        let (ks, rs) = (&c.stiffness[..ys.len()], &c.inv_radius[..ys.len()]);
+        for k in 0..ys.len() {
+            fys[k] += effects::wall_force(ks[k], rs[k], ys[k]) - effects::wall_force(ks[k], rs[k], b.ly - ys[k]);
         }
     }
-    if let Some(kt) = sys.effects.tether {
-        for i in 0..n {
-            let s = effects::tether_stiffness(kt, sys.radius[i]);
-            let (ax, ay) = (sys.anchor_x[i], sys.anchor_y[i]);
-            for l in 0..L {
-                fx[i][l] -= s * b.wrap(x[i][l] - ax);
-                fy[i][l] -= s * (y[i][l] - ay);
-            }
+    if sys.effects.tether.is_some() {
+        let (s, ax, ay) = (&c.tether[..xs.len()], &c.anchor_x[..xs.len()], &c.anchor_y[..xs.len()]);
+        for k in 0..xs.len() {
+            fxs[k] -= s[k] * b.wrap(xs[k] - ax[k]);
+            fys[k] -= s[k] * (ys[k] - ay[k]);
         }
     }
 }
@@ -238,4 +349,87 @@ pub fn to_lanes<const L: usize>(v: &[f64]) -> Lanes<L> {
 /// Lane `l` of a lane array.
 pub fn lane<const L: usize>(v: &Lanes<L>, l: usize) -> Vec<f64> {
     v.iter().map(|a| a[l]).collect()
+}
+
+/// Each listed pair's force on its first particle, for every lane, into its
+/// own slot of `gx`, `gy`.
+#[inline(always)]
+fn pair_forces<const L: usize>(
+    pairs: &[Pair<L>],
+    x: &[[f64; L]],
+    y: &[[f64; L]],
+    gx: &mut [[f64; L]],
+    gy: &mut [[f64; L]],
+    b: &crate::system::Boundary,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if L == 4 && std::is_x86_feature_detected!("avx2") {
+        // SAFETY: L == 4, so `[f64; L]` is `[f64; 4]` and `Pair<L>` is
+        // `Pair<4>`; the CPU supports AVX2, checked just above.
+        unsafe {
+            pair_forces_avx2(
+                std::slice::from_raw_parts(pairs.as_ptr() as *const Pair<4>, pairs.len()),
+                std::slice::from_raw_parts(x.as_ptr() as *const [f64; 4], x.len()),
+                std::slice::from_raw_parts(y.as_ptr() as *const [f64; 4], y.len()),
+                std::slice::from_raw_parts_mut(gx.as_mut_ptr() as *mut [f64; 4], gx.len()),
+                std::slice::from_raw_parts_mut(gy.as_mut_ptr() as *mut [f64; 4], gy.len()),
+                b,
+            );
+        }
+        return;
+    }
+    let (gx, gy) = (&mut gx[..pairs.len()], &mut gy[..pairs.len()]);
+    for (q, p) in pairs.iter().enumerate() {
+        let (i, j) = (p.i as usize, p.j as usize);
+        let (xi, xj, yi, yj) = (x[i], x[j], y[i], y[j]);
+        for l in 0..L {
+            let dx = b.wrap(xi[l] - xj[l]);
+            let dy = yi[l] - yj[l];
+            let f = effects::contact_force_factor(p.k, p.inv_d, p.d2, dx * dx + dy * dy) * p.mask[l];
+            gx[q][l] = f * dx;
+            gy[q][l] = f * dy;
+        }
+    }
+}
+
+/// [`pair_forces`] for four lanes with AVX2: the same operations as the
+/// portable loop (and [`effects::contact_force_factor`]), in the same order,
+/// so the results are identical bit for bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn pair_forces_avx2(
+    pairs: &[Pair<4>],
+    x: &[[f64; 4]],
+    y: &[[f64; 4]],
+    gx: &mut [[f64; 4]],
+    gy: &mut [[f64; 4]],
+    b: &crate::system::Boundary,
+) {
+    use std::arch::x86_64::*;
+    let lx = _mm256_set1_pd(if b.periodic_x { b.lx } else { 0.0 });
+    let half = _mm256_set1_pd(0.5 * b.lx);
+    let neg_half = _mm256_set1_pd(-0.5 * b.lx);
+    let one = _mm256_set1_pd(1.0);
+    let zero = _mm256_setzero_pd();
+    let (gx, gy) = (&mut gx[..pairs.len()], &mut gy[..pairs.len()]);
+    for (q, p) in pairs.iter().enumerate() {
+        let (i, j) = (p.i as usize, p.j as usize);
+        let xi = _mm256_loadu_pd(x[i].as_ptr());
+        let xj = _mm256_loadu_pd(x[j].as_ptr());
+        let yi = _mm256_loadu_pd(y[i].as_ptr());
+        let yj = _mm256_loadu_pd(y[j].as_ptr());
+        let dx = _mm256_sub_pd(xi, xj);
+        let up = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(dx, half), lx);
+        let down = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(dx, neg_half), lx);
+        let dx = _mm256_add_pd(_mm256_sub_pd(dx, up), down);
+        let dy = _mm256_sub_pd(yi, yj);
+        let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+        let inv_r = _mm256_div_pd(one, _mm256_sqrt_pd(r2));
+        let inv_d = _mm256_set1_pd(p.inv_d);
+        let kd = _mm256_mul_pd(_mm256_set1_pd(p.k), inv_d);
+        let f = _mm256_mul_pd(kd, _mm256_max_pd(_mm256_sub_pd(inv_r, inv_d), zero));
+        let f = _mm256_mul_pd(f, _mm256_loadu_pd(p.mask.as_ptr()));
+        _mm256_storeu_pd(gx[q].as_mut_ptr(), _mm256_mul_pd(f, dx));
+        _mm256_storeu_pd(gy[q].as_mut_ptr(), _mm256_mul_pd(f, dy));
+    }
 }

@@ -6,6 +6,7 @@
 
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod dynamics;
 pub mod error;
 pub mod evaluate;

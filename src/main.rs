@@ -39,10 +39,31 @@ enum Command {
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
     },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        which: BenchWhich,
+    },
     /// List or show the embedded scenes.
     Scene {
         #[command(subcommand)]
         action: SceneAction,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchWhich {
+    /// Evaluations per second for each preset, on one thread and on all threads.
+    Throughput {
+        /// Evaluations per measurement (band-gap scenes use 20 times as many).
+        #[arg(long, default_value_t = 200)]
+        evaluations: usize,
+        /// Seed of the random genomes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
     },
 }
 
@@ -77,6 +98,32 @@ fn run() -> Result<ExitCode> {
         Some(Command::Evaluate { scene, genome, modes, twin, format }) => {
             evaluate(&scene, genome.as_deref(), modes, twin, format)
         }
+        Some(Command::Bench { which }) => match which {
+            BenchWhich::Throughput { evaluations, seed, format } => {
+                let rows = grainlogic::bench::throughput_presets(evaluations, seed)?;
+                match format {
+                    Format::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
+                    Format::Text => {
+                        println!(
+                            "{:<15} {:>8} {:>12} {:>14} {:>16}",
+                            "scene", "steps", "ms/eval (1)", "evals/s (1)", "evals/s (all)"
+                        );
+                        for r in &rows {
+                            println!(
+                                "{:<15} {:>8} {:>12.3} {:>14.1} {:>11.1} ({} threads)",
+                                r.scene,
+                                r.steps_per_eval,
+                                r.ms_per_eval_1_thread,
+                                r.evals_per_s_1_thread,
+                                r.evals_per_s_all_threads,
+                                r.threads
+                            );
+                        }
+                    }
+                }
+                Ok(ExitCode::SUCCESS)
+            }
+        },
         Some(Command::Scene { action }) => {
             match action {
                 SceneAction::List => {

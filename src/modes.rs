@@ -38,7 +38,7 @@ pub const FORCE_BALANCE: f64 = 1e-6;
 pub fn modes(sys: &System, x: &[f64], y: &[f64], which: &[EffectName], keep_shapes: bool) -> Result<Modes, Error> {
     let (fx, fy) = sys.forces(x, y, &sys.dynamic_effects());
     let residual: f64 = fx.iter().chain(&fy).map(|f| f.abs()).sum();
-    if !(residual < FORCE_BALANCE) {
+    if residual.is_nan() || residual >= FORCE_BALANCE {
         return Err(Error::Numerical {
             context: "modes".into(),
             message: format!(
@@ -55,8 +55,7 @@ pub fn modes(sys: &System, x: &[f64], y: &[f64], which: &[EffectName], keep_shap
         }
     }
     let eig = nalgebra::SymmetricEigen::new(k);
-    let mut order: Vec<(f64, usize)> =
-        eig.eigenvalues.iter().enumerate().map(|(i, &l)| (l.abs().sqrt(), i)).collect();
+    let mut order: Vec<(f64, usize)> = eig.eigenvalues.iter().enumerate().map(|(i, &l)| (l.abs().sqrt(), i)).collect();
     order.sort_by(|a, b| a.0.total_cmp(&b.0));
     let kept: Vec<(f64, usize)> = order.into_iter().filter(|&(f, _)| f > ZERO_MODE).collect();
     let frequencies: Vec<f64> = kept.iter().map(|&(f, _)| f).collect();

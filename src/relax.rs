@@ -5,7 +5,7 @@
 //! and the scene's contact search. The tether is left out: its anchor is the
 //! relaxed position itself, so it exerts no force there.
 
-use crate::kernel::{conservative_forces, Lanes, Neighbors};
+use crate::kernel::{conservative_forces, LaneConstants, Lanes, Neighbors};
 use crate::scene::{NeighborList, RelaxMethod, Relaxation};
 use crate::system::System;
 use serde::Serialize;
@@ -47,12 +47,13 @@ fn steepest_descent(sys: &System, p: &Relaxation, list: NeighborList) -> Relaxed
     let mut y: Lanes<1> = crate::kernel::to_lanes(&sys.site_y);
     let (mut fx, mut fy) = (vec![[0.0]; n], vec![[0.0]; n]);
     let mut nb = Neighbors::<1>::new(sys, list, &x, &y);
+    let consts = LaneConstants::new::<1>(sys);
     let h = p.sd_step * sys.diameter;
     let mut residual = f64::INFINITY;
     let mut steps = 0;
     for step in 0..p.max_steps {
         nb.update(sys, &x, &y);
-        conservative_forces::<1>(sys, &nb.pairs, &x, &y, &mut fx, &mut fy);
+        conservative_forces::<1>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
         for i in 0..n {
             x[i][0] += fx[i][0] * h;
             y[i][0] += fy[i][0] * h;
@@ -82,7 +83,8 @@ fn fire(sys: &System, p: &Relaxation, min_pair_k: f64, list: NeighborList) -> Re
     let (mut vx, mut vy) = (vec![0.0; n], vec![0.0; n]);
     let (mut fx, mut fy) = (vec![[0.0]; n], vec![[0.0]; n]);
     let mut nb = Neighbors::<1>::new(sys, list, &x, &y);
-    conservative_forces::<1>(sys, &nb.pairs, &x, &y, &mut fx, &mut fy);
+    let consts = LaneConstants::new::<1>(sys);
+    conservative_forces::<1>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
     let mut alpha = p.fire_alpha_start;
     let mut dt = dt0;
     let (mut n_pos, mut n_neg) = (0usize, 0usize);
@@ -132,7 +134,7 @@ fn fire(sys: &System, p: &Relaxation, min_pair_k: f64, list: NeighborList) -> Re
             y[i][0] += vy[i] * dt;
         }
         nb.update(sys, &x, &y);
-        conservative_forces::<1>(sys, &nb.pairs, &x, &y, &mut fx, &mut fy);
+        conservative_forces::<1>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
         residual = total_abs(&fx, &fy);
         if residual < p.tolerance {
             break;

@@ -6,10 +6,15 @@ use std::fmt::Write;
 /// A human-readable summary of an evaluation.
 pub fn evaluation_text(e: &Evaluation) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "scene     {}{}", e.scene, e.preset.as_ref().map(|p| format!(" (preset {p})")).unwrap_or_default());
+    let _ =
+        writeln!(s, "scene     {}{}", e.scene, e.preset.as_ref().map(|p| format!(" (preset {p})")).unwrap_or_default());
     let _ = writeln!(s, "genome    {}", e.genome);
     if !e.gains.is_empty() {
-        let _ = writeln!(s, "drive     omega = {}, dt = {:.6e}, {} steps per case, estimator {}", e.omega, e.dt, e.steps, e.estimator);
+        let _ = writeln!(
+            s,
+            "drive     omega = {}, dt = {:.6e}, {} steps per case, estimator {}",
+            e.omega, e.dt, e.steps, e.estimator
+        );
         for (k, g) in &e.gains {
             let _ = writeln!(s, "gain      {k} = {g:.9}");
         }
@@ -29,7 +34,14 @@ pub fn evaluation_text(e: &Evaluation) -> String {
         );
     }
     let r = &e.relaxation;
-    let _ = writeln!(s, "relaxed   {} in {} steps, residual {:.2e}{}", r.method, r.steps, r.residual, if r.converged { "" } else { " (NOT converged)" });
+    let _ = writeln!(
+        s,
+        "relaxed   {} in {} steps, residual {:.2e}{}",
+        r.method,
+        r.steps,
+        r.residual,
+        if r.converged { "" } else { " (NOT converged)" }
+    );
     let w = &e.work;
     let _ = writeln!(
         s,

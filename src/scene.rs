@@ -209,7 +209,8 @@ pub struct Effects {
     pub walls: bool,
     /// Tethers; absent means no tether. Default: none.
     pub tether: Option<Tether>,
-    /// Viscous damping; absent means none. Default: none.
+    /// Viscous damping. Default: B = 1 (as in both published scene
+    /// families); `b = 0` turns it off.
     pub damping: Option<Damping>,
     /// Which conservative effects build the Hessian for the modes. Default:
     /// empty, meaning every conservative effect the scene uses.
@@ -218,13 +219,7 @@ pub struct Effects {
 
 impl Default for Effects {
     fn default() -> Self {
-        Effects {
-            contact: true,
-            walls: true,
-            tether: None,
-            damping: None,
-            modes_from: Vec::new(),
-        }
+        Effects { contact: true, walls: true, tether: None, damping: Some(Damping::default()), modes_from: Vec::new() }
     }
 }
 
@@ -324,23 +319,52 @@ impl Case {
 }
 
 /// The time step: a multiple of the disk diameter, or chosen automatically.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
+/// In a scene file: a number (the multiple of D) or the string "auto".
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TimeStep {
     /// `dt = value * D` (time, in units where D is a length and the contact
     /// stiffness and light mass are 1).
     Fraction(f64),
-    /// The string "auto": from the largest eigenfrequency, `dt = safety * 2 /
-    /// w_max`.
-    Auto(AutoWord),
+    /// From the largest eigenfrequency, `dt = safety * 2 / w_max`.
+    Auto,
 }
 
-/// The word "auto" in a scene file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum AutoWord {
-    /// Automatic time step.
-    Auto,
+impl Serialize for TimeStep {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            TimeStep::Fraction(f) => s.serialize_f64(*f),
+            TimeStep::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for TimeStep {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = TimeStep;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number (the time step as a multiple of D) or \"auto\"")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<TimeStep, E> {
+                Ok(TimeStep::Fraction(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<TimeStep, E> {
+                Ok(TimeStep::Fraction(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<TimeStep, E> {
+                Ok(TimeStep::Fraction(v as f64))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<TimeStep, E> {
+                if v == "auto" {
+                    Ok(TimeStep::Auto)
+                } else {
+                    Err(E::invalid_value(serde::de::Unexpected::Str(v), &self))
+                }
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 /// The integration scheme of the driven dynamics.
@@ -611,8 +635,8 @@ pub struct LoadedScene {
 impl Scene {
     /// Parse and validate a TOML scene; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Scene, Error> {
-        let scene: Scene = toml::from_str(text)
-            .map_err(|e| Error::Scene { origin: origin.to_string(), message: e.to_string() })?;
+        let scene: Scene =
+            toml::from_str(text).map_err(|e| Error::Scene { origin: origin.to_string(), message: e.to_string() })?;
         scene.validate().map_err(|message| Error::Scene { origin: origin.to_string(), message })?;
         Ok(scene)
     }
@@ -627,26 +651,18 @@ impl Scene {
         if let Some((name, text)) = PRESETS.iter().find(|(n, _)| *n == name_or_path) {
             let origin = format!("preset {name}");
             let scene = Scene::from_toml(text, &origin)?;
-            return Ok(LoadedScene {
-                scene,
-                source: text.to_string(),
-                preset: Some(name.to_string()),
-                origin,
-            });
+            return Ok(LoadedScene { scene, source: text.to_string(), preset: Some(name.to_string()), origin });
         }
         let path = Path::new(name_or_path);
         if !path.exists() {
             let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
             return Err(Error::Scene {
                 origin: name_or_path.to_string(),
-                message: format!(
-                    "no such file, and not a preset name (presets: {})",
-                    names.join(", ")
-                ),
+                message: format!("no such file, and not a preset name (presets: {})", names.join(", ")),
             });
         }
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::Io { path: name_or_path.to_string(), source: e })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::Io { path: name_or_path.to_string(), source: e })?;
         let scene = Scene::from_toml(&text, name_or_path)?;
         Ok(LoadedScene { scene, source: text, preset: None, origin: name_or_path.to_string() })
     }
@@ -702,9 +718,7 @@ impl Scene {
                 EffectName::Tether => self.effects.tether.is_some(),
             };
             if !used {
-                return Err(format!(
-                    "`effects.modes_from` names {e:?}, which the scene's effects do not use"
-                ));
+                return Err(format!("`effects.modes_from` names {e:?}, which the scene's effects do not use"));
             }
         }
         let n = self.particles();
@@ -726,7 +740,7 @@ impl Scene {
         positive("drive.omega", self.drive.omega)?;
         match self.integration.dt {
             TimeStep::Fraction(f) => positive("integration.dt", f)?,
-            TimeStep::Auto(_) => {}
+            TimeStep::Auto => {}
         }
         positive("integration.auto_safety", self.integration.auto_safety)?;
         if self.integration.auto_safety >= 1.0 {
@@ -736,10 +750,7 @@ impl Scene {
             ));
         }
         if self.needs_dynamics() && self.integration.steps < 16 {
-            return Err(format!(
-                "`integration.steps` must be at least 16, got {}",
-                self.integration.steps
-            ));
+            return Err(format!("`integration.steps` must be at least 16, got {}", self.integration.steps));
         }
         let r = &self.relaxation;
         positive("relaxation.tolerance", r.tolerance)?;
@@ -764,17 +775,13 @@ impl Scene {
             }
         }
         if let Some(ex) = &self.genome.example {
-            crate::genome::Genome::parse(ex, self)
-                .map_err(|e| format!("`genome.example`: {e}"))?;
+            crate::genome::Genome::parse(ex, self).map_err(|e| format!("`genome.example`: {e}"))?;
         }
         if self.search.population < 2 {
             return Err(format!("`search.population` must be at least 2, got {}", self.search.population));
         }
         if !(0.0..=1.0).contains(&self.search.mutation_rate) {
-            return Err(format!(
-                "`search.mutation_rate` must be in [0, 1], got {}",
-                self.search.mutation_rate
-            ));
+            return Err(format!("`search.mutation_rate` must be in [0, 1], got {}", self.search.mutation_rate));
         }
         Ok(())
     }

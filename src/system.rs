@@ -23,19 +23,14 @@ pub struct Boundary {
 impl Boundary {
     /// The minimum image of an x separation (identity if not periodic).
     /// Equal, bit for bit, to `dx - round(dx/lx)*lx` for `|dx| < 1.5 lx`.
+    /// Written without branches so that loops over it vectorise.
     #[inline(always)]
     pub fn wrap(&self, dx: f64) -> f64 {
-        if !self.periodic_x {
-            return dx;
-        }
+        let lx = if self.periodic_x { self.lx } else { 0.0 };
         let half = 0.5 * self.lx;
-        if dx > half {
-            dx - self.lx
-        } else if dx < -half {
-            dx + self.lx
-        } else {
-            dx
-        }
+        let up = if dx > half { lx } else { 0.0 };
+        let down = if dx < -half { lx } else { 0.0 };
+        dx - up + down
     }
 }
 
@@ -59,14 +54,14 @@ pub mod effects {
 
     /// Contact force factor `f = -V'(r)/r = k (1 - r/d) / (d r)`, written with
     /// `inv_d = 1/d`: `f = k inv_d (1/r - inv_d)`; zero when not touching.
+    /// Computed without branches (`1/r - 1/d` is negative exactly when the
+    /// disks do not touch, and is clamped at 0) so that force loops
+    /// vectorise; `d2` is kept in the signature for the list's use.
     #[inline(always)]
     pub fn contact_force_factor(k: f64, inv_d: f64, d2: f64, r2: f64) -> f64 {
-        if r2 < d2 {
-            let inv_r = 1.0 / r2.sqrt();
-            k * inv_d * (inv_r - inv_d)
-        } else {
-            0.0
-        }
+        let _ = d2;
+        let inv_r = 1.0 / r2.sqrt();
+        k * inv_d * (inv_r - inv_d).max(0.0)
     }
 
     /// Contact Hessian block `H = (k/d^2) n n^T - k (1 - r/d)/(d r) (I - n n^T)`.
@@ -95,14 +90,11 @@ pub mod effects {
     }
 
     /// Wall force magnitude `-dV/dg = k (1 - g/R)/R` (pushing away from the
-    /// wall), zero when not touching.
+    /// wall), zero when not touching; written with `inv_r = 1/R` and without
+    /// branches so that it vectorises.
     #[inline(always)]
-    pub fn wall_force(k: f64, radius: f64, gap: f64) -> f64 {
-        if gap < radius {
-            k * (1.0 - gap / radius) / radius
-        } else {
-            0.0
-        }
+    pub fn wall_force(k: f64, inv_r: f64, gap: f64) -> f64 {
+        k * (1.0 - gap * inv_r).max(0.0) * inv_r
     }
 
     /// Wall Hessian: `d2V/dg2 = k/R^2` along the wall normal when touching.
@@ -273,9 +265,8 @@ impl System {
             }
         }
         if which.contains(&EffectName::Walls) {
-            for i in 0..self.n {
-                e += effects::wall_energy(self.stiffness[i], self.radius[i], y[i]);
-                e += effects::wall_energy(self.stiffness[i], self.radius[i], b.ly - y[i]);
+            for ((&k, &r), &yi) in self.stiffness.iter().zip(&self.radius).zip(y) {
+                e += effects::wall_energy(k, r, yi) + effects::wall_energy(k, r, b.ly - yi);
             }
         }
         if let (true, Some(kt)) = (which.contains(&EffectName::Tether), self.effects.tether) {
@@ -309,8 +300,9 @@ impl System {
         }
         if which.contains(&EffectName::Walls) {
             for i in 0..self.n {
-                fy[i] += effects::wall_force(self.stiffness[i], self.radius[i], y[i]);
-                fy[i] -= effects::wall_force(self.stiffness[i], self.radius[i], b.ly - y[i]);
+                let inv_r = 1.0 / self.radius[i];
+                fy[i] += effects::wall_force(self.stiffness[i], inv_r, y[i]);
+                fy[i] -= effects::wall_force(self.stiffness[i], inv_r, b.ly - y[i]);
             }
         }
         if let (true, Some(kt)) = (which.contains(&EffectName::Tether), self.effects.tether) {

@@ -1,0 +1,120 @@
+//! The command line as a user meets it: presets, round trips, JSON keys,
+//! work counters, and clear errors for bad input.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn grainlogic(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_grainlogic")).args(args).output().expect("runs")
+}
+
+fn tmp(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("grainlogic-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn json(out: &Output) -> serde_json::Value {
+    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn scene_list_names_the_five_presets() {
+    let out = grainlogic(&["scene", "list"]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    for p in ["and-mass", "and-stiffness", "xor-mass", "xor-stiffness", "bandgap-mass"] {
+        assert!(text.lines().any(|l| l.starts_with(p)), "{p} missing from: {text}");
+    }
+}
+
+#[test]
+fn scene_show_gives_a_file_with_identical_results() {
+    for p in ["and-stiffness", "xor-mass", "bandgap-mass"] {
+        let shown = grainlogic(&["scene", "show", p]);
+        assert!(shown.status.success());
+        let file = tmp(&format!("{p}.toml"), &String::from_utf8(shown.stdout).unwrap());
+        let a = json(&grainlogic(&["evaluate", "--scene", p, "--format", "json", "--modes"]));
+        let b = json(&grainlogic(&["evaluate", "--scene", file.to_str().unwrap(), "--format", "json", "--modes"]));
+        for key in ["gains", "fitness", "band_gap", "relaxed", "work", "eigenfrequencies"] {
+            assert_eq!(a[key], b[key], "{p}: {key} differs between the preset and its shown file");
+        }
+    }
+}
+
+#[test]
+fn evaluate_json_has_the_documented_keys() {
+    let v = json(&grainlogic(&["evaluate", "--scene", "xor-mass", "--format", "json"]));
+    for key in ["scene", "genome", "omega", "gains", "fitness", "band_gap", "relaxed", "work", "seconds"] {
+        assert!(v.get(key).is_some(), "missing key {key}");
+    }
+    for g in ["G11", "G10", "G01"] {
+        assert!(v["gains"][g].as_f64().unwrap() > 0.0);
+    }
+    assert_eq!(v["fitness"]["name"], "xor-ness");
+    assert!(v["band_gap"].is_null(), "no modes were asked for");
+    assert_eq!(v["work"]["eigensolves"], 0);
+    assert_eq!(v["work"]["cases"], 3);
+    assert_eq!(v["work"]["steps"], 30000);
+    assert_eq!(v["relaxed"]["x"].as_array().unwrap().len(), 30);
+    let with_modes = json(&grainlogic(&["evaluate", "--scene", "xor-mass", "--format", "json", "--modes"]));
+    assert_eq!(with_modes["work"]["eigensolves"], 1);
+    let gap = &with_modes["band_gap"];
+    let (w, lo, hi) = (gap["width"].as_f64().unwrap(), gap["low"].as_f64().unwrap(), gap["high"].as_f64().unwrap());
+    assert!((hi - lo - w).abs() < 1e-12 && w > 0.0);
+}
+
+#[test]
+fn a_fitness_on_g11_alone_simulates_one_case() {
+    let shown = String::from_utf8(grainlogic(&["scene", "show", "and-mass"]).stdout).unwrap();
+    let text = shown.replace("kind = \"and-ness\"", "kind = \"g11\"");
+    assert_ne!(text, shown);
+    let file = tmp("g11.toml", &text);
+    let v = json(&grainlogic(&["evaluate", "--scene", file.to_str().unwrap(), "--format", "json"]));
+    assert_eq!(v["work"]["cases"], 1);
+    assert_eq!(v["work"]["steps"], 10000);
+    assert_eq!(v["gains"].as_object().unwrap().keys().collect::<Vec<_>>(), vec!["G11"]);
+    let full = json(&grainlogic(&["evaluate", "--scene", "and-mass", "--format", "json"]));
+    assert_eq!(v["gains"]["G11"], full["gains"]["G11"], "one case alone gives the same gain as in a batch");
+}
+
+fn fails_with(args: &[&str], needles: &[&str]) {
+    let out = grainlogic(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{args:?} should fail");
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: error should mention {n:?}: {err}");
+    }
+}
+
+#[test]
+fn bad_scene_files_fail_clearly() {
+    let cases = [
+        ("syntax.toml", "[lattice\nrows = 3\n", vec!["syntax.toml", "line 1"]),
+        ("unknown.toml", "[drive]\nomegaa = 3.0\n", vec!["unknown.toml", "omegaa"]),
+        ("negative.toml", "[drive]\namplitude = -0.1\n", vec!["negative.toml", "drive.amplitude", "-0.1"]),
+        ("negative-int.toml", "[lattice]\nrows = -3\n", vec!["negative-int.toml", "rows", "-3"]),
+        ("wrong-type.toml", "[integration]\ndt = \"fast\"\n", vec!["wrong-type.toml", "fast", "auto"]),
+        ("empty-value.toml", "[drive]\nomega =\n", vec!["empty-value.toml", "omega"]),
+        ("port.toml", "[ports]\noutput = 99\n", vec!["port.toml", "ports.output", "99"]),
+        ("zero-omega.toml", "[drive]\nomega = 0.0\n", vec!["zero-omega.toml", "drive.omega"]),
+    ];
+    for (name, text, needles) in cases {
+        let f = tmp(name, text);
+        fails_with(&["evaluate", "--scene", f.to_str().unwrap()], &needles);
+    }
+    fails_with(&["evaluate", "--scene", "/no/such/scene.toml"], &["/no/such/scene.toml", "no such file"]);
+}
+
+#[test]
+fn bad_genomes_fail_clearly() {
+    fails_with(&["evaluate", "--genome", "0101"], &["0101", "4 characters", "30"]);
+    fails_with(&["evaluate", "--genome", "01010111111100011010111011111x"], &["character 29", "'x'"]);
+    fails_with(
+        &["evaluate", "--scene", "bandgap-mass", "--genome", "010101111111000110101110111110"],
+        &["10 zeros", "exactly 9"],
+    );
+}
