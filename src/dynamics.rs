@@ -7,7 +7,7 @@
 //! they give identical results.
 
 use crate::error::Error;
-use crate::kernel::{conservative_forces, LaneConstants, Lanes, Neighbors};
+use crate::kernel::{conservative_forces, particle_force, LaneConstants, Lanes, Neighbors};
 use crate::scene::{Direction, NeighborList, Scheme};
 use crate::system::System;
 
@@ -127,24 +127,24 @@ fn run_impl<const L: usize>(
     let mut ay: Lanes<L> = vec![[0.0; L]; n];
     let mut fx: Lanes<L> = vec![[0.0; L]; n];
     let mut fy: Lanes<L> = vec![[0.0; L]; n];
-    let consts = LaneConstants::new::<L>(sys);
+    let consts = LaneConstants::<L>::new(sys);
     let inv_m = &consts.inv_mass;
     let damping = sys.effects.damping;
     // Second-order scheme: v_new = (v + dt/2 (a_old + a_c)) / (1 + B dt / 2m).
-    let implicit: Vec<f64> = match (cfg.scheme, damping) {
-        (Scheme::SecondOrder, Some(b)) => inv_m.iter().map(|im| 1.0 / (1.0 + b * dt * 0.5 * im)).collect(),
-        _ => vec![1.0; inv_m.len()],
+    let implicit: Lanes<L> = match (cfg.scheme, damping) {
+        (Scheme::SecondOrder, Some(b)) => inv_m.iter().map(|im| im.map(|im| 1.0 / (1.0 + b * dt * 0.5 * im))).collect(),
+        _ => vec![[1.0; L]; n],
     };
     let mut nb = Neighbors::<L>::new(sys, cfg.neighbor_list, &x, &y);
     // The run starts at rest; the first drift uses the forces of the
     // starting configuration (zero, to the relaxation's tolerance, for a
     // relaxed packing, whose published integration starts from a = 0).
     conservative_forces::<L>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
-    for (a, (f, im)) in ax.as_flattened_mut().iter_mut().zip(fx.as_flattened().iter().zip(inv_m)) {
-        *a = f * im;
-    }
-    for (a, (f, im)) in ay.as_flattened_mut().iter_mut().zip(fy.as_flattened().iter().zip(inv_m)) {
-        *a = f * im;
+    for i in 0..n {
+        for l in 0..L {
+            ax[i][l] = fx[i][l] * inv_m[i][l];
+            ay[i][l] = fy[i][l] * inv_m[i][l];
+        }
     }
     let [in1, in2] = cfg.inputs;
     let (base1, base2) = match cfg.direction {
@@ -165,10 +165,15 @@ fn run_impl<const L: usize>(
     let mut scratch_x = if observer.is_some() { vec![0.0; n] } else { Vec::new() };
     let mut scratch_y = scratch_x.clone();
     let out = cfg.output;
+    // 1. positions (the first drift; each later one closes the previous step)
+    drift(x.as_flattened_mut(), vx.as_flattened(), ax.as_flattened(), dt, dt2h);
+    drift(y.as_flattened_mut(), vy.as_flattened(), ay.as_flattened(), dt, dt2h);
+    let scheme = match (cfg.scheme, damping) {
+        (_, None) => Kick::Undamped,
+        (Scheme::Paper, Some(b)) => Kick::Lagged(b),
+        (Scheme::SecondOrder, Some(b)) => Kick::Trapezoidal(b),
+    };
     for step in 0..cfg.steps {
-        // 1. positions
-        drift(x.as_flattened_mut(), vx.as_flattened(), ax.as_flattened(), dt, dt2h);
-        drift(y.as_flattened_mut(), vy.as_flattened(), ay.as_flattened(), dt, dt2h);
         // 2. drive
         let s = ((cfg.omega * dt) * step as f64).sin();
         for l in 0..L {
@@ -202,34 +207,35 @@ fn run_impl<const L: usize>(
                 obs.frame(l, step, &scratch_x, &scratch_y);
             }
         }
-        // 3. forces at the new positions
-        nb.update(sys, &x, &y);
-        conservative_forces::<L>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
-        let (vxs, vys) = (vx.as_flattened_mut(), vy.as_flattened_mut());
-        let (axs, ays) = (ax.as_flattened_mut(), ay.as_flattened_mut());
-        let (fxs, fys) = (fx.as_flattened_mut(), fy.as_flattened_mut());
-        match (cfg.scheme, damping) {
-            (Scheme::Paper, Some(b)) => {
-                // damping from the velocity before this step
-                for k in 0..fxs.len() {
-                    fxs[k] -= b * vxs[k];
-                    fys[k] -= b * vys[k];
-                }
-                kick(vxs, axs, fxs, inv_m, half_dt);
-                kick(vys, ays, fys, inv_m, half_dt);
-            }
-            (Scheme::SecondOrder, Some(b)) => {
-                kick_implicit(vxs, axs, fxs, inv_m, &implicit, b, half_dt);
-                kick_implicit(vys, ays, fys, inv_m, &implicit, b, half_dt);
-            }
-            (_, None) => {
-                kick(vxs, axs, fxs, inv_m, half_dt);
-                kick(vys, ays, fys, inv_m, half_dt);
-            }
-        }
         if step % 256 == 255 || step + 1 == cfg.steps {
             check_finite(&x, &y, step, &labels)?;
             track_extremes(sys, &nb, &x, &y, step, &mut lanes);
+        }
+        // 3. forces at the new positions, 4. velocities, and the next step's
+        // 1. positions, in one pass over the particles.
+        nb.update(sys, &x, &y);
+        if sys.effects.contact {
+            nb.pair_pass(&x, &y, &sys.boundary);
+        }
+        let last = step + 1 == cfg.steps;
+        for i in 0..n {
+            // Work on register copies: the lane arrays live in separate
+            // vectors the compiler cannot prove apart.
+            let (fxi, fyi) = particle_force(sys, &consts, &nb, i, &x[i], &y[i]);
+            let (im, c) = (inv_m[i], implicit[i]);
+            let (mut v, mut a) = (vx[i], ax[i]);
+            scheme.apply(&mut v, &mut a, fxi, &im, &c, half_dt);
+            let (mut w, mut b) = (vy[i], ay[i]);
+            scheme.apply(&mut w, &mut b, fyi, &im, &c, half_dt);
+            (vx[i], ax[i], vy[i], ay[i]) = (v, a, w, b);
+            if !last {
+                let (mut px, mut py) = (x[i], y[i]);
+                for l in 0..L {
+                    px[l] = px[l] + v[l] * dt + a[l] * dt2h;
+                    py[l] = py[l] + w[l] * dt + b[l] * dt2h;
+                }
+                (x[i], y[i]) = (px, py);
+            }
         }
     }
     let final_state = [
@@ -250,26 +256,53 @@ fn drift(p: &mut [f64], v: &[f64], a: &[f64], dt: f64, dt2h: f64) {
     }
 }
 
-/// `a_new = F/m; v += (a_old + a_new) dt/2; a_old = a_new`.
-#[inline(always)]
-fn kick(v: &mut [f64], a: &mut [f64], f: &[f64], inv_m: &[f64], half_dt: f64) {
-    let (a, f, inv_m) = (&mut a[..v.len()], &f[..v.len()], &inv_m[..v.len()]);
-    for k in 0..v.len() {
-        let na = f[k] * inv_m[k];
-        v[k] += (a[k] + na) * half_dt;
-        a[k] = na;
-    }
+/// How the velocity half-steps treat damping.
+#[derive(Clone, Copy)]
+enum Kick {
+    /// No damping: `a_new = F/m; v += (a_old + a_new) dt/2; a_old = a_new`.
+    Undamped,
+    /// The paper's scheme: damping `-B v` from the velocity before the step
+    /// is added to the force, then as `Undamped`.
+    Lagged(f64),
+    /// Trapezoidal damping: `v_new = (v + (a_old + a_c) dt/2) / (1 + B dt/2m)`,
+    /// `a_old = a_c - B v_new / m` (second order).
+    Trapezoidal(f64),
 }
 
-/// The second-order kick with trapezoidal damping: `v_new = (v + (a_old +
-/// a_c) dt/2) / (1 + B dt/2m)`, `a_old = a_c - B v_new / m`.
-#[inline(always)]
-fn kick_implicit(v: &mut [f64], a: &mut [f64], f: &[f64], inv_m: &[f64], implicit: &[f64], b: f64, half_dt: f64) {
-    let (a, f, inv_m, c) = (&mut a[..v.len()], &f[..v.len()], &inv_m[..v.len()], &implicit[..v.len()]);
-    for k in 0..v.len() {
-        let ac = f[k] * inv_m[k];
-        v[k] = (v[k] + (a[k] + ac) * half_dt) * c[k];
-        a[k] = ac - b * v[k] * inv_m[k];
+impl Kick {
+    #[inline(always)]
+    fn apply<const L: usize>(
+        self,
+        v: &mut [f64; L],
+        a: &mut [f64; L],
+        f: [f64; L],
+        inv_m: &[f64; L],
+        implicit: &[f64; L],
+        half_dt: f64,
+    ) {
+        match self {
+            Kick::Undamped => {
+                for l in 0..L {
+                    let na = f[l] * inv_m[l];
+                    v[l] += (a[l] + na) * half_dt;
+                    a[l] = na;
+                }
+            }
+            Kick::Lagged(b) => {
+                for l in 0..L {
+                    let na = (f[l] - b * v[l]) * inv_m[l];
+                    v[l] += (a[l] + na) * half_dt;
+                    a[l] = na;
+                }
+            }
+            Kick::Trapezoidal(b) => {
+                for l in 0..L {
+                    let ac = f[l] * inv_m[l];
+                    v[l] = (v[l] + (a[l] + ac) * half_dt) * implicit[l];
+                    a[l] = ac - b * v[l] * inv_m[l];
+                }
+            }
+        }
     }
 }
 

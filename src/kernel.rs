@@ -132,7 +132,7 @@ impl<const L: usize> Neighbors<L> {
         self.mode
     }
 
-    fn build_lane(&mut self, sys: &System, l: usize, x: &Lanes<L>, y: &Lanes<L>) {
+    fn build_lane(&mut self, sys: &System, l: usize, x: &[[f64; L]], y: &[[f64; L]]) {
         let b = &sys.boundary;
         let cutoff = self.cutoff2.sqrt();
         for p in self.all.iter_mut() {
@@ -191,35 +191,26 @@ impl<const L: usize> Neighbors<L> {
             return false;
         }
         let b = &sys.boundary;
-        let inclusive = self.mode == NeighborList::Published;
-        let trigger2 = self.trigger2;
-        let past = |d2: f64| {
-            if inclusive {
-                d2 >= trigger2
-            } else {
-                d2 > trigger2
+        // `Published` rebuilds at a move of the trigger itself, `Exact` past it.
+        let trigger2 = match self.mode {
+            NeighborList::Published => self.trigger2,
+            NeighborList::Exact => self.trigger2.next_up(),
+        };
+        let n = self.n;
+        let (x, y, sx, sy) = (&x[..n], &y[..n], &self.saved_x[..n], &self.saved_y[..n]);
+        // Fast path: a vectorisable test of every particle in every lane.
+        let mut past = [false; L];
+        for i in 0..n {
+            for l in 0..L {
+                let dx = b.wrap(x[i][l] - sx[i][l]);
+                let dy = y[i][l] - sy[i][l];
+                past[l] |= dx * dx + dy * dy >= trigger2;
             }
-        };
-        let (xs, ys) = (x.as_flattened(), y.as_flattened());
-        let (sx, sy) = (self.saved_x.as_flattened(), self.saved_y.as_flattened());
-        let moved2 = |k: usize| {
-            let dx = b.wrap(xs[k] - sx[k]);
-            let dy = ys[k] - sy[k];
-            dx * dx + dy * dy
-        };
-        // Fast path: a vectorisable count of particles past the trigger.
-        let mut count = 0u32;
-        for k in 0..xs.len() {
-            count += u32::from(past(moved2(k)));
         }
-        if count == 0 {
+        if !past.contains(&true) {
             return false;
         }
-        let mut rebuild = [false; L];
-        for k in 0..xs.len() {
-            rebuild[k % L] |= past(moved2(k));
-        }
-        for (l, &r) in rebuild.iter().enumerate() {
+        for (l, &r) in past.iter().enumerate() {
             if r {
                 self.build_lane(sys, l, x, y);
             }
@@ -227,117 +218,125 @@ impl<const L: usize> Neighbors<L> {
         self.merge();
         true
     }
-
-    /// Contact forces of every lane into `fx`, `fy` (added).
+    /// The first pass: every listed pair's force into its own slot.
     #[inline(always)]
-    pub fn contact_forces(
-        &mut self,
-        x: &Lanes<L>,
-        y: &Lanes<L>,
-        fx: &mut Lanes<L>,
-        fy: &mut Lanes<L>,
-        b: &crate::system::Boundary,
-    ) {
+    pub fn pair_pass(&mut self, x: &Lanes<L>, y: &Lanes<L>, b: &crate::system::Boundary) {
         pair_forces(&self.pairs, x, y, &mut self.gx, &mut self.gy, b);
+    }
+
+    /// The second pass, for one particle: the sum of its pairs' forces
+    /// (after [`Neighbors::pair_pass`]).
+    #[inline(always)]
+    pub fn contact_force_on(&self, i: usize) -> ([f64; L], [f64; L]) {
         let (gx, gy) = (&self.gx, &self.gy);
         let (wp, wm) = (self.plus_width, self.minus_width);
-        for i in 0..self.n {
-            let mut sx = fx[i];
-            let mut sy = fy[i];
-            for &q in &self.plus[i * wp..(i + 1) * wp] {
-                let q = q as usize;
-                for l in 0..L {
-                    sx[l] += gx[q][l];
-                    sy[l] += gy[q][l];
-                }
+        let mut sx = [0.0; L];
+        let mut sy = [0.0; L];
+        for &q in &self.plus[i * wp..(i + 1) * wp] {
+            let (a, c) = (gx[q as usize], gy[q as usize]);
+            for l in 0..L {
+                sx[l] += a[l];
+                sy[l] += c[l];
             }
-            for &q in &self.minus[i * wm..(i + 1) * wm] {
-                let q = q as usize;
-                for l in 0..L {
-                    sx[l] -= gx[q][l];
-                    sy[l] -= gy[q][l];
-                }
-            }
-            fx[i] = sx;
-            fy[i] = sy;
         }
+        for &q in &self.minus[i * wm..(i + 1) * wm] {
+            let (a, c) = (gx[q as usize], gy[q as usize]);
+            for l in 0..L {
+                sx[l] -= a[l];
+                sy[l] -= c[l];
+            }
+        }
+        (sx, sy)
     }
 }
 
 /// Per-lane copies of the per-particle constants the force loop reads, so
-/// that every per-particle loop runs over flat, vectorisable arrays.
+/// that each particle's constants load as one register per quantity.
 #[derive(Debug, Clone)]
-pub struct LaneConstants {
-    /// Disk stiffness, index `i*L + l`.
-    pub stiffness: Vec<f64>,
+pub struct LaneConstants<const L: usize> {
+    /// Disk stiffness.
+    pub stiffness: Lanes<L>,
     /// Inverse disk radius.
-    pub inv_radius: Vec<f64>,
+    pub inv_radius: Lanes<L>,
     /// Tether stiffness `kt/R^2` (empty without a tether).
-    pub tether: Vec<f64>,
+    pub tether: Lanes<L>,
     /// Tether anchors x.
-    pub anchor_x: Vec<f64>,
+    pub anchor_x: Lanes<L>,
     /// Tether anchors y.
-    pub anchor_y: Vec<f64>,
+    pub anchor_y: Lanes<L>,
     /// Inverse masses.
-    pub inv_mass: Vec<f64>,
+    pub inv_mass: Lanes<L>,
 }
 
-impl LaneConstants {
+impl<const L: usize> LaneConstants<L> {
     /// Expand a system's constants to `L` lanes.
-    pub fn new<const L: usize>(sys: &System) -> LaneConstants {
-        let expand = |v: &[f64]| v.iter().flat_map(|&a| [a; L]).collect::<Vec<f64>>();
+    pub fn new(sys: &System) -> LaneConstants<L> {
         let (tether, anchor_x, anchor_y) = match sys.effects.tether {
             Some(kt) => (
-                expand(&sys.radius.iter().map(|&r| effects::tether_stiffness(kt, r)).collect::<Vec<_>>()),
-                expand(&sys.anchor_x),
-                expand(&sys.anchor_y),
+                sys.radius.iter().map(|&r| [effects::tether_stiffness(kt, r); L]).collect(),
+                to_lanes(&sys.anchor_x),
+                to_lanes(&sys.anchor_y),
             ),
             None => (Vec::new(), Vec::new(), Vec::new()),
         };
         LaneConstants {
-            stiffness: expand(&sys.stiffness),
-            inv_radius: expand(&sys.radius.iter().map(|r| 1.0 / r).collect::<Vec<_>>()),
+            stiffness: to_lanes(&sys.stiffness),
+            inv_radius: sys.radius.iter().map(|r| [1.0 / r; L]).collect(),
             tether,
             anchor_x,
             anchor_y,
-            inv_mass: expand(&sys.mass.iter().map(|m| 1.0 / m).collect::<Vec<_>>()),
+            inv_mass: sys.mass.iter().map(|m| [1.0 / m; L]).collect(),
         }
     }
 }
 
-/// Conservative forces of the system's effects, for every lane.
-///
-/// Contacts come from the neighbour list; `fx`, `fy` are overwritten.
+/// The conservative force on particle `i` in every lane: its contacts
+/// (after [`Neighbors::pair_pass`]), its walls and its tether, each from
+/// the effect's single definition and only if the system uses the effect.
+#[inline(always)]
+pub fn particle_force<const L: usize>(
+    sys: &System,
+    c: &LaneConstants<L>,
+    nb: &Neighbors<L>,
+    i: usize,
+    x: &[f64; L],
+    y: &[f64; L],
+) -> ([f64; L], [f64; L]) {
+    let b = &sys.boundary;
+    let (mut fx, mut fy) = if sys.effects.contact { nb.contact_force_on(i) } else { ([0.0; L], [0.0; L]) };
+    if sys.effects.walls {
+        let (ks, rs) = (c.stiffness[i], c.inv_radius[i]);
+        for l in 0..L {
+            fy[l] += effects::wall_force(ks[l], rs[l], y[l]) - effects::wall_force(ks[l], rs[l], b.ly - y[l]);
+        }
+    }
+    if sys.effects.tether.is_some() {
+        let (s, ax, ay) = (c.tether[i], c.anchor_x[i], c.anchor_y[i]);
+        for l in 0..L {
+            fx[l] -= s[l] * b.wrap(x[l] - ax[l]);
+            fy[l] -= s[l] * (y[l] - ay[l]);
+        }
+    }
+    (fx, fy)
+}
+
+/// Conservative forces of the system's effects on every particle, for every
+/// lane, into `fx`, `fy` (overwritten).
 #[inline(always)]
 pub fn conservative_forces<const L: usize>(
     sys: &System,
-    c: &LaneConstants,
+    c: &LaneConstants<L>,
     nb: &mut Neighbors<L>,
     x: &Lanes<L>,
     y: &Lanes<L>,
     fx: &mut Lanes<L>,
     fy: &mut Lanes<L>,
 ) {
-    let b = sys.boundary;
-    fx.as_flattened_mut().fill(0.0);
-    fy.as_flattened_mut().fill(0.0);
     if sys.effects.contact {
-        nb.contact_forces(x, y, fx, fy, &b);
+        nb.pair_pass(x, y, &sys.boundary);
     }
-    let (xs, ys) = (x.as_flattened(), y.as_flattened());
-    let (fxs, fys) = (fx.as_flattened_mut(), fy.as_flattened_mut());
-    if sys.effects.walls {
-        let (ks, rs) = (&c.stiffness[..ys.len()], &c.inv_radius[..ys.len()]);
-        for k in 0..ys.len() {
-            fys[k] += effects::wall_force(ks[k], rs[k], ys[k]) - effects::wall_force(ks[k], rs[k], b.ly - ys[k]);
-        }
-    }
-    if sys.effects.tether.is_some() {
-        let (s, ax, ay) = (&c.tether[..xs.len()], &c.anchor_x[..xs.len()], &c.anchor_y[..xs.len()]);
-        for k in 0..xs.len() {
-            fxs[k] -= s[k] * b.wrap(xs[k] - ax[k]);
-            fys[k] -= s[k] * (ys[k] - ay[k]);
-        }
+    for i in 0..sys.n {
+        (fx[i], fy[i]) = particle_force(sys, c, nb, i, &x[i], &y[i]);
     }
 }
 
@@ -412,12 +411,16 @@ unsafe fn pair_forces_avx2(
     let one = _mm256_set1_pd(1.0);
     let zero = _mm256_setzero_pd();
     let (gx, gy) = (&mut gx[..pairs.len()], &mut gy[..pairs.len()]);
+    let n = x.len().min(y.len());
     for (q, p) in pairs.iter().enumerate() {
         let (i, j) = (p.i as usize, p.j as usize);
-        let xi = _mm256_loadu_pd(x[i].as_ptr());
-        let xj = _mm256_loadu_pd(x[j].as_ptr());
-        let yi = _mm256_loadu_pd(y[i].as_ptr());
-        let yj = _mm256_loadu_pd(y[j].as_ptr());
+        // Every listed pair indexes particles of this system (checked at
+        // merge time); the check here is a cheap guard, not a lookup.
+        assert!(i < n && j < n);
+        let xi = _mm256_loadu_pd(x.as_ptr().add(i) as *const f64);
+        let xj = _mm256_loadu_pd(x.as_ptr().add(j) as *const f64);
+        let yi = _mm256_loadu_pd(y.as_ptr().add(i) as *const f64);
+        let yj = _mm256_loadu_pd(y.as_ptr().add(j) as *const f64);
         let dx = _mm256_sub_pd(xi, xj);
         let up = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(dx, half), lx);
         let down = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(dx, neg_half), lx);

@@ -47,7 +47,7 @@ fn steepest_descent(sys: &System, p: &Relaxation, list: NeighborList) -> Relaxed
     let mut y: Lanes<1> = crate::kernel::to_lanes(&sys.site_y);
     let (mut fx, mut fy) = (vec![[0.0]; n], vec![[0.0]; n]);
     let mut nb = Neighbors::<1>::new(sys, list, &x, &y);
-    let consts = LaneConstants::new::<1>(sys);
+    let consts = LaneConstants::<1>::new(sys);
     let h = p.sd_step * sys.diameter;
     let mut residual = f64::INFINITY;
     let mut steps = 0;
@@ -83,7 +83,7 @@ fn fire(sys: &System, p: &Relaxation, min_pair_k: f64, list: NeighborList) -> Re
     let (mut vx, mut vy) = (vec![0.0; n], vec![0.0; n]);
     let (mut fx, mut fy) = (vec![[0.0]; n], vec![[0.0]; n]);
     let mut nb = Neighbors::<1>::new(sys, list, &x, &y);
-    let consts = LaneConstants::new::<1>(sys);
+    let consts = LaneConstants::<1>::new(sys);
     conservative_forces::<1>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
     let mut alpha = p.fire_alpha_start;
     let mut dt = dt0;

@@ -61,7 +61,17 @@ pub mod effects {
     pub fn contact_force_factor(k: f64, inv_d: f64, d2: f64, r2: f64) -> f64 {
         let _ = d2;
         let inv_r = 1.0 / r2.sqrt();
-        k * inv_d * (inv_r - inv_d).max(0.0)
+        k * inv_d * positive_part(inv_r - inv_d)
+    }
+
+    /// `max(v, 0)` as a compare and select (one instruction per vector).
+    #[inline(always)]
+    pub fn positive_part(v: f64) -> f64 {
+        if v > 0.0 {
+            v
+        } else {
+            0.0
+        }
     }
 
     /// Contact Hessian block `H = (k/d^2) n n^T - k (1 - r/d)/(d r) (I - n n^T)`.
@@ -94,7 +104,7 @@ pub mod effects {
     /// branches so that it vectorises.
     #[inline(always)]
     pub fn wall_force(k: f64, inv_r: f64, gap: f64) -> f64 {
-        k * (1.0 - gap * inv_r).max(0.0) * inv_r
+        k * positive_part(1.0 - gap * inv_r) * inv_r
     }
 
     /// Wall Hessian: `d2V/dg2 = k/R^2` along the wall normal when touching.

@@ -93,12 +93,12 @@ fn the_fast_force_loop_equals_the_all_pairs_definition() {
     for mode in [NeighborList::Exact, NeighborList::Published] {
         let (xl, yl) = (to_lanes::<4>(&x), to_lanes::<4>(&y));
         let mut nb = Neighbors::<4>::new(&sys, mode, &xl, &yl);
-        let c = LaneConstants::new::<4>(&sys);
+        let c = LaneConstants::<4>::new(&sys);
         let (mut fx, mut fy) = (vec![[0.0; 4]; sys.n], vec![[0.0; 4]; sys.n]);
         conservative_forces::<4>(&sys, &c, &mut nb, &xl, &yl, &mut fx, &mut fy);
         let (xs, ys) = (to_lanes::<1>(&x), to_lanes::<1>(&y));
         let mut nb1 = Neighbors::<1>::new(&sys, mode, &xs, &ys);
-        let c1 = LaneConstants::new::<1>(&sys);
+        let c1 = LaneConstants::<1>::new(&sys);
         let (mut gx, mut gy) = (vec![[0.0; 1]; sys.n], vec![[0.0; 1]; sys.n]);
         conservative_forces::<1>(&sys, &c1, &mut nb1, &xs, &ys, &mut gx, &mut gy);
         for i in 0..sys.n {
