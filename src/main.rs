@@ -3,6 +3,7 @@
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use grainlogic::{Evaluator, Genome, Options, Scene};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -39,6 +40,78 @@ enum Command {
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
     },
+    /// Random search: evaluate random genomes and summarise their fitness.
+    RandomSearch {
+        /// A preset name or a scene TOML file.
+        #[arg(long, default_value = grainlogic::scene::DEFAULT_PRESET)]
+        scene: String,
+        /// Number of genomes; default: the scene's `search.samples`.
+        #[arg(long)]
+        samples: Option<usize>,
+        /// Seed of the genomes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Folder for samples.jsonl, summary.json and the histogram.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Output format of the summary.
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
+    },
+    /// Evolve designs with AFPO (the main job).
+    Evolve {
+        /// A preset name or a scene TOML file.
+        #[arg(long, default_value = grainlogic::scene::DEFAULT_PRESET)]
+        scene: String,
+        /// Population size; default: the scene's `search.population`.
+        #[arg(long)]
+        population: Option<usize>,
+        /// Generations; default: the scene's `search.generations`.
+        #[arg(long)]
+        generations: Option<usize>,
+        /// Independent replicates; default: the scene's `search.replicates`.
+        #[arg(long)]
+        replicates: Option<usize>,
+        /// Seed; replicate r uses seed + r.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder; default: out/evolve-SCENE.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Which designs to archive as recordings.
+        #[arg(long, value_enum, default_value = "none")]
+        record: RecordWhich,
+        /// Continue from the checkpoints in the output folder.
+        #[arg(long)]
+        resume: bool,
+        /// Stop after this many generations in this process (the checkpoint
+        /// lets `--resume` continue).
+        #[arg(long, hide = true)]
+        stop_after: Option<usize>,
+        /// Output format of the summary.
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
+    },
+    /// Reproduce the paper's five experiments and write results.md.
+    Paper {
+        /// Output folder.
+        #[arg(long, default_value = "out/paper")]
+        out: PathBuf,
+        /// A scaled-down run for a smoke test.
+        #[arg(long)]
+        quick: bool,
+        /// Base seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Continue evolutions from their checkpoints.
+        #[arg(long)]
+        resume: bool,
+    },
+    /// Redraw a run's figures (SVG and PNG) from its files alone.
+    Report {
+        /// A random-search, evolve or paper folder.
+        run_dir: PathBuf,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -49,6 +122,14 @@ enum Command {
         #[command(subcommand)]
         action: SceneAction,
     },
+}
+
+#[derive(Clone, Copy, Default, PartialEq, Eq, ValueEnum)]
+enum RecordWhich {
+    #[default]
+    None,
+    Best,
+    All,
 }
 
 #[derive(Subcommand)]
@@ -94,7 +175,48 @@ fn main() -> ExitCode {
 fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
-        None => evaluate(grainlogic::scene::DEFAULT_PRESET, None, false, None, Format::Text),
+        None => evolve(grainlogic::scene::DEFAULT_PRESET, EvolveArgs::default(), Format::Text),
+        Some(Command::RandomSearch { scene, samples, seed, out, format }) => {
+            random_search(&scene, samples, seed, out, format)
+        }
+        Some(Command::Evolve {
+            scene,
+            population,
+            generations,
+            replicates,
+            seed,
+            out,
+            record,
+            resume,
+            stop_after,
+            format,
+        }) => evolve(
+            &scene,
+            EvolveArgs { population, generations, replicates, seed, out, record, resume, stop_after },
+            format,
+        ),
+        Some(Command::Paper { out, quick, seed, resume }) => {
+            let cfg = grainlogic::paper::PaperConfig { out: out.clone(), quick, seed, resume };
+            let mut bars = Bars::new();
+            let results = grainlogic::paper::run(&cfg, &mut bars)?;
+            bars.finish();
+            for r in &results {
+                println!(
+                    "{:<15} random mean {:.4} (published code {:.3}), evolved best {:.4}",
+                    r.experiment.preset, r.random.stats.mean, r.experiment.published_code_mean, r.evolved.best.fitness
+                );
+            }
+            println!("results: {}", grainlogic::paper::results_path(&out).display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::Report { run_dir }) => {
+            let files = grainlogic::figures::report(&run_dir)?;
+            for f in &files {
+                println!("{}", f.display());
+            }
+            eprintln!("{} figure files written", files.len());
+            Ok(ExitCode::SUCCESS)
+        }
         Some(Command::Evaluate { scene, genome, modes, twin, format }) => {
             evaluate(&scene, genome.as_deref(), modes, twin, format)
         }
@@ -154,6 +276,171 @@ fn evaluate(scene: &str, genome: Option<&str>, modes: bool, twin: Option<f64>, f
     match format {
         Format::Json => println!("{}", serde_json::to_string_pretty(&e)?),
         Format::Text => print!("{}", grainlogic::report::evaluation_text(&e)),
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(Default)]
+struct EvolveArgs {
+    population: Option<usize>,
+    generations: Option<usize>,
+    replicates: Option<usize>,
+    seed: u64,
+    out: Option<PathBuf>,
+    record: RecordWhich,
+    resume: bool,
+    stop_after: Option<usize>,
+}
+
+/// Progress bars on a terminal; nothing otherwise.
+struct Bars {
+    multi: indicatif::MultiProgress,
+    bar: Option<(String, indicatif::ProgressBar)>,
+    started: std::time::Instant,
+    evaluations: usize,
+}
+
+impl Bars {
+    fn new() -> Bars {
+        Bars { multi: indicatif::MultiProgress::new(), bar: None, started: std::time::Instant::now(), evaluations: 0 }
+    }
+
+    fn bar(&mut self, key: String, len: usize, template: &str) -> &indicatif::ProgressBar {
+        if self.bar.as_ref().is_none_or(|(k, _)| *k != key) {
+            if let Some((_, b)) = self.bar.take() {
+                b.finish();
+            }
+            let b = self.multi.add(indicatif::ProgressBar::new(len as u64));
+            b.set_style(indicatif::ProgressStyle::with_template(template).expect("valid template"));
+            self.started = std::time::Instant::now();
+            self.evaluations = 0;
+            self.bar = Some((key, b));
+        }
+        &self.bar.as_ref().unwrap().1
+    }
+
+    fn finish(&mut self) {
+        if let Some((_, b)) = self.bar.take() {
+            b.finish();
+        }
+    }
+}
+
+impl grainlogic::search::Observer for Bars {
+    fn samples(&mut self, done: usize, total: usize) {
+        let b = self.bar(
+            format!("random {total}"),
+            total,
+            "random search {bar:40} {pos}/{len} samples, {per_sec}, ETA {eta}",
+        );
+        b.set_position(done as u64);
+    }
+
+    fn generation(&mut self, replicate: usize, log: &grainlogic::search::GenerationLog, total: usize) {
+        let key = format!("replicate {replicate} {total}");
+        let evals = log.evaluations;
+        let b = self.bar(key, total, "replicate {prefix} {bar:30} gen {pos}/{len} | {msg} | ETA {eta}").clone();
+        self.evaluations += evals;
+        let rate = self.evaluations as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
+        b.set_prefix(replicate.to_string());
+        b.set_position(log.generation as u64 + 1);
+        b.set_message(format!("best {:.4} | {:.0} evals/s", log.best_fitness, rate));
+    }
+}
+
+fn random_search(
+    scene: &str,
+    samples: Option<usize>,
+    seed: u64,
+    out: Option<PathBuf>,
+    format: Format,
+) -> Result<ExitCode> {
+    let loaded = Scene::load(scene)?;
+    let ev = Evaluator::new(loaded);
+    let n = samples.unwrap_or(ev.scene().search.samples);
+    let mut bars = Bars::new();
+    let (records, summary) = grainlogic::search::random_search(&ev, n, seed, &mut bars);
+    bars.finish();
+    let out = out.unwrap_or_else(|| PathBuf::from(format!("out/random-{}", ev.scene().name)));
+    grainlogic::search::write_random_search(&out, &records, &summary)?;
+    match format {
+        Format::Json => println!("{}", serde_json::to_string_pretty(&summary)?),
+        Format::Text => {
+            let s = &summary.stats;
+            println!("scene     {} ({} samples, seed {})", summary.scene, s.count, seed);
+            println!(
+                "{:<9} mean {:.4} ± {:.4}, median {:.4}, quartiles {:.4} / {:.4}",
+                summary.fitness, s.mean, s.standard_error, s.median, s.q1, s.q3
+            );
+            println!("best      {:.4}  {}", summary.best.fitness, summary.best.genome);
+            println!("failures  {}", summary.failures);
+            println!(
+                "files     {}/samples.jsonl, summary.json, histogram.svg, histogram.png ({:.1} s)",
+                out.display(),
+                summary.seconds
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn evolve(scene: &str, a: EvolveArgs, format: Format) -> Result<ExitCode> {
+    let loaded = Scene::load(scene)?;
+    let ev = Evaluator::new(loaded);
+    let s = ev.scene().search.clone();
+    let cfg = grainlogic::search::EvolveConfig {
+        population: a.population.unwrap_or(s.population),
+        generations: a.generations.unwrap_or(s.generations),
+        replicates: a.replicates.unwrap_or(s.replicates),
+        seed: if a.seed == 0 { 1 } else { a.seed },
+        out: a.out.unwrap_or_else(|| PathBuf::from(format!("out/evolve-{}", ev.scene().name))),
+        resume: a.resume,
+        stop_after: a.stop_after,
+    };
+    if cfg.population < 2 || cfg.generations < 1 || cfg.replicates < 1 {
+        anyhow::bail!("--population must be at least 2, --generations and --replicates at least 1");
+    }
+    let _ = a.record;
+    eprintln!(
+        "evolving {} with AFPO: {} replicates, P = {}, {} generations, seed {} -> {}",
+        ev.scene().name,
+        cfg.replicates,
+        cfg.population,
+        cfg.generations,
+        cfg.seed,
+        cfg.out.display()
+    );
+    let mut bars = Bars::new();
+    let summary = grainlogic::search::evolve(&ev, &cfg, &mut bars)?;
+    bars.finish();
+    match format {
+        Format::Json => println!("{}", serde_json::to_string_pretty(&summary)?),
+        Format::Text => {
+            for r in &summary.replicates {
+                println!(
+                    "replicate {} (seed {}): best {} = {:.4}  {}  ({} evaluations, {} cache hits, {:.1} s)",
+                    r.replicate,
+                    r.seed,
+                    summary.fitness,
+                    r.best.fitness,
+                    r.best.genome,
+                    r.evaluations,
+                    r.cache_hits,
+                    r.seconds
+                );
+            }
+            let b = &summary.best;
+            println!("best design {}", b.genome);
+            println!("  {} = {:.6}", summary.fitness, b.fitness);
+            for (k, g) in &b.gains {
+                println!("  {k} = {g:.6}");
+            }
+            if let Some(gap) = &b.band_gap {
+                println!("  band gap {:.6} ({:.4} to {:.4})", gap.width, gap.low, gap.high);
+            }
+            println!("files: {}/summary.json, replicate-*/log.jsonl, population.json, best.json", cfg.out.display());
+            println!("figures: grainlogic report {}", cfg.out.display());
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -1,0 +1,85 @@
+//! Files: atomic writes (temporary file, then rename) and JSON lines.
+
+use crate::error::Error;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use std::io::Write;
+use std::path::Path;
+
+fn io_err(path: &Path, source: std::io::Error) -> Error {
+    Error::Io { path: path.display().to_string(), source }
+}
+
+/// Write `bytes` to `path` atomically: a temporary file in the same folder,
+/// flushed to disk, then renamed over the target. A crash leaves either the
+/// old file or the new one, never a partial file under the final name.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    }
+    let tmp = temp_name(path);
+    let mut f = std::fs::File::create(&tmp).map_err(|e| io_err(&tmp, e))?;
+    f.write_all(bytes).map_err(|e| io_err(&tmp, e))?;
+    f.sync_all().map_err(|e| io_err(&tmp, e))?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
+}
+
+/// The temporary name used while `path` is being written.
+pub fn temp_name(path: &Path) -> std::path::PathBuf {
+    let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    name.push(format!(".{}.tmp", std::process::id()));
+    path.with_file_name(name)
+}
+
+/// Write a value as pretty JSON, atomically.
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Error> {
+    let mut text = serde_json::to_string_pretty(value).expect("serializable");
+    text.push('\n');
+    write_atomic(path, text.as_bytes())
+}
+
+/// Read a JSON file, naming the file in any error.
+pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, Error> {
+    let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::Invalid(format!("{}: not the expected JSON: {e}", path.display())))
+}
+
+/// Write values as JSON lines, atomically.
+pub fn write_jsonl<T: Serialize>(path: &Path, values: &[T]) -> Result<(), Error> {
+    let mut text = String::new();
+    for v in values {
+        text.push_str(&serde_json::to_string(v).expect("serializable"));
+        text.push('\n');
+    }
+    write_atomic(path, text.as_bytes())
+}
+
+/// Read JSON lines, naming the file and line in any error.
+pub fn read_jsonl<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, Error> {
+    let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(n, l)| {
+            serde_json::from_str(l)
+                .map_err(|e| Error::Invalid(format!("{} line {}: not the expected JSON: {e}", path.display(), n + 1)))
+        })
+        .collect()
+}
+
+/// Append values as JSON lines and flush them to disk. For logs whose
+/// owner records how many lines are valid (see the search checkpoints).
+pub fn append_jsonl<T: Serialize>(path: &Path, values: &[T]) -> Result<(), Error> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    }
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| io_err(path, e))?;
+    let mut text = String::new();
+    for v in values {
+        text.push_str(&serde_json::to_string(v).expect("serializable"));
+        text.push('\n');
+    }
+    f.write_all(text.as_bytes()).map_err(|e| io_err(path, e))?;
+    f.sync_all().map_err(|e| io_err(path, e))
+}

@@ -1,0 +1,257 @@
+//! AFPO and random search: the algorithm's rules, determinism, threads, and
+//! resumption after a kill.
+
+use grainlogic::genome::Genome;
+use grainlogic::search::{dominates, Afpo, Algorithm, Member};
+use grainlogic::Scene;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn m(fitness: f64, age: u32, id: u64) -> Member {
+    Member { genome: "0".repeat(30), age, id, fitness }
+}
+
+#[test]
+fn pareto_domination_on_fitness_and_age() {
+    assert!(dominates(&m(2.0, 1, 0), &m(1.0, 1, 1)), "fitter, same age");
+    assert!(dominates(&m(1.0, 0, 0), &m(1.0, 3, 1)), "younger, same fitness");
+    assert!(dominates(&m(2.0, 0, 0), &m(1.0, 3, 1)), "fitter and younger");
+    assert!(!dominates(&m(2.0, 3, 0), &m(1.0, 0, 1)), "fitter but older: a trade-off");
+    assert!(!dominates(&m(1.0, 0, 0), &m(2.0, 3, 1)), "younger but less fit: a trade-off");
+    assert!(!dominates(&m(1.0, 2, 0), &m(2.0, 1, 1)));
+    assert!(dominates(&m(1.0, 1, 5), &m(1.0, 1, 4)) && !dominates(&m(1.0, 1, 4), &m(1.0, 1, 5)), "ties: newer wins");
+}
+
+fn afpo(population: usize) -> Afpo {
+    Afpo { population, mutation_rate: 0.05 }
+}
+
+#[test]
+fn expansion_ages_members_keeps_parent_ages_and_injects_a_newcomer() {
+    let scene = Scene::load("and-mass").unwrap().scene;
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let a = afpo(8);
+    let mut next = 0;
+    let mut pop = a.initial(&scene, &mut rng, &mut next);
+    assert_eq!(pop.len(), 8);
+    assert!(pop.iter().all(|m| m.age == 0));
+    for (k, p) in pop.iter_mut().enumerate() {
+        p.age = k as u32 * 3;
+        p.fitness = k as f64;
+    }
+    let cand = a.expand(&scene, &pop, &mut rng, &mut next);
+    assert_eq!(cand.len(), 2 * 8 - 1, "P members and P-1 offspring");
+    for (old, new) in pop.iter().zip(&cand) {
+        assert_eq!(new.age, old.age + 1, "every member is one generation older");
+        assert_eq!(new.genome, old.genome);
+    }
+    let parent_ages: Vec<u32> = pop.iter().map(|p| p.age + 1).collect();
+    for child in &cand[8..cand.len() - 1] {
+        assert!(parent_ages.contains(&child.age), "an offspring keeps its parent's age (then ages): {}", child.age);
+        assert!(child.fitness.is_nan(), "offspring are unevaluated");
+    }
+    let newcomer = cand.last().unwrap();
+    assert_eq!(newcomer.age, 0, "the injected genome is new");
+    let ids: std::collections::HashSet<u64> = cand.iter().map(|c| c.id).collect();
+    assert_eq!(ids.len(), cand.len(), "ids are unique");
+}
+
+#[test]
+fn contraction_returns_p_members_and_never_removes_the_front() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let a = afpo(5);
+    // (fitness, age): the best-for-its-age members form the front.
+    let cand: Vec<Member> = (0..9).map(|k| m((k % 5) as f64 + 0.1 * k as f64, (k / 2) as u32, k as u64)).collect();
+    let front: Vec<u64> = cand.iter().filter(|c| !cand.iter().any(|o| dominates(o, c))).map(|c| c.id).collect();
+    let out = a.contract(cand, &mut rng);
+    assert_eq!(out.len(), 5);
+    for id in front {
+        assert!(out.iter().any(|o| o.id == id), "a non-dominated member ({id}) was removed");
+    }
+}
+
+#[test]
+fn band_gap_mutation_preserves_the_number_of_light_particles() {
+    let scene = Scene::load("bandgap-mass").unwrap().scene;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let a = Afpo { population: 30, mutation_rate: 0.3 };
+    let mut g = Genome::random(&scene, &mut rng);
+    let mut changed = 0;
+    for _ in 0..500 {
+        let h = a.mutate(&scene, &g, &mut rng);
+        assert_eq!(h.zeros(), 9);
+        changed += usize::from(h != g);
+        g = h;
+    }
+    assert!(changed > 400, "mutations do move light particles ({changed} of 500 changed)");
+    // The ordinary mutation flips bits at the given rate.
+    let gates = Scene::load("and-mass").unwrap().scene;
+    let a = Afpo { population: 50, mutation_rate: 0.05 };
+    let g = Genome::random(&gates, &mut rng);
+    let flips: usize = (0..2000)
+        .map(|_| a.mutate(&gates, &g, &mut rng).bits.iter().zip(&g.bits).filter(|(x, y)| x != y).count())
+        .sum();
+    let rate = flips as f64 / (2000.0 * 30.0);
+    assert!((rate - 0.05).abs() < 0.005, "flip rate {rate}");
+}
+
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_grainlogic")
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("grainlogic-search-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn evolve_args(out: &Path) -> Vec<String> {
+    [
+        "evolve",
+        "--scene",
+        "xor-mass",
+        "--population",
+        "10",
+        "--generations",
+        "40",
+        "--replicates",
+        "2",
+        "--seed",
+        "5",
+        "--out",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([out.display().to_string()])
+    .collect()
+}
+
+/// What must agree between runs: every generation's log and the final populations.
+fn outcome(out: &Path) -> Vec<String> {
+    let mut v = Vec::new();
+    for r in 0..2 {
+        let d = out.join(format!("replicate-{r}"));
+        v.push(std::fs::read_to_string(d.join("log.jsonl")).unwrap());
+        v.push(std::fs::read_to_string(d.join("population.json")).unwrap());
+    }
+    v
+}
+
+#[test]
+fn evolution_is_identical_on_one_and_two_threads() {
+    let (a, b) = (tmpdir("t1"), tmpdir("t2"));
+    for (dir, threads) in [(&a, "1"), (&b, "2")] {
+        let st = Command::new(bin()).args(evolve_args(dir)).env("RAYON_NUM_THREADS", threads).output().unwrap();
+        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    }
+    let (oa, ob) = (outcome(&a), outcome(&b));
+    assert!(oa[0].lines().count() == 40);
+    assert_eq!(oa, ob);
+}
+
+#[test]
+fn a_killed_run_resumes_to_the_uninterrupted_result() {
+    let (whole, killed) = (tmpdir("whole"), tmpdir("killed"));
+    let st = Command::new(bin()).args(evolve_args(&whole)).output().unwrap();
+    assert!(st.status.success());
+    // Kill the second run once replicate 0 has checkpointed a few generations.
+    let mut child = Command::new(bin()).args(evolve_args(&killed)).spawn().unwrap();
+    let log = killed.join("replicate-0").join("log.jsonl");
+    let t0 = std::time::Instant::now();
+    loop {
+        let lines = std::fs::read_to_string(&log).map(|s| s.lines().count()).unwrap_or(0);
+        if lines >= 8 || t0.elapsed().as_secs() > 60 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let lines = std::fs::read_to_string(&log).unwrap().lines().count();
+    assert!(lines < 40 || !killed.join("summary.json").exists(), "the run was killed before finishing");
+    let mut args = evolve_args(&killed);
+    args.push("--resume".into());
+    let st = Command::new(bin()).args(&args).output().unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert_eq!(outcome(&whole), outcome(&killed));
+    // The cache survives too: the counts of evaluations and hits agree.
+    let count = |d: &Path| std::fs::read_to_string(d.join("replicate-0/evaluations.jsonl")).unwrap().lines().count();
+    assert_eq!(count(&whole), count(&killed));
+}
+
+#[test]
+fn random_search_writes_its_files_and_is_reproducible() {
+    let (a, b) = (tmpdir("rs-a"), tmpdir("rs-b"));
+    for (d, threads) in [(&a, "1"), (&b, "2")] {
+        let st = Command::new(bin())
+            .args([
+                "random-search",
+                "--scene",
+                "bandgap-mass",
+                "--samples",
+                "300",
+                "--seed",
+                "9",
+                "--format",
+                "json",
+                "--out",
+            ])
+            .arg(d)
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .unwrap();
+        assert!(st.status.success());
+        let summary: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+        assert_eq!(summary["stats"]["count"], 300);
+        let best = summary["best"]["genome"].as_str().unwrap();
+        assert_eq!(best.chars().filter(|&c| c == '0').count(), 9);
+        for f in ["samples.jsonl", "summary.json", "histogram.svg", "histogram.png"] {
+            assert!(d.join(f).exists(), "{f}");
+        }
+        let png = std::fs::read(d.join("histogram.png")).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    }
+    assert_eq!(std::fs::read(a.join("samples.jsonl")).unwrap(), std::fs::read(b.join("samples.jsonl")).unwrap());
+    // The mean of the samples file agrees with the summary.
+    let text = std::fs::read_to_string(a.join("samples.jsonl")).unwrap();
+    let fit: Vec<f64> = text
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["fitness"].as_f64().unwrap())
+        .collect();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
+    let mean = fit.iter().sum::<f64>() / fit.len() as f64;
+    assert!((mean - summary["stats"]["mean"].as_f64().unwrap()).abs() < 1e-12);
+}
+
+#[test]
+fn report_redraws_figures_from_files_alone() {
+    let d = tmpdir("report");
+    let st = Command::new(bin())
+        .args([
+            "evolve",
+            "--scene",
+            "and-stiffness",
+            "--population",
+            "6",
+            "--generations",
+            "4",
+            "--replicates",
+            "2",
+            "--out",
+        ])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(st.status.success());
+    let st = Command::new(bin()).arg("report").arg(&d).output().unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    for f in ["fitness.png", "replicate-0/packing.png", "replicate-1/spectrum.svg", "replicate-0/response.png"] {
+        let p = d.join(f);
+        assert!(std::fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{f} missing or empty");
+    }
+    let bad = Command::new(bin()).args(["report", "/no/such/run"]).output().unwrap();
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("/no/such/run"));
+}
