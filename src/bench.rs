@@ -70,3 +70,76 @@ pub fn throughput_presets(count: usize, seed: u64) -> Result<Vec<Throughput>, Er
         })
         .collect()
 }
+
+/// Cost of recording and speed of the analyser.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingBench {
+    /// Scene.
+    pub scene: String,
+    /// Decimation (record every K steps).
+    pub record_every: usize,
+    /// zstd level (0: no compression).
+    pub zstd_level: u32,
+    /// Milliseconds per evaluation without recording.
+    pub ms_plain: f64,
+    /// Milliseconds per evaluation with recording.
+    pub ms_recorded: f64,
+    /// Recording overhead, percent of the plain evaluation.
+    pub overhead_percent: f64,
+    /// Bytes per recording.
+    pub bytes: u64,
+    /// Milliseconds to analyse one recording (read and recompute).
+    pub ms_analyse: f64,
+    /// Analysis speed relative to re-simulating.
+    pub analyse_speedup: f64,
+}
+
+/// Time `count` evaluations with and without a recording, and their analysis.
+pub fn recording(
+    ev: &Evaluator,
+    count: usize,
+    every: usize,
+    zstd_level: u32,
+    seed: u64,
+) -> Result<RecordingBench, Error> {
+    let gs = genomes(ev.scene(), count, seed);
+    let dir = std::env::temp_dir().join(format!("grainlogic-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?;
+    ev.evaluate(&gs[0], Options::default())?;
+    let t = Instant::now();
+    for g in &gs {
+        ev.evaluate(g, Options::default())?;
+    }
+    let plain = t.elapsed().as_secs_f64() / count as f64;
+    let mut bytes = 0;
+    let mut files = Vec::new();
+    let t = Instant::now();
+    for (k, g) in gs.iter().enumerate() {
+        let path = dir.join(format!("{k}.mcap"));
+        let mut rec = crate::record::Recorder::create_with_level(&path, every, &ev.loaded, g, zstd_level)?;
+        let mut e = ev.evaluate(g, Options { keep_traces: true, observer: Some(&mut rec), ..Options::default() })?;
+        let modes = e.traces.take().and_then(|t| t.modes);
+        rec.finish(ev, &e, modes.as_ref())?;
+        bytes += std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        files.push(path);
+    }
+    let recorded = t.elapsed().as_secs_f64() / count as f64;
+    let t = Instant::now();
+    for f in &files {
+        let r = crate::record::Recording::read_signals(f)?;
+        crate::analyse::analyse(&r, crate::analyse::AnalyseOptions::default())?;
+    }
+    let analyse = t.elapsed().as_secs_f64() / count as f64;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(RecordingBench {
+        scene: ev.scene().name.clone(),
+        record_every: every,
+        zstd_level,
+        ms_plain: plain * 1e3,
+        ms_recorded: recorded * 1e3,
+        overhead_percent: (recorded - plain) / plain * 100.0,
+        bytes: bytes / count as u64,
+        ms_analyse: analyse * 1e3,
+        analyse_speedup: plain / analyse,
+    })
+}

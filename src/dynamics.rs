@@ -32,8 +32,35 @@ pub struct RunConfig {
     pub direction: Direction,
 }
 
+/// What a run is about to integrate, for observers.
+#[derive(Debug, Clone)]
+pub struct RunInfo {
+    /// Time step.
+    pub dt: f64,
+    /// Steps.
+    pub steps: usize,
+    /// Drive frequency.
+    pub omega: f64,
+    /// Input particles.
+    pub inputs: [usize; 2],
+    /// Output particle.
+    pub output: usize,
+    /// Drive direction.
+    pub direction: Direction,
+    /// Each lane's label (its case).
+    pub labels: Vec<String>,
+    /// Each lane's input amplitudes.
+    pub amplitudes: Vec<[f64; 2]>,
+    /// The starting positions (the relaxed packing).
+    pub x0: Vec<f64>,
+    /// The starting positions, y.
+    pub y0: Vec<f64>,
+}
+
 /// Receives every frame of a run, lane by lane, when recording.
 pub trait Observer {
+    /// Called once before the first step.
+    fn start(&mut self, _info: &RunInfo) {}
     /// Called after the drive is applied at `step` (positions of lane `lane`).
     fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]);
 }
@@ -162,6 +189,20 @@ fn run_impl<const L: usize>(
             min_wall_gap: (f64::INFINITY, 0),
         })
         .collect();
+    if let Some(obs) = observer.as_deref_mut() {
+        obs.start(&RunInfo {
+            dt,
+            steps: cfg.steps,
+            omega: cfg.omega,
+            inputs: cfg.inputs,
+            output: cfg.output,
+            direction: cfg.direction,
+            labels: labels.iter().map(|s| s.to_string()).collect(),
+            amplitudes: amps.to_vec(),
+            x0: x0.to_vec(),
+            y0: y0.to_vec(),
+        });
+    }
     let mut scratch_x = if observer.is_some() { vec![0.0; n] } else { Vec::new() };
     let mut scratch_y = scratch_x.clone();
     let out = cfg.output;

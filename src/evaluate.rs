@@ -481,6 +481,13 @@ struct SkipLane<'a> {
 }
 
 impl Observer for SkipLane<'_> {
+    fn start(&mut self, info: &crate::dynamics::RunInfo) {
+        let mut info = info.clone();
+        info.labels.truncate(self.skip);
+        info.amplitudes.truncate(self.skip);
+        self.inner.start(&info);
+    }
+
     fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
         if lane != self.skip {
             self.inner.frame(lane, step, x, y);

@@ -6,6 +6,7 @@
 
 #![warn(missing_docs)]
 
+pub mod analyse;
 pub mod bench;
 pub mod dynamics;
 pub mod error;
@@ -19,6 +20,7 @@ pub mod measure;
 pub mod modes;
 pub mod paper;
 pub mod plot;
+pub mod record;
 pub mod relax;
 pub mod report;
 pub mod scene;

@@ -19,6 +19,13 @@ enum Format {
     Json,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum TableFormat {
+    Table,
+    Csv,
+    Json,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Evaluate one genome in a scene.
@@ -39,6 +46,42 @@ enum Command {
         /// Output format.
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
+        /// Archive the evaluation in full (trajectories, drives, modes) to this MCAP file.
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<PathBuf>,
+        /// Record every K-th step only.
+        #[arg(long, value_name = "K", default_value_t = 1)]
+        record_every: usize,
+    },
+    /// Recompute gains, fitness and band gap from recordings alone (no simulation).
+    Analyse {
+        /// Recordings.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Measure the output at this angular frequency instead of the drive's.
+        #[arg(long)]
+        omega: Option<f64>,
+        /// Estimator: paper or lock-in (default: the recording's).
+        #[arg(long)]
+        estimator: Option<String>,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
+    },
+    /// Rank recordings under a new fitness expression.
+    Rescore {
+        /// Recordings, or folders searched for *.mcap.
+        #[arg(required = true)]
+        paths: Vec<PathBuf>,
+        /// Expression over G11, G10, G01, band_gap, gap_low, gap_high and gain(case, omega).
+        #[arg(long)]
+        fitness: String,
+        /// Show the best K.
+        #[arg(long)]
+        top: Option<usize>,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "table")]
+        format: TableFormat,
     },
     /// Random search: evaluate random genomes and summarise their fitness.
     RandomSearch {
@@ -78,7 +121,8 @@ enum Command {
         /// Output folder; default: out/evolve-SCENE.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Which designs to archive as recordings.
+        /// Which designs to archive as MCAP recordings: none, each replicate's
+        /// best (replicate-r/best.mcap), or all of each final population.
         #[arg(long, value_enum, default_value = "none")]
         record: RecordWhich,
         /// Continue from the checkpoints in the output folder.
@@ -134,6 +178,21 @@ enum RecordWhich {
 
 #[derive(Subcommand)]
 enum BenchWhich {
+    /// Recording overhead (time and bytes per evaluation) and analyser throughput.
+    Recording {
+        /// A preset name or a scene TOML file.
+        #[arg(long, default_value = "and-stiffness")]
+        scene: String,
+        /// Evaluations per measurement.
+        #[arg(long, default_value_t = 20)]
+        evaluations: usize,
+        /// Seed of the random genomes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
+    },
     /// Evaluations per second for each preset, on one thread and on all threads.
     Throughput {
         /// Evaluations per measurement (band-gap scenes use 20 times as many).
@@ -217,10 +276,53 @@ fn run() -> Result<ExitCode> {
             eprintln!("{} figure files written", files.len());
             Ok(ExitCode::SUCCESS)
         }
-        Some(Command::Evaluate { scene, genome, modes, twin, format }) => {
-            evaluate(&scene, genome.as_deref(), modes, twin, format)
+        Some(Command::Evaluate { scene, genome, modes, twin, format, record, record_every }) => {
+            evaluate(&scene, genome.as_deref(), modes, twin, format, record.as_deref(), record_every)
         }
+        Some(Command::Analyse { files, omega, estimator, format }) => {
+            analyse(&files, omega, estimator.as_deref(), format)
+        }
+        Some(Command::Rescore { paths, fitness, top, format }) => rescore(&paths, &fitness, top, format),
         Some(Command::Bench { which }) => match which {
+            BenchWhich::Recording { scene, evaluations, seed, format } => {
+                let ev = Evaluator::new(Scene::load(&scene)?);
+                let mut rows = Vec::new();
+                for (every, level) in [(1, 1), (1, 0), (1, 3), (10, 1), (100, 1)] {
+                    rows.push(grainlogic::bench::recording(&ev, evaluations, every, level, seed)?);
+                }
+                match format {
+                    Format::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
+                    Format::Text => {
+                        println!(
+                            "{:<15} {:>6} {:>5} {:>9} {:>11} {:>9} {:>11} {:>11} {:>9}",
+                            "scene",
+                            "every",
+                            "zstd",
+                            "ms plain",
+                            "ms recorded",
+                            "overhead",
+                            "bytes",
+                            "ms analyse",
+                            "speedup"
+                        );
+                        for r in &rows {
+                            println!(
+                                "{:<15} {:>6} {:>5} {:>9.2} {:>11.2} {:>8.0}% {:>11} {:>11.2} {:>8.1}x",
+                                r.scene,
+                                r.record_every,
+                                r.zstd_level,
+                                r.ms_plain,
+                                r.ms_recorded,
+                                r.overhead_percent,
+                                r.bytes,
+                                r.ms_analyse,
+                                r.analyse_speedup
+                            );
+                        }
+                    }
+                }
+                Ok(ExitCode::SUCCESS)
+            }
             BenchWhich::Throughput { evaluations, seed, format } => {
                 let rows = grainlogic::bench::throughput_presets(evaluations, seed)?;
                 match format {
@@ -264,18 +366,127 @@ fn run() -> Result<ExitCode> {
     }
 }
 
-fn evaluate(scene: &str, genome: Option<&str>, modes: bool, twin: Option<f64>, format: Format) -> Result<ExitCode> {
+fn evaluate(
+    scene: &str,
+    genome: Option<&str>,
+    modes: bool,
+    twin: Option<f64>,
+    format: Format,
+    record: Option<&std::path::Path>,
+    record_every: usize,
+) -> Result<ExitCode> {
     let loaded = Scene::load(scene)?;
     let ev = Evaluator::new(loaded);
     let genome = match genome {
         Some(g) => ev.genome(g)?,
         None => Genome::example(ev.scene()),
     };
-    let opts = Options { modes, twin, ..Options::default() };
-    let e = ev.evaluate(&genome, opts).with_context(|| format!("evaluating {genome} in {}", ev.loaded.origin))?;
+    let mut recorder = match record {
+        Some(p) => Some(grainlogic::record::Recorder::create(p, record_every, &ev.loaded, &genome)?),
+        None => None,
+    };
+    let opts = Options {
+        modes,
+        twin,
+        keep_traces: recorder.is_some(),
+        observer: recorder.as_mut().map(|r| r as &mut dyn grainlogic::dynamics::Observer),
+    };
+    let mut e = ev.evaluate(&genome, opts).with_context(|| format!("evaluating {genome} in {}", ev.loaded.origin))?;
+    let traces = e.traces.take();
+    if let Some(r) = recorder {
+        let path = r.finish(&ev, &e, traces.as_ref().and_then(|t| t.modes.as_ref()))?;
+        eprintln!("recorded {}", path.display());
+    }
     match format {
         Format::Json => println!("{}", serde_json::to_string_pretty(&e)?),
         Format::Text => print!("{}", grainlogic::report::evaluation_text(&e)),
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn analyse(files: &[PathBuf], omega: Option<f64>, estimator: Option<&str>, format: Format) -> Result<ExitCode> {
+    let estimator = match estimator {
+        Some(n) => Some(
+            grainlogic::scene::Estimator::from_name(n)
+                .ok_or_else(|| anyhow::anyhow!("--estimator {n:?}: unknown estimator (paper, lock-in)"))?,
+        ),
+        None => None,
+    };
+    let opts = grainlogic::analyse::AnalyseOptions { omega, estimator };
+    let mut out = Vec::new();
+    for f in files {
+        let rec = grainlogic::record::Recording::read_signals(f)?;
+        let e = grainlogic::analyse::analyse(&rec, opts).with_context(|| format!("analysing {}", f.display()))?;
+        match format {
+            Format::Text => {
+                println!("== {}", f.display());
+                print!("{}", grainlogic::report::evaluation_text(&e));
+            }
+            Format::Json => out.push(e),
+        }
+    }
+    if let Format::Json = format {
+        if out.len() == 1 {
+            println!("{}", serde_json::to_string_pretty(&out[0])?);
+        } else {
+            println!("{}", serde_json::to_string_pretty(&out)?);
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn rescore(paths: &[PathBuf], fitness: &str, top: Option<usize>, format: TableFormat) -> Result<ExitCode> {
+    let expr = grainlogic::analyse::FitnessExpr::parse(fitness)?;
+    let files = grainlogic::analyse::recording_files(paths)?;
+    if files.is_empty() {
+        anyhow::bail!(
+            "no .mcap recordings found in {}",
+            paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        );
+    }
+    let (mut rows, bad) = grainlogic::analyse::rescore(&files, &expr);
+    for b in &bad {
+        eprintln!("skipped: {b}");
+    }
+    if let Some(k) = top {
+        rows.truncate(k);
+    }
+    match format {
+        TableFormat::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
+        TableFormat::Csv => {
+            println!("rank,value,recorded_fitness,G11,G10,G01,genome,scene,file");
+            for r in &rows {
+                let g = |k: &str| r.gains.get(k).map(|v| v.to_string()).unwrap_or_default();
+                println!(
+                    "{},{},{},{},{},{},{},{},{}",
+                    r.rank,
+                    r.value,
+                    r.recorded_fitness,
+                    g("G11"),
+                    g("G10"),
+                    g("G01"),
+                    r.genome,
+                    r.scene,
+                    r.file
+                );
+            }
+        }
+        TableFormat::Table => {
+            println!(
+                "{:>4}  {:>12}  {:>12}  {:<30}  {:<14}  file",
+                "rank", "new fitness", "recorded", "genome", "scene"
+            );
+            for r in &rows {
+                println!(
+                    "{:>4}  {:>12.6}  {:>12.6}  {:<30}  {:<14}  {}",
+                    r.rank, r.value, r.recorded_fitness, r.genome, r.scene, r.file
+                );
+            }
+            println!("{} shown of {} recordings ranked by {}", rows.len(), files.len() - bad.len(), fitness);
+        }
+    }
+    if !bad.is_empty() && rows.is_empty() {
+        return Ok(ExitCode::from(2));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -396,11 +607,15 @@ fn evolve(scene: &str, a: EvolveArgs, format: Format) -> Result<ExitCode> {
         out: a.out.unwrap_or_else(|| PathBuf::from(format!("out/evolve-{}", ev.scene().name))),
         resume: a.resume,
         stop_after: a.stop_after,
+        record: match a.record {
+            RecordWhich::None => grainlogic::search::RecordPolicy::None,
+            RecordWhich::Best => grainlogic::search::RecordPolicy::Best,
+            RecordWhich::All => grainlogic::search::RecordPolicy::All,
+        },
     };
     if cfg.population < 2 || cfg.generations < 1 || cfg.replicates < 1 {
         anyhow::bail!("--population must be at least 2, --generations and --replicates at least 1");
     }
-    let _ = a.record;
     eprintln!(
         "evolving {} with AFPO: {} replicates, P = {}, {} generations, seed {} -> {}",
         ev.scene().name,

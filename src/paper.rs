@@ -99,6 +99,7 @@ pub fn run(cfg: &PaperConfig, obs: &mut dyn Observer) -> Result<Vec<ExperimentRe
             out: dir.join("evolve"),
             resume: cfg.resume,
             stop_after: None,
+            record: search::RecordPolicy::None,
         };
         let evolved = search::evolve(&ev, &ecfg, obs)?;
         results.push(ExperimentResult { experiment: exp, random, evolved, seconds: t.elapsed().as_secs_f64() });

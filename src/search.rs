@@ -437,6 +437,21 @@ pub struct EvolveConfig {
     /// Stop after this many generations in this process (for tests of
     /// resumption); `None` runs to the end.
     pub stop_after: Option<usize>,
+    /// Which designs to archive as MCAP recordings at the end.
+    pub record: RecordPolicy,
+}
+
+/// Which designs an evolution archives as recordings.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum RecordPolicy {
+    /// None.
+    #[default]
+    None,
+    /// Each replicate's best design (`replicate-r/best.mcap`).
+    Best,
+    /// Every member of each replicate's final population
+    /// (`replicate-r/population/RANK-GENOME.mcap`).
+    All,
 }
 
 /// The search loop for one replicate.
@@ -639,6 +654,25 @@ pub fn evolve(ev: &Evaluator, cfg: &EvolveConfig, obs: &mut dyn Observer) -> Res
         let res = evo.run(cfg, r, obs)?;
         if cfg.stop_after.is_none() {
             write_best_design(ev, &res.best.genome, &res.dir.join("best.json"))?;
+            let scene = ev.scene();
+            match cfg.record {
+                RecordPolicy::None => {}
+                RecordPolicy::Best => {
+                    let g = Genome::parse(&res.best.genome, scene).map_err(Error::Invalid)?;
+                    crate::record::record_design(ev, &g, &res.dir.join("best.mcap"), 1)?;
+                }
+                RecordPolicy::All => {
+                    let pop: Vec<Member> = io::read_json(&res.dir.join("population.json"))?;
+                    let mut seen = std::collections::BTreeSet::new();
+                    for (rank, m) in pop.iter().enumerate() {
+                        if seen.insert(m.genome.clone()) {
+                            let g = Genome::parse(&m.genome, scene).map_err(Error::Invalid)?;
+                            let path = res.dir.join("population").join(format!("{:02}-{}.mcap", rank + 1, m.genome));
+                            crate::record::record_design(ev, &g, &path, 1)?;
+                        }
+                    }
+                }
+            }
         }
         results.push(res);
     }

@@ -1,0 +1,214 @@
+//! Recordings: round trips, the golden file, damaged and foreign files,
+//! third-party decoding, and re-scoring.
+
+use grainlogic::analyse::{analyse, AnalyseOptions, FitnessExpr};
+use grainlogic::record::{Recorder, Recording};
+use grainlogic::{Evaluator, Genome, Options, Scene};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("grainlogic-rec-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Evaluate and record; returns the live evaluation (with its traces).
+fn record(preset: &str, genome: Option<&str>, path: &Path, every: usize) -> grainlogic::Evaluation {
+    let ev = Evaluator::new(Scene::load(preset).unwrap());
+    let g = genome.map(|g| ev.genome(g).unwrap()).unwrap_or_else(|| Genome::example(ev.scene()));
+    let mut rec = Recorder::create(path, every, &ev.loaded, &g).unwrap();
+    let mut e = ev
+        .evaluate(&g, Options { modes: true, keep_traces: true, observer: Some(&mut rec), ..Options::default() })
+        .unwrap();
+    let modes = e.traces.as_ref().and_then(|t| t.modes.clone());
+    rec.finish(&ev, &e, modes.as_ref()).unwrap();
+    e.seconds = 0.0;
+    e
+}
+
+#[test]
+fn a_full_rate_recording_round_trips_exactly() {
+    let d = tmpdir("roundtrip");
+    let path = d.join("r.mcap");
+    let live = record("and-stiffness", None, &path, 1);
+    assert!(!grainlogic::io::temp_name(&path).exists(), "no temporary file is left");
+    let rec = Recording::read(&path).unwrap();
+    let scene = rec.scene.as_ref().unwrap();
+    assert_eq!(scene.genome, live.genome);
+    assert_eq!(scene.preset, "and-stiffness");
+    assert_eq!(scene.toml, Scene::load("and-stiffness").unwrap().source);
+    let p = rec.packing.as_ref().unwrap();
+    assert_eq!(p.x, live.relaxed.x);
+    assert_eq!(p.y, live.relaxed.y);
+    let traces = live.traces.as_ref().unwrap();
+    for (case, out) in &traces.output {
+        let frames = &rec.frames[case.label()];
+        assert_eq!(frames.len(), 10_000, "every step of case {}", case.label());
+        assert_eq!(frames.iter().map(|f| f.step).collect::<Vec<_>>(), (0..10_000).collect::<Vec<u64>>());
+        // Positions round-trip bit for bit.
+        let recorded: Vec<u64> = frames.iter().map(|f| f.x[27].to_bits()).collect();
+        assert_eq!(recorded, out.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        assert!((frames[5].time - 5.0 * live.dt).abs() < 1e-15);
+        assert_eq!(rec.drives[case.label()].len(), 10_000);
+    }
+    let modes = rec.modes.as_ref().unwrap();
+    assert_eq!(Some(modes.frequencies.clone()), live.eigenfrequencies);
+    // The analyser, from the file alone, gives the live result.
+    let a = analyse(&Recording::read_signals(&path).unwrap(), AnalyseOptions::default()).unwrap();
+    for (k, g) in &live.gains {
+        assert!((a.gains[k] - g).abs() <= 1e-12 * g.abs(), "{k}: {} vs live {g}", a.gains[k]);
+    }
+    assert!((a.fitness.value - live.fitness.value).abs() <= 1e-12 * live.fitness.value.abs());
+    assert_eq!(a.band_gap, live.band_gap);
+    assert_eq!(a.work.steps, 0, "the analyser simulates nothing");
+}
+
+#[test]
+fn decimated_recordings_keep_every_kth_step() {
+    let d = tmpdir("decimated");
+    let path = d.join("r.mcap");
+    let live = record("xor-mass", None, &path, 10);
+    let rec = Recording::read(&path).unwrap();
+    assert_eq!(rec.frames["11"].len(), 1000);
+    assert!(rec.frames["11"].iter().all(|f| f.step % 10 == 0));
+    assert_eq!(rec.evaluation.as_ref().unwrap().record_every, 10);
+    let a = analyse(&rec, AnalyseOptions::default()).unwrap();
+    let rel = (a.gains["G11"] - live.gains["G11"]).abs() / live.gains["G11"];
+    assert!(rel < 0.1 && rel > 0.0, "a decimated recording measures close to, not exactly, the live gain ({rel:.3e})");
+}
+
+#[test]
+fn the_golden_recording_reads_to_its_values() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/golden");
+    let rec = Recording::read(&dir.join("golden-v1.mcap")).unwrap();
+    assert_eq!(rec.scene.as_ref().unwrap().schema_version, 1);
+    let a = analyse(&rec, AnalyseOptions::default()).unwrap();
+    let want: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("golden-v1.expected.json")).unwrap()).unwrap();
+    for k in ["G11", "G10", "G01"] {
+        assert_eq!(a.gains[k], want["gains"][k].as_f64().unwrap(), "{k}");
+    }
+    assert_eq!(a.fitness.value, want["fitness"]["value"].as_f64().unwrap());
+    assert_eq!(a.band_gap.unwrap().width, want["band_gap"]["width"].as_f64().unwrap());
+    assert_eq!(a.genome, want["genome"].as_str().unwrap());
+}
+
+#[test]
+fn damaged_and_foreign_files_give_clear_errors() {
+    let d = tmpdir("damaged");
+    let good = d.join("good.mcap");
+    record("and-mass", None, &good, 5);
+    let bytes = std::fs::read(&good).unwrap();
+    // Truncated: the intact messages stay readable; strict reading says what is wrong.
+    let cut = d.join("truncated.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let err = Recording::read(&cut).unwrap_err().to_string();
+    assert!(err.contains("truncated.mcap") && (err.contains("truncated") || err.contains("corrupt")), "{err}");
+    let (partial, problem) = Recording::read_lenient(&cut).unwrap();
+    assert!(problem.is_some());
+    assert!(partial.scene.is_some() && partial.messages > 10, "intact messages are read: {}", partial.messages);
+    // Corrupt bytes in the middle.
+    let mut bad = bytes.clone();
+    let mid = bad.len() / 2;
+    for b in &mut bad[mid..mid + 64] {
+        *b ^= 0x5a;
+    }
+    let corrupt = d.join("corrupt.mcap");
+    std::fs::write(&corrupt, &bad).unwrap();
+    let err = Recording::read(&corrupt).unwrap_err().to_string();
+    assert!(err.contains("corrupt.mcap"), "{err}");
+    // Not MCAP at all.
+    let text = d.join("text.mcap");
+    std::fs::write(&text, "hello").unwrap();
+    assert!(Recording::read(&text).unwrap_err().to_string().contains("not an MCAP file"));
+    // A valid MCAP file of someone else's.
+    let foreign = d.join("foreign.mcap");
+    {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&foreign).unwrap())).unwrap();
+        let s = w.add_schema("robot.Pose", "jsonschema", b"{}").unwrap();
+        let c = w.add_channel(s, "/pose", "json", &Default::default()).unwrap();
+        let h = mcap::records::MessageHeader { channel_id: c, sequence: 1, log_time: 1, publish_time: 1 };
+        w.write_to_known_channel(&h, b"{\"x\":1}").unwrap();
+        w.finish().unwrap();
+    }
+    let err = Recording::read(&foreign).unwrap_err().to_string();
+    assert!(err.contains("foreign.mcap") && err.contains("not a grainlogic recording"), "{err}");
+    // The command line reports them and exits non-zero, without a panic.
+    for f in [&cut, &corrupt, &text, &foreign] {
+        let out = Command::new(env!("CARGO_BIN_EXE_grainlogic")).arg("analyse").arg(f).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success()
+                && !stderr.contains("panicked")
+                && stderr.contains(f.file_name().unwrap().to_str().unwrap()),
+            "{stderr}"
+        );
+    }
+}
+
+#[test]
+fn a_third_party_reader_decodes_a_fresh_recording() {
+    let python = std::env::var("GRAINLOGIC_PYTHON").ok();
+    let python = match python {
+        Some(p) => p,
+        None => {
+            assert!(std::env::var("CI").is_err(), "CI must provide GRAINLOGIC_PYTHON (see .ci/run)");
+            eprintln!("skipped: set GRAINLOGIC_PYTHON to a python with tools/requirements.txt installed");
+            return;
+        }
+    };
+    let d = tmpdir("python");
+    let path = d.join("fresh.mcap");
+    let live = record("and-mass", Some("001011100001101011111001011010"), &path, 1);
+    let tool = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/decode_recording.py");
+    let out = Command::new(python).arg(tool).arg(&path).arg("--json").output().unwrap();
+    assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let g = v["G11"].as_f64().unwrap();
+    assert!((g - live.gains["G11"]).abs() < 1e-9 * live.gains["G11"], "numpy G11 {g} vs {}", live.gains["G11"]);
+    assert_eq!(v["frames"], 10_000);
+    assert_eq!(v["particles"], 30);
+}
+
+#[test]
+fn rescore_ranks_recordings_by_a_new_expression() {
+    let d = tmpdir("rescore");
+    let genomes =
+        ["010101111111000110101110111110", "001011100001101011111001011010", "111000111000111000111000111000"];
+    let mut live = Vec::new();
+    for (k, g) in genomes.iter().enumerate() {
+        live.push(record("and-mass", Some(g), &d.join(format!("{k}.mcap")), 2));
+    }
+    let files = grainlogic::analyse::recording_files(std::slice::from_ref(&d)).unwrap();
+    assert_eq!(files.len(), 3);
+    let expr = FitnessExpr::parse("G10 + G01 - 2 * G11").unwrap();
+    let (rows, bad) = grainlogic::analyse::rescore(&files, &expr);
+    assert!(bad.is_empty(), "{bad:?}");
+    assert_eq!(rows.len(), 3);
+    assert!(rows.windows(2).all(|w| w[0].value >= w[1].value));
+    for r in &rows {
+        let g = &r.gains;
+        assert!((r.value - (g["G10"] + g["G01"] - 2.0 * g["G11"])).abs() < 1e-12);
+        assert_eq!(r.rank, rows.iter().position(|x| x.file == r.file).unwrap() + 1);
+    }
+    // gain(case, omega) at the drive frequency is the gain itself; at twice it, a harmonic.
+    let rec = Recording::read(&files[0]).unwrap();
+    let at_drive = FitnessExpr::parse("gain(\"11\", 7.0)").unwrap().eval(&rec).unwrap();
+    let g11 = analyse(&rec, AnalyseOptions::default()).unwrap().gains["G11"];
+    assert!((at_drive - g11).abs() < 1e-12 * g11);
+    let harmonic = FitnessExpr::parse("gain(\"11\", 14.0) / G11").unwrap().eval(&rec).unwrap();
+    assert!(harmonic.is_finite() && harmonic > 0.0 && harmonic < 1.0, "second harmonic ratio {harmonic}");
+    // Clear errors.
+    assert!(FitnessExpr::parse("G12 + 1").err().unwrap().to_string().contains("G12"));
+    assert!(FitnessExpr::parse("(G11 + 2").err().unwrap().to_string().contains("syntax"));
+    assert!(FitnessExpr::parse("frobnicate(G11)").err().unwrap().to_string().contains("frobnicate"));
+    let out = Command::new(env!("CARGO_BIN_EXE_grainlogic"))
+        .args(["rescore", "--fitness", "G11", "--top", "2", "--format", "csv"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert_eq!(String::from_utf8(out.stdout).unwrap().lines().count(), 3, "header and two rows");
+}
