@@ -59,16 +59,37 @@ pub fn throughput(ev: &Evaluator, count: usize, seed: u64) -> Result<Throughput,
     })
 }
 
-/// Throughput of every preset.
+/// Throughput of every preset, then of the default preset with each
+/// effect switched off in turn (what each effect costs).
 pub fn throughput_presets(count: usize, seed: u64) -> Result<Vec<Throughput>, Error> {
-    PRESETS
+    let mut rows: Vec<Throughput> = PRESETS
         .iter()
         .map(|(name, _)| {
             let ev = Evaluator::new(Scene::load(name)?);
             let n = if ev.scene().needs_dynamics() { count } else { count * 20 };
             throughput(&ev, n, seed)
         })
-        .collect()
+        .collect::<Result<_, _>>()?;
+    let base = Scene::load(crate::scene::DEFAULT_PRESET)?;
+    type Change = fn(&mut Scene);
+    let variants: [(&str, Change); 4] = [
+        ("no tether", |s| s.effects.tether = None),
+        ("no damping", |s| s.effects.damping = None),
+        ("no walls", |s| s.effects.walls = false),
+        ("contacts only", |s| {
+            s.effects.tether = None;
+            s.effects.damping = None;
+            s.effects.walls = false;
+        }),
+    ];
+    for (label, change) in variants {
+        let mut l = base.clone();
+        change(&mut l.scene);
+        l.scene.effects.modes_from.retain(|e| *e == crate::scene::EffectName::Contact);
+        l.scene.name = format!("{} {label}", base.scene.name);
+        rows.push(throughput(&Evaluator::new(l), count, seed)?);
+    }
+    Ok(rows)
 }
 
 /// Cost of recording and speed of the analyser.

@@ -30,6 +30,8 @@ pub struct RunConfig {
     pub output: usize,
     /// Drive and read-out direction.
     pub direction: Direction,
+    /// Initial velocities (x, y) of every particle; `None` starts at rest.
+    pub initial_velocity: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 /// What a run is about to integrate, for observers.
@@ -73,10 +75,11 @@ pub struct LaneResult {
     /// free disks are then at time `(n+1) dt`) and after the inputs are set
     /// to their drive at `t_n = n dt`.
     pub output: Vec<f64>,
-    /// Largest overlap `1 - r/D` of any contact seen, and when (step).
-    pub max_overlap: (f64, usize),
-    /// Smallest wall gap `g/R` of any disk seen, and when (step).
-    pub min_wall_gap: (f64, usize),
+    /// Largest overlap `1 - r/D` of any contact seen, when (step) and between
+    /// which disks.
+    pub max_overlap: (f64, usize, [usize; 2]),
+    /// Smallest wall gap `g/R` of any disk seen, when (step) and which disk.
+    pub min_wall_gap: (f64, usize, usize),
 }
 
 /// The result of a run.
@@ -148,8 +151,10 @@ fn run_impl<const L: usize>(
     let half_dt = dt / 2.0;
     let mut x: Lanes<L> = crate::kernel::to_lanes(x0);
     let mut y: Lanes<L> = crate::kernel::to_lanes(y0);
-    let mut vx: Lanes<L> = vec![[0.0; L]; n];
-    let mut vy: Lanes<L> = vec![[0.0; L]; n];
+    let (mut vx, mut vy): (Lanes<L>, Lanes<L>) = match &cfg.initial_velocity {
+        Some((u, w)) => (crate::kernel::to_lanes(u), crate::kernel::to_lanes(w)),
+        None => (vec![[0.0; L]; n], vec![[0.0; L]; n]),
+    };
     let mut ax: Lanes<L> = vec![[0.0; L]; n];
     let mut ay: Lanes<L> = vec![[0.0; L]; n];
     let mut fx: Lanes<L> = vec![[0.0; L]; n];
@@ -163,8 +168,7 @@ fn run_impl<const L: usize>(
         _ => vec![[1.0; L]; n],
     };
     let mut nb = Neighbors::<L>::new(sys, cfg.neighbor_list, &x, &y);
-    // The run starts at rest; the first drift uses the forces of the
-    // starting configuration (zero, to the relaxation's tolerance, for a
+    // The first drift uses the forces of the starting configuration (zero, to the relaxation's tolerance, for a
     // relaxed packing, whose published integration starts from a = 0).
     conservative_forces::<L>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
     for i in 0..n {
@@ -185,8 +189,8 @@ fn run_impl<const L: usize>(
     let mut lanes: Vec<LaneResult> = (0..L)
         .map(|_| LaneResult {
             output: Vec::with_capacity(cfg.steps),
-            max_overlap: (0.0, 0),
-            min_wall_gap: (f64::INFINITY, 0),
+            max_overlap: (0.0, 0, [0, 0]),
+            min_wall_gap: (f64::INFINITY, 0, 0),
         })
         .collect();
     if let Some(obs) = observer.as_deref_mut() {
@@ -382,14 +386,14 @@ fn track_extremes<const L: usize>(
             let dy = y[i][l] - y[j][l];
             let ov = 1.0 - (dx * dx + dy * dy).sqrt() * p.inv_d;
             if ov > lr.max_overlap.0 {
-                lr.max_overlap = (ov, step);
+                lr.max_overlap = (ov, step, [i, j]);
             }
         }
         if sys.effects.walls {
-            for (yi, r) in y.iter().zip(&sys.radius) {
+            for (i, (yi, r)) in y.iter().zip(&sys.radius).enumerate() {
                 let g = yi[l].min(b.ly - yi[l]) / r;
                 if g < lr.min_wall_gap.0 {
-                    lr.min_wall_gap = (g, step);
+                    lr.min_wall_gap = (g, step, i);
                 }
             }
         }

@@ -8,7 +8,7 @@ use crate::genome::Genome;
 use crate::measure::EstimatorSettings;
 use crate::modes::{self, BandGap, Modes};
 use crate::relax::{self, Relaxed};
-use crate::scene::{Case, Direction, FitnessKind, LoadedScene, Scene, TimeStep};
+use crate::scene::{Case, Direction, Estimator, FitnessKind, LoadedScene, Scene, TimeStep};
 use crate::system::System;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -75,6 +75,20 @@ pub struct Twin {
     pub chaotic: bool,
 }
 
+/// The outcome of an adaptive run (`integration.tolerance`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Adaptive {
+    /// The tolerance asked for.
+    pub tolerance: f64,
+    /// Largest relative change of a gain between the last run and the one
+    /// half as long: the gains' estimated error.
+    pub error_estimate: f64,
+    /// Whether the error estimate is below the tolerance.
+    pub converged: bool,
+    /// Steps per case of the accepted run.
+    pub steps: usize,
+}
+
 /// Amplification above which an evaluation is flagged chaotic.
 pub const CHAOS_AMPLIFICATION: f64 = 1e6;
 
@@ -85,10 +99,16 @@ pub struct Extremes {
     pub max_overlap: f64,
     /// Step at which it was seen (sampled every 256 steps).
     pub max_overlap_step: usize,
+    /// The two disks of that contact.
+    #[serde(default)]
+    pub max_overlap_pair: [usize; 2],
     /// Smallest `gap/R` of a disk to a wall (below 0: the centre crossed it).
     pub min_wall_gap: f64,
     /// Step at which it was seen.
     pub min_wall_gap_step: usize,
+    /// The disk.
+    #[serde(default)]
+    pub min_wall_gap_disk: usize,
 }
 
 /// The result of one evaluation. Its JSON form is the interface of
@@ -125,6 +145,9 @@ pub struct Evaluation {
     pub extremes: BTreeMap<String, Extremes>,
     /// The twin check, when asked for.
     pub twin: Option<Twin>,
+    /// The adaptive run, when the scene sets a tolerance.
+    #[serde(default)]
+    pub adaptive: Option<Adaptive>,
     /// What was computed.
     pub work: Work,
     /// Wall-clock time of the evaluation (seconds).
@@ -252,9 +275,9 @@ impl Evaluator {
         let dt = if cases.is_empty() {
             0.0
         } else {
-            match scene.integration.dt {
-                TimeStep::Fraction(f) => f * sys.diameter,
-                TimeStep::Auto => {
+            match (scene.integration.dt, scene.integration.tolerance) {
+                (TimeStep::Fraction(f), None) => f * sys.diameter,
+                _ => {
                     let dyn_effects = sys.dynamic_effects();
                     let w_max = match &modes {
                         Some(m) if mode_effects == dyn_effects => m.frequencies.last().copied(),
@@ -269,7 +292,7 @@ impl Evaluator {
                 }
             }
         };
-        let cfg = RunConfig {
+        let mut cfg = RunConfig {
             dt,
             steps: scene.integration.steps,
             scheme: scene.integration.scheme,
@@ -278,29 +301,45 @@ impl Evaluator {
             inputs: scene.ports.inputs,
             output: scene.ports.output,
             direction: scene.ports.direction,
+            initial_velocity: None,
         };
+        if !cases.is_empty()
+            && matches!(scene.integration.dt, TimeStep::Fraction(_))
+            && scene.integration.tolerance.is_none()
+        {
+            modes::check_stability(&sys, &relaxed.x, &relaxed.y, dt)?;
+        }
         let mut gains = BTreeMap::new();
         let mut extremes = BTreeMap::new();
         let mut traces = opts.keep_traces.then(Traces::default);
-        let est = self.estimator_settings(dt);
+        let mut est = self.estimator_settings(dt);
+        let mut adaptive = None;
         if !cases.is_empty() {
-            let run =
-                run_cases(&sys, &relaxed.x, &relaxed.y, &cfg, scene.drive.amplitude, &cases, opts.observer.take())?;
-            work.cases += cases.len();
-            work.steps += cases.len() * cfg.steps;
-            let inputs = input_amplitudes(&sys, &relaxed, &cfg, scene.drive.amplitude, &est)?;
-            for (c, lane) in cases.iter().zip(&run.lanes) {
-                gains.insert(c.gain_key().to_string(), gain(&est, &lane.output, *c, inputs)?);
-                extremes.insert(
-                    c.label().to_string(),
-                    Extremes {
-                        max_overlap: lane.max_overlap.0,
-                        max_overlap_step: lane.max_overlap.1,
-                        min_wall_gap: lane.min_wall_gap.0,
-                        min_wall_gap_step: lane.min_wall_gap.1,
-                    },
-                );
+            if let Some(tol) = scene.integration.tolerance {
+                // Adaptive: double the run until the lock-in gains agree to `tol`.
+                let mut previous: Option<BTreeMap<String, f64>> = None;
+                loop {
+                    est = self.settings_for(dt, cfg.steps, Some(Estimator::LockIn));
+                    let (g, _, _) = self.simulate(&sys, &relaxed, &cfg, &cases, &est, None, &mut work)?;
+                    let change =
+                        previous.as_ref().map(|p| g.iter().map(|(k, v)| ((v - p[k]) / v).abs()).fold(0.0, f64::max));
+                    let done = change.is_some_and(|c| c < tol) || cfg.steps * 2 > scene.integration.max_steps;
+                    previous = Some(g);
+                    if done {
+                        adaptive = Some(Adaptive {
+                            tolerance: tol,
+                            error_estimate: change.unwrap_or(f64::INFINITY),
+                            converged: change.is_some_and(|c| c < tol),
+                            steps: cfg.steps,
+                        });
+                        break;
+                    }
+                    cfg.steps *= 2;
+                }
             }
+            let (g, ex, run) = self.simulate(&sys, &relaxed, &cfg, &cases, &est, opts.observer.take(), &mut work)?;
+            gains = g;
+            extremes = ex;
             if let Some(t) = traces.as_mut() {
                 for (c, lane) in cases.iter().zip(run.lanes) {
                     t.output.insert(*c, lane.output);
@@ -340,7 +379,7 @@ impl Evaluator {
             preset: self.loaded.preset.clone(),
             genome: genome.to_string(),
             omega: scene.drive.omega,
-            estimator: scene.measurement.estimator.name().to_string(),
+            estimator: est.estimator.name().to_string(),
             gains,
             fitness: FitnessValue { name: kind.name().to_string(), value },
             band_gap: modes.as_ref().and_then(|m| m.band_gap),
@@ -356,18 +395,61 @@ impl Evaluator {
             steps: if cases.is_empty() { 0 } else { cfg.steps },
             extremes,
             twin,
+            adaptive,
             work,
             seconds: t0.elapsed().as_secs_f64(),
             traces,
         })
     }
 
+    /// Simulate the cases and measure their gains.
+    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+    fn simulate(
+        &self,
+        sys: &System,
+        relaxed: &Relaxed,
+        cfg: &RunConfig,
+        cases: &[Case],
+        est: &EstimatorSettings,
+        observer: Option<&mut dyn Observer>,
+        work: &mut Work,
+    ) -> Result<(BTreeMap<String, f64>, BTreeMap<String, Extremes>, RunResult), Error> {
+        let scene = self.scene();
+        let run = run_cases(sys, &relaxed.x, &relaxed.y, cfg, scene.drive.amplitude, cases, observer)?;
+        work.cases += cases.len();
+        work.steps += cases.len() * cfg.steps;
+        let inputs = input_amplitudes(sys, relaxed, cfg, scene.drive.amplitude, est)?;
+        let mut gains = BTreeMap::new();
+        let mut extremes = BTreeMap::new();
+        for (c, lane) in cases.iter().zip(&run.lanes) {
+            gains.insert(c.gain_key().to_string(), gain(est, &lane.output, *c, inputs)?);
+            extremes.insert(
+                c.label().to_string(),
+                Extremes {
+                    max_overlap: lane.max_overlap.0,
+                    max_overlap_step: lane.max_overlap.1,
+                    max_overlap_pair: lane.max_overlap.2,
+                    min_wall_gap: lane.min_wall_gap.0,
+                    min_wall_gap_step: lane.min_wall_gap.1,
+                    min_wall_gap_disk: lane.min_wall_gap.2,
+                },
+            );
+        }
+        Ok((gains, extremes, run))
+    }
+
     /// The estimator settings of this scene at time step `dt`.
     pub fn estimator_settings(&self, dt: f64) -> EstimatorSettings {
+        self.settings_for(dt, self.scene().integration.steps, None)
+    }
+
+    /// The estimator settings for a run of `steps` steps of `dt`, with the
+    /// scene's estimator unless another is given.
+    pub fn settings_for(&self, dt: f64, steps: usize, estimator: Option<Estimator>) -> EstimatorSettings {
         let s = self.scene();
-        let total = s.integration.steps as f64 * dt;
+        let total = steps as f64 * dt;
         EstimatorSettings {
-            estimator: s.measurement.estimator,
+            estimator: estimator.unwrap_or(s.measurement.estimator),
             dt,
             omega: s.drive.omega,
             window: s.measurement.window,

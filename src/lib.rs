@@ -6,6 +6,7 @@
 
 #![warn(missing_docs)]
 
+pub mod accuracy;
 pub mod analyse;
 pub mod bench;
 pub mod dynamics;
@@ -26,6 +27,7 @@ pub mod report;
 pub mod scene;
 pub mod search;
 pub mod system;
+pub mod viz;
 
 pub use error::{Error, Result};
 pub use evaluate::{Evaluation, Evaluator, Options};

@@ -49,9 +49,24 @@ enum Command {
         /// Archive the evaluation in full (trajectories, drives, modes) to this MCAP file.
         #[arg(long, value_name = "FILE.mcap")]
         record: Option<PathBuf>,
+        /// Adaptive mode: automatic time step, and the run doubled until the
+        /// lock-in gains change by less than TOL (relative).
+        #[arg(long, value_name = "TOL")]
+        tolerance: Option<f64>,
+        /// Show the evaluation in Rerun: save:FILE.rrd, spawn, connect or connect:URL.
+        #[arg(long, value_name = "TARGET")]
+        rerun: Option<String>,
         /// Record every K-th step only.
         #[arg(long, value_name = "K", default_value_t = 1)]
         record_every: usize,
+    },
+    /// Show an archived recording in Rerun, with no simulation.
+    Replay {
+        /// The recording.
+        file: PathBuf,
+        /// save:FILE.rrd, spawn, connect or connect:URL.
+        #[arg(long, value_name = "TARGET")]
+        rerun: String,
     },
     /// Recompute gains, fitness and band gap from recordings alone (no simulation).
     Analyse {
@@ -132,6 +147,9 @@ enum Command {
         /// lets `--resume` continue).
         #[arg(long, hide = true)]
         stop_after: Option<usize>,
+        /// Show the evolution in Rerun: save:FILE.rrd, spawn, connect or connect:URL.
+        #[arg(long, value_name = "TARGET")]
+        rerun: Option<String>,
         /// Output format of the summary.
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
@@ -178,6 +196,24 @@ enum RecordWhich {
 
 #[derive(Subcommand)]
 enum BenchWhich {
+    /// What accuracy costs in time: random genomes under a grid of numerical settings.
+    Accuracy {
+        /// A preset name or a scene TOML file.
+        #[arg(long, default_value = grainlogic::scene::DEFAULT_PRESET)]
+        scene: String,
+        /// Random genomes to compare.
+        #[arg(long, default_value_t = 12)]
+        genomes: usize,
+        /// Seed of the genomes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "table")]
+        format: TableFormat,
+        /// Folder for accuracy.{json,csv,txt} and the plot (accuracy.svg, accuracy.png).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Recording overhead (time and bytes per evaluation) and analyser throughput.
     Recording {
         /// A preset name or a scene TOML file.
@@ -248,10 +284,11 @@ fn run() -> Result<ExitCode> {
             record,
             resume,
             stop_after,
+            rerun,
             format,
         }) => evolve(
             &scene,
-            EvolveArgs { population, generations, replicates, seed, out, record, resume, stop_after },
+            EvolveArgs { population, generations, replicates, seed, out, record, resume, stop_after, rerun },
             format,
         ),
         Some(Command::Paper { out, quick, seed, resume }) => {
@@ -276,14 +313,55 @@ fn run() -> Result<ExitCode> {
             eprintln!("{} figure files written", files.len());
             Ok(ExitCode::SUCCESS)
         }
-        Some(Command::Evaluate { scene, genome, modes, twin, format, record, record_every }) => {
-            evaluate(&scene, genome.as_deref(), modes, twin, format, record.as_deref(), record_every)
+        Some(Command::Evaluate { scene, genome, modes, twin, format, record, record_every, tolerance, rerun }) => {
+            evaluate(
+                &scene,
+                genome.as_deref(),
+                modes,
+                twin,
+                format,
+                record.as_deref(),
+                record_every,
+                tolerance,
+                rerun.as_deref(),
+            )
+        }
+        Some(Command::Replay { file, rerun }) => {
+            let target = grainlogic::viz::Target::parse(&rerun)?;
+            let rec = grainlogic::record::Recording::read(&file)?;
+            let cases = show(&target, &rec)?;
+            eprintln!("replayed {} ({cases} cases, no simulation)", file.display());
+            Ok(ExitCode::SUCCESS)
         }
         Some(Command::Analyse { files, omega, estimator, format }) => {
             analyse(&files, omega, estimator.as_deref(), format)
         }
         Some(Command::Rescore { paths, fitness, top, format }) => rescore(&paths, &fitness, top, format),
         Some(Command::Bench { which }) => match which {
+            BenchWhich::Accuracy { scene, genomes, seed, format, out } => {
+                let loaded = Scene::load(&scene)?;
+                if !loaded.scene.needs_dynamics() {
+                    anyhow::bail!(
+                        "scene {scene}: its fitness simulates nothing, so there is no numerical accuracy to measure"
+                    );
+                }
+                let mut progress = |s: &str| eprintln!("  {s}");
+                let r = grainlogic::accuracy::accuracy(&loaded, genomes.max(2), seed, &mut progress)?;
+                let table = grainlogic::accuracy::table(&r);
+                match format {
+                    TableFormat::Table => print!("{table}"),
+                    TableFormat::Csv => print!("{}", grainlogic::accuracy::csv(&r)),
+                    TableFormat::Json => println!("{}", serde_json::to_string_pretty(&r)?),
+                }
+                if let Some(dir) = out {
+                    grainlogic::io::write_json(&dir.join("accuracy.json"), &r)?;
+                    grainlogic::io::write_atomic(&dir.join("accuracy.csv"), grainlogic::accuracy::csv(&r).as_bytes())?;
+                    grainlogic::io::write_atomic(&dir.join("accuracy.txt"), table.as_bytes())?;
+                    grainlogic::plot::save(&dir, "accuracy", &grainlogic::accuracy::plot(&r)?)?;
+                    eprintln!("wrote {}/accuracy.{{json,csv,txt,svg,png}}", dir.display());
+                }
+                Ok(ExitCode::SUCCESS)
+            }
             BenchWhich::Recording { scene, evaluations, seed, format } => {
                 let ev = Evaluator::new(Scene::load(&scene)?);
                 let mut rows = Vec::new();
@@ -329,12 +407,12 @@ fn run() -> Result<ExitCode> {
                     Format::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
                     Format::Text => {
                         println!(
-                            "{:<15} {:>8} {:>12} {:>14} {:>16}",
+                            "{:<24} {:>8} {:>12} {:>14} {:>16}",
                             "scene", "steps", "ms/eval (1)", "evals/s (1)", "evals/s (all)"
                         );
                         for r in &rows {
                             println!(
-                                "{:<15} {:>8} {:>12.3} {:>14.1} {:>11.1} ({} threads)",
+                                "{:<24} {:>8} {:>12.3} {:>14.1} {:>11.1} ({} threads)",
                                 r.scene,
                                 r.steps_per_eval,
                                 r.ms_per_eval_1_thread,
@@ -366,6 +444,7 @@ fn run() -> Result<ExitCode> {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn evaluate(
     scene: &str,
     genome: Option<&str>,
@@ -374,8 +453,16 @@ fn evaluate(
     format: Format,
     record: Option<&std::path::Path>,
     record_every: usize,
+    tolerance: Option<f64>,
+    rerun: Option<&str>,
 ) -> Result<ExitCode> {
-    let loaded = Scene::load(scene)?;
+    let target = rerun.map(grainlogic::viz::Target::parse).transpose()?;
+    let wants_viewer = target.is_some();
+    let mut loaded = Scene::load(scene)?;
+    if let Some(t) = tolerance {
+        loaded.scene.integration.tolerance = Some(t);
+        loaded.scene.validate().map_err(|m| anyhow::anyhow!("--tolerance {t}: {m}"))?;
+    }
     let ev = Evaluator::new(loaded);
     let genome = match genome {
         Some(g) => ev.genome(g)?,
@@ -385,23 +472,49 @@ fn evaluate(
         Some(p) => Some(grainlogic::record::Recorder::create(p, record_every, &ev.loaded, &genome)?),
         None => None,
     };
-    let opts = Options {
-        modes,
-        twin,
-        keep_traces: recorder.is_some(),
-        observer: recorder.as_mut().map(|r| r as &mut dyn grainlogic::dynamics::Observer),
+    let (e, live) = if recorder.is_none() && wants_viewer && twin.is_none() {
+        // For the viewer alone: gather the recording's messages in memory.
+        let (e, rec) = grainlogic::record::in_memory(&ev, &genome, modes)?;
+        (e, Some(rec))
+    } else {
+        let opts = Options {
+            modes,
+            twin,
+            keep_traces: recorder.is_some(),
+            observer: recorder.as_mut().map(|r| r as &mut dyn grainlogic::dynamics::Observer),
+        };
+        let mut e =
+            ev.evaluate(&genome, opts).with_context(|| format!("evaluating {genome} in {}", ev.loaded.origin))?;
+        let traces = e.traces.take();
+        let mut live = None;
+        if let Some(r) = recorder {
+            let path = r.finish(&ev, &e, traces.as_ref().and_then(|t| t.modes.as_ref()))?;
+            eprintln!("recorded {}", path.display());
+            if wants_viewer {
+                live = Some(grainlogic::record::Recording::read(&path)?);
+            }
+        } else if wants_viewer {
+            live = Some(grainlogic::record::in_memory(&ev, &genome, modes)?.1);
+        }
+        (e, live)
     };
-    let mut e = ev.evaluate(&genome, opts).with_context(|| format!("evaluating {genome} in {}", ev.loaded.origin))?;
-    let traces = e.traces.take();
-    if let Some(r) = recorder {
-        let path = r.finish(&ev, &e, traces.as_ref().and_then(|t| t.modes.as_ref()))?;
-        eprintln!("recorded {}", path.display());
+    if let (Some(t), Some(rec)) = (&target, live) {
+        show(t, &rec)?;
     }
     match format {
         Format::Json => println!("{}", serde_json::to_string_pretty(&e)?),
         Format::Text => print!("{}", grainlogic::report::evaluation_text(&e)),
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Show a recording (read back or gathered live) in the viewer; returns its number of cases.
+fn show(target: &grainlogic::viz::Target, rec: &grainlogic::record::Recording) -> Result<usize> {
+    let view = grainlogic::viz::EvaluationView::from_recording(rec)?;
+    let viewer = grainlogic::viz::Viewer::open(target, &format!("{} {}", view.scene, view.genome))?;
+    viewer.log_evaluation(&view)?;
+    viewer.close()?;
+    Ok(view.cases.len())
 }
 
 fn analyse(files: &[PathBuf], omega: Option<f64>, estimator: Option<&str>, format: Format) -> Result<ExitCode> {
@@ -501,6 +614,7 @@ struct EvolveArgs {
     record: RecordWhich,
     resume: bool,
     stop_after: Option<usize>,
+    rerun: Option<String>,
 }
 
 /// Progress bars on a terminal; nothing otherwise.
@@ -556,6 +670,36 @@ impl grainlogic::search::Observer for Bars {
         b.set_prefix(replicate.to_string());
         b.set_position(log.generation as u64 + 1);
         b.set_message(format!("best {:.4} | {:.0} evals/s", log.best_fitness, rate));
+    }
+}
+
+/// Progress bars plus, per generation, the viewer.
+struct ViewerObserver<'a> {
+    bars: &'a mut Bars,
+    viewer: &'a grainlogic::viz::Viewer,
+    ev: &'a Evaluator,
+    error: Option<grainlogic::Error>,
+}
+
+impl grainlogic::search::Observer for ViewerObserver<'_> {
+    fn generation(&mut self, replicate: usize, log: &grainlogic::search::GenerationLog, total: usize) {
+        self.bars.generation(replicate, log, total);
+        let view = self.ev.genome(&log.best_genome).and_then(|g| {
+            let e = self.ev.evaluate(&g, Options::default())?;
+            let sys = grainlogic::system::System::new(self.ev.scene(), &g);
+            Ok(grainlogic::viz::EvaluationView {
+                genome: e.genome.clone(),
+                x0: e.relaxed.x.clone(),
+                y0: e.relaxed.y.clone(),
+                radius: sys.radius.clone(),
+                bits: g.bits.clone(),
+                ..Default::default()
+            })
+        });
+        let r = view.and_then(|v| self.viewer.log_generation(replicate, log, Some(&v)));
+        if let Err(e) = r {
+            self.error.get_or_insert(e);
+        }
     }
 }
 
@@ -626,7 +770,20 @@ fn evolve(scene: &str, a: EvolveArgs, format: Format) -> Result<ExitCode> {
         cfg.out.display()
     );
     let mut bars = Bars::new();
-    let summary = grainlogic::search::evolve(&ev, &cfg, &mut bars)?;
+    let summary = match &a.rerun {
+        None => grainlogic::search::evolve(&ev, &cfg, &mut bars)?,
+        Some(t) => {
+            let target = grainlogic::viz::Target::parse(t)?;
+            let viewer = grainlogic::viz::Viewer::open(&target, &format!("evolve {}", ev.scene().name))?;
+            let mut obs = ViewerObserver { bars: &mut bars, viewer: &viewer, ev: &ev, error: None };
+            let s = grainlogic::search::evolve(&ev, &cfg, &mut obs)?;
+            if let Some(e) = obs.error.take() {
+                return Err(e.into());
+            }
+            viewer.close()?;
+            s
+        }
+    };
     bars.finish();
     match format {
         Format::Json => println!("{}", serde_json::to_string_pretty(&summary)?),

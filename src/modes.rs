@@ -80,3 +80,60 @@ pub fn band_gap(freqs: &[f64]) -> Option<BandGap> {
     }
     best
 }
+
+fn weighted_hessian(sys: &System, x: &[f64], y: &[f64], which: &[EffectName]) -> nalgebra::DMatrix<f64> {
+    let mut k = sys.hessian(x, y, which);
+    let n2 = 2 * sys.n;
+    let w: Vec<f64> = (0..n2).map(|d| 1.0 / sys.mass[d / 2].sqrt()).collect();
+    for a in 0..n2 {
+        for b in 0..n2 {
+            k[(a, b)] *= w[a] * w[b];
+        }
+    }
+    k
+}
+
+/// An upper bound on the largest eigenfrequency of `M^-1/2 K M^-1/2`
+/// (Gershgorin's circles), without an eigensolve.
+pub fn max_frequency_upper(sys: &System, x: &[f64], y: &[f64], which: &[EffectName]) -> f64 {
+    let k = weighted_hessian(sys, x, y, which);
+    let n2 = k.nrows();
+    (0..n2).map(|a| (0..n2).map(|b| k[(a, b)].abs()).sum::<f64>()).fold(0.0, f64::max).sqrt()
+}
+
+/// A lower bound on the largest eigenfrequency: a power iteration, whose
+/// Rayleigh quotients never exceed the largest |eigenvalue| and converge to it.
+pub fn max_frequency_lower(sys: &System, x: &[f64], y: &[f64], which: &[EffectName]) -> f64 {
+    let k = weighted_hessian(sys, x, y, which);
+    let n2 = k.nrows();
+    let mut v = nalgebra::DVector::<f64>::from_fn(n2, |i, _| 1.0 + 0.37 * ((i * 7919) % 13) as f64);
+    v /= v.norm();
+    let mut lambda: f64 = 0.0;
+    for _ in 0..300 {
+        let u = &k * &v;
+        let norm = u.norm();
+        if norm == 0.0 {
+            break;
+        }
+        lambda = lambda.max(v.dot(&u).abs());
+        v = u / norm;
+    }
+    lambda.sqrt()
+}
+
+/// Refuse a time step beyond velocity Verlet's stability limit `2/w_max`.
+/// The check is cheap when the step is below the limit of Gershgorin's
+/// bound, and otherwise uses a power-iteration estimate of `w_max` (a lower
+/// bound, so only a step that is certainly unstable is refused).
+pub fn check_stability(sys: &System, x: &[f64], y: &[f64], dt: f64) -> Result<(), Error> {
+    let which = sys.dynamic_effects();
+    let upper = max_frequency_upper(sys, x, y, &which);
+    if upper == 0.0 || dt * upper <= 2.0 {
+        return Ok(());
+    }
+    let lower = max_frequency_lower(sys, x, y, &which);
+    if dt * lower > 2.0 {
+        return Err(Error::UnstableStep { dt, limit: 2.0 / lower, w_max: lower });
+    }
+    Ok(())
+}

@@ -190,42 +190,14 @@ impl Recorder {
         if let Some(err) = self.error.take() {
             return Err(err);
         }
-        let scene = ev.scene();
         if !self.packing_written {
             self.write_packing(&e.relaxed.x, &e.relaxed.y)?;
         }
-        let gap =
-            |g: Option<crate::modes::BandGap>| g.map(|b| proto::BandGap { width: b.width, low: b.low, high: b.high });
         if let Some(m) = modes {
-            let (shapes, rows) = match &m.shapes {
-                Some(s) => (s.as_slice().to_vec(), s.nrows() as u32),
-                None => (Vec::new(), 0),
-            };
-            let msg = proto::Modes { frequencies: m.frequencies.clone(), band_gap: gap(m.band_gap), shapes, rows };
             let ch = self.channel("Modes", topics::MODES)?;
-            self.write(ch, 0, &msg)?;
+            self.write(ch, 0, &modes_message(m))?;
         }
-        let est = ev.estimator_settings(e.dt);
-        let msg = proto::Evaluation {
-            gains: e.gains.iter().map(|(k, v)| (k.clone(), *v)).collect(),
-            fitness_name: e.fitness.name.clone(),
-            fitness_value: e.fitness.value,
-            estimator: e.estimator.clone(),
-            window: est.window,
-            settle: est.settle,
-            omega: e.omega,
-            amplitude: scene.drive.amplitude,
-            dt: e.dt,
-            steps: e.steps as u64,
-            record_every: self.every as u64,
-            relaxations: e.work.relaxations as u64,
-            cases: e.work.cases as u64,
-            eigensolves: e.work.eigensolves as u64,
-            work_steps: e.work.steps as u64,
-            seconds: e.seconds,
-            band_gap: gap(e.band_gap),
-            result_json: serde_json::to_string(e).expect("serializable"),
-        };
+        let msg = evaluation_message(ev, e, self.every);
         let ch = self.channel("Evaluation", topics::EVALUATION)?;
         let t = log_time(self.last_time);
         self.write(ch, t, &msg)?;
@@ -281,52 +253,8 @@ impl Recorder {
         Ok(())
     }
 
-    /// The `/packing` message of the run starting at `(x, y)`.
-    fn packing_message(&self, x: &[f64], y: &[f64]) -> proto::Packing {
-        let scene = &self.scene.scene;
-        let sys = System::new(scene, &self.genome);
-        proto::Packing {
-            x: x.to_vec(),
-            y: y.to_vec(),
-            radius: sys.radius.clone(),
-            mass: sys.mass.clone(),
-            stiffness: sys.stiffness.clone(),
-            lx: sys.boundary.lx,
-            ly: sys.boundary.ly,
-            periodic_x: sys.boundary.periodic_x,
-            contrast: match scene.material.contrast {
-                Contrast::Mass => "mass".into(),
-                Contrast::Stiffness => "stiffness".into(),
-            },
-            inputs: scene.ports.inputs.iter().map(|&i| i as u32).collect(),
-            output: scene.ports.output as u32,
-            direction: match scene.ports.direction {
-                Direction::X => "x".into(),
-                Direction::Y => "y".into(),
-            },
-            mode_effects: scene
-                .mode_effects()
-                .iter()
-                .map(|m| {
-                    match m {
-                        EffectName::Contact => "contact",
-                        EffectName::Walls => "walls",
-                        EffectName::Tether => "tether",
-                    }
-                    .to_string()
-                })
-                .collect(),
-            tether_k: sys.effects.tether.unwrap_or(0.0),
-            damping_b: sys.effects.damping.unwrap_or(0.0),
-            pair_rule: match scene.material.pair_rule {
-                PairRule::Series => "series".into(),
-                PairRule::Mean => "mean".into(),
-            },
-        }
-    }
-
     fn write_packing(&mut self, x: &[f64], y: &[f64]) -> Result<(), Error> {
-        let msg = self.packing_message(x, y);
+        let msg = packing_message(&self.scene, &self.genome, x, y);
         let ch = self.channel("Packing", topics::PACKING)?;
         self.write(ch, 0, &msg)?;
         self.packing_written = true;
@@ -375,6 +303,147 @@ impl Drop for Recorder {
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
+}
+
+/// The `/packing` message of the run starting at `(x, y)`.
+pub fn packing_message(loaded: &LoadedScene, genome: &Genome, x: &[f64], y: &[f64]) -> proto::Packing {
+    let scene = &loaded.scene;
+    let sys = System::new(scene, genome);
+    proto::Packing {
+        x: x.to_vec(),
+        y: y.to_vec(),
+        radius: sys.radius.clone(),
+        mass: sys.mass.clone(),
+        stiffness: sys.stiffness.clone(),
+        lx: sys.boundary.lx,
+        ly: sys.boundary.ly,
+        periodic_x: sys.boundary.periodic_x,
+        contrast: match scene.material.contrast {
+            Contrast::Mass => "mass".into(),
+            Contrast::Stiffness => "stiffness".into(),
+        },
+        inputs: scene.ports.inputs.iter().map(|&i| i as u32).collect(),
+        output: scene.ports.output as u32,
+        direction: match scene.ports.direction {
+            Direction::X => "x".into(),
+            Direction::Y => "y".into(),
+        },
+        mode_effects: scene
+            .mode_effects()
+            .iter()
+            .map(|m| {
+                match m {
+                    EffectName::Contact => "contact",
+                    EffectName::Walls => "walls",
+                    EffectName::Tether => "tether",
+                }
+                .to_string()
+            })
+            .collect(),
+        tether_k: sys.effects.tether.unwrap_or(0.0),
+        damping_b: sys.effects.damping.unwrap_or(0.0),
+        pair_rule: match scene.material.pair_rule {
+            PairRule::Series => "series".into(),
+            PairRule::Mean => "mean".into(),
+        },
+    }
+}
+
+fn gap_message(g: Option<crate::modes::BandGap>) -> Option<proto::BandGap> {
+    g.map(|b| proto::BandGap { width: b.width, low: b.low, high: b.high })
+}
+
+/// The `/modes` message.
+pub fn modes_message(m: &Modes) -> proto::Modes {
+    let (shapes, rows) = match &m.shapes {
+        Some(s) => (s.as_slice().to_vec(), s.nrows() as u32),
+        None => (Vec::new(), 0),
+    };
+    proto::Modes { frequencies: m.frequencies.clone(), band_gap: gap_message(m.band_gap), shapes, rows }
+}
+
+/// The `/evaluation` message of an evaluation recorded every `every` steps.
+pub fn evaluation_message(ev: &Evaluator, e: &Evaluation, every: usize) -> proto::Evaluation {
+    let est = ev.estimator_settings(e.dt);
+    proto::Evaluation {
+        gains: e.gains.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+        fitness_name: e.fitness.name.clone(),
+        fitness_value: e.fitness.value,
+        estimator: e.estimator.clone(),
+        window: est.window,
+        settle: est.settle,
+        omega: e.omega,
+        amplitude: ev.scene().drive.amplitude,
+        dt: e.dt,
+        steps: e.steps as u64,
+        record_every: every as u64,
+        relaxations: e.work.relaxations as u64,
+        cases: e.work.cases as u64,
+        eigensolves: e.work.eigensolves as u64,
+        work_steps: e.work.steps as u64,
+        seconds: e.seconds,
+        band_gap: gap_message(e.band_gap),
+        result_json: serde_json::to_string(e).expect("serializable"),
+    }
+}
+
+/// Evaluate `genome` and gather, in memory, what a full-rate recording of
+/// it would hold (the same messages), with the evaluation.
+pub fn in_memory(ev: &Evaluator, genome: &Genome, modes: bool) -> Result<(Evaluation, Recording), Error> {
+    struct Collect {
+        info: Option<RunInfo>,
+        rec: Recording,
+        scene: LoadedScene,
+        genome: Genome,
+    }
+    impl Observer for Collect {
+        fn start(&mut self, info: &RunInfo) {
+            self.rec.packing = Some(packing_message(&self.scene, &self.genome, &info.x0, &info.y0));
+            self.info = Some(info.clone());
+        }
+        fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
+            let info = self.info.as_ref().expect("start() comes first");
+            let label = info.labels[lane].clone();
+            let time = step as f64 * info.dt;
+            let along = |i: usize| if info.direction == Direction::Y { y[i] } else { x[i] };
+            self.rec.drives.entry(label.clone()).or_default().push(proto::Drive {
+                step: step as u64,
+                time,
+                particle: info.inputs.iter().map(|&i| i as u32).collect(),
+                position: info.inputs.iter().map(|&i| along(i)).collect(),
+                amplitude: info.amplitudes[lane].to_vec(),
+            });
+            self.rec.outputs.entry(label.clone()).or_default().push(along(info.output));
+            self.rec.frames.entry(label).or_default().push(proto::Frame {
+                step: step as u64,
+                time,
+                x: x.to_vec(),
+                y: y.to_vec(),
+            });
+        }
+    }
+    let mut c = Collect { info: None, rec: Recording::default(), scene: ev.loaded.clone(), genome: genome.clone() };
+    c.rec.scene = Some(proto::Scene {
+        toml: ev.loaded.source.clone(),
+        preset: ev.loaded.preset.clone().unwrap_or_default(),
+        genome: genome.to_string(),
+        tool_version: crate::VERSION.to_string(),
+        origin: ev.loaded.origin.clone(),
+        schema_version: SCHEMA_VERSION,
+    });
+    let mut e = ev.evaluate(
+        genome,
+        crate::evaluate::Options { modes, keep_traces: true, observer: Some(&mut c), ..Default::default() },
+    )?;
+    let m = e.traces.take().and_then(|t| t.modes);
+    let mut rec = c.rec;
+    if rec.packing.is_none() {
+        rec.packing = Some(packing_message(&ev.loaded, genome, &e.relaxed.x, &e.relaxed.y));
+    }
+    rec.modes = m.as_ref().map(modes_message);
+    rec.evaluation = Some(evaluation_message(ev, &e, 1));
+    rec.path = PathBuf::from(format!("(live evaluation of {genome})"));
+    Ok((e, rec))
 }
 
 /// A recording read back.

@@ -76,8 +76,15 @@ fn steepest_descent(sys: &System, p: &Relaxation, list: NeighborList) -> Relaxed
 
 fn fire(sys: &System, p: &Relaxation, min_pair_k: f64, list: NeighborList) -> Relaxed {
     let n = sys.n;
-    let dt0 = p.fire_dt0 * sys.diameter * min_pair_k.sqrt();
-    let (dt_max, dt_min) = (p.fire_dt_max * dt0, p.fire_dt_min * dt0);
+    // The published step rule, kept below the Verlet stability limit of the
+    // stiffest contacts (Gershgorin's bound on w_max, unit masses): for the
+    // paper's materials the cap is not reached.
+    let mut unit = sys.clone();
+    unit.mass = vec![1.0; sys.n];
+    let w_upper = crate::modes::max_frequency_upper(&unit, &sys.site_x, &sys.site_y, &sys.dynamic_effects());
+    let cap = if w_upper > 0.0 { 1.8 / w_upper } else { f64::INFINITY };
+    let dt0 = (p.fire_dt0 * sys.diameter * min_pair_k.sqrt()).min(cap);
+    let (dt_max, dt_min) = ((p.fire_dt_max * dt0).min(cap), p.fire_dt_min * dt0);
     let mut x: Lanes<1> = crate::kernel::to_lanes(&sys.site_x);
     let mut y: Lanes<1> = crate::kernel::to_lanes(&sys.site_y);
     let (mut vx, mut vy) = (vec![0.0; n], vec![0.0; n]);

@@ -33,6 +33,34 @@ pub fn evaluation_text(e: &Evaluation) -> String {
             if t.chaotic { "  CHAOTIC: gains not trustworthy" } else { "  (regular)" }
         );
     }
+    if let Some(a) = &e.adaptive {
+        let _ = writeln!(
+            s,
+            "adaptive  {} steps per case: gains change by {:.2e} (relative) from the run half as long, tolerance {:.1e}{}",
+            a.steps,
+            a.error_estimate,
+            a.tolerance,
+            if a.converged { "" } else { "  NOT converged (max_steps reached)" }
+        );
+    }
+    for (case, x) in &e.extremes {
+        if x.min_wall_gap < 0.0 {
+            let _ = writeln!(
+                s,
+                "warning   disk {} crossed a wall by step {} in case {case} (its centre {:.3} radii beyond it)",
+                x.min_wall_gap_disk, x.min_wall_gap_step, -x.min_wall_gap
+            );
+        }
+        if x.max_overlap >= 0.5 {
+            let [i, j] = x.max_overlap_pair;
+            let _ = writeln!(
+                s,
+                "warning   disks {i} and {j} overlap by {:.0}% of a diameter by step {} in case {case}",
+                100.0 * x.max_overlap,
+                x.max_overlap_step
+            );
+        }
+    }
     let r = &e.relaxation;
     let _ = writeln!(
         s,

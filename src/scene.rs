@@ -405,6 +405,13 @@ pub struct Integration {
     pub scheme: Scheme,
     /// Contact search. Default: "exact".
     pub neighbor_list: NeighborList,
+    /// Adaptive mode: if set, the time step is "auto" (whatever `dt` says) and the run is doubled
+    /// until the lock-in gains change by less than this (relative) between
+    /// a run and one half as long; the gains come with that error estimate.
+    /// Default: none.
+    pub tolerance: Option<f64>,
+    /// Adaptive mode: the longest run (steps per case). Default: 4194304.
+    pub max_steps: usize,
 }
 
 impl Default for Integration {
@@ -415,6 +422,8 @@ impl Default for Integration {
             steps: 10_000,
             scheme: Scheme::Paper,
             neighbor_list: NeighborList::Exact,
+            tolerance: None,
+            max_steps: 1 << 22,
         }
     }
 }
@@ -743,6 +752,9 @@ impl Scene {
             TimeStep::Auto => {}
         }
         positive("integration.auto_safety", self.integration.auto_safety)?;
+        if let Some(t) = self.integration.tolerance {
+            positive("integration.tolerance", t)?;
+        }
         if self.integration.auto_safety >= 1.0 {
             return Err(format!(
                 "`integration.auto_safety` must be below 1 (a fraction of the stability limit), got {}",

@@ -121,6 +121,7 @@ fn run_config(dt: f64, steps: usize, scheme: Scheme) -> RunConfig {
         inputs: [0, 1],
         output: 2,
         direction: Direction::X,
+        initial_velocity: None,
     }
 }
 

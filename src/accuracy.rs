@@ -1,0 +1,501 @@
+//! `grainlogic bench accuracy`: what accuracy costs in time.
+//!
+//! Random genomes are evaluated under a grid of numerical settings and
+//! compared with a converged reference (second-order scheme, small step,
+//! long lock-in), itself checked by halving its step and doubling its
+//! length.
+
+use crate::error::Error;
+use crate::evaluate::{drive_signal, Evaluator, Options};
+use crate::genome::Genome;
+use crate::measure::EstimatorSettings;
+use crate::scene::{Case, Estimator, LoadedScene, NeighborList, Scheme, TimeStep};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// One numerical setting.
+#[derive(Debug, Clone, Serialize)]
+pub struct Setting {
+    /// Short label.
+    pub label: String,
+    /// Estimator name ("paper", "lock-in", "adaptive").
+    pub estimator: String,
+    /// Scheme name.
+    pub scheme: String,
+    /// Time step as a fraction of D (0 for adaptive).
+    pub dt_over_d: f64,
+    /// Steps per case (initial steps for adaptive).
+    pub steps: usize,
+    /// Neighbour list.
+    pub neighbor_list: String,
+    /// Recording decimation applied before measuring.
+    pub record_every: usize,
+    /// Adaptive tolerance.
+    pub tolerance: Option<f64>,
+}
+
+/// One row of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    /// The setting.
+    pub setting: Setting,
+    /// Seconds per evaluation (one thread).
+    pub seconds_per_eval: f64,
+    /// Median relative error of the gains against the reference.
+    pub median_gain_error: f64,
+    /// Worst relative error of the gains.
+    pub worst_gain_error: f64,
+    /// Median relative error of the fitness.
+    pub median_fitness_error: f64,
+    /// Worst relative error of the fitness.
+    pub worst_fitness_error: f64,
+    /// Spearman rank correlation of the fitness with the reference's.
+    pub spearman: f64,
+    /// Evaluations flagged chaotic by a perturbed twin (eps = 1e-12),
+    /// for settings of at most 10^5 steps.
+    pub chaotic: Option<usize>,
+}
+
+/// The whole report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// Scene.
+    pub scene: String,
+    /// Genomes compared.
+    pub genomes: Vec<String>,
+    /// Seed.
+    pub seed: u64,
+    /// The reference setting.
+    pub reference: Setting,
+    /// Largest relative change of a gain when the reference's step is halved
+    /// and its length doubled (it is converged when this is small).
+    pub reference_convergence: f64,
+    /// Rows.
+    pub rows: Vec<Row>,
+    /// Convergence orders measured from the step sweeps, by scheme.
+    pub orders: BTreeMap<String, f64>,
+    /// How many of the reference's top designs the paper's numerics also rank top.
+    pub paper_top_overlap: (usize, usize),
+    /// Plain statement about the paper's numerics.
+    pub paper_statement: String,
+}
+
+fn scene_with(base: &LoadedScene, s: &Setting) -> LoadedScene {
+    let mut l = base.clone();
+    let i = &mut l.scene.integration;
+    i.dt = if s.tolerance.is_some() { TimeStep::Auto } else { TimeStep::Fraction(s.dt_over_d) };
+    i.steps = s.steps;
+    i.scheme = if s.scheme == "second-order" { Scheme::SecondOrder } else { Scheme::Paper };
+    i.neighbor_list = if s.neighbor_list == "published" { NeighborList::Published } else { NeighborList::Exact };
+    i.tolerance = s.tolerance;
+    l.scene.measurement.estimator = if s.estimator == "paper" { Estimator::Paper } else { Estimator::LockIn };
+    l.scene.measurement.settle = None;
+    l
+}
+
+fn setting(label: &str, est: &str, scheme: &str, frac: f64, steps: usize, list: &str) -> Setting {
+    Setting {
+        label: label.into(),
+        estimator: est.into(),
+        scheme: scheme.into(),
+        dt_over_d: frac,
+        steps,
+        neighbor_list: list.into(),
+        record_every: 1,
+        tolerance: None,
+    }
+}
+
+/// Evaluate genomes under a setting: gains and fitness per genome, seconds per evaluation.
+#[allow(clippy::type_complexity)]
+fn run(
+    base: &LoadedScene,
+    s: &Setting,
+    genomes: &[Genome],
+    twin: bool,
+) -> Result<(Vec<BTreeMap<String, f64>>, Vec<f64>, f64, Option<usize>), Error> {
+    let ev = Evaluator::new(scene_with(base, s));
+    let t = Instant::now();
+    let results: Vec<Result<(BTreeMap<String, f64>, f64, bool), Error>> = genomes
+        .par_iter()
+        .map(|g| {
+            let tw = Instant::now();
+            let mut e = ev.evaluate(g, Options { keep_traces: s.record_every > 1, ..Options::default() })?;
+            let _ = tw;
+            let mut gains = e.gains.clone();
+            if s.record_every > 1 {
+                gains = decimated_gains(&ev, &mut e, s.record_every)?;
+            }
+            let fit = crate::evaluate::fitness_value(ev.scene().fitness.kind, &gains, e.band_gap);
+            let chaotic = if twin {
+                ev.evaluate(g, Options { twin: Some(1e-12), ..Options::default() })?.twin.is_some_and(|t| t.chaotic)
+            } else {
+                false
+            };
+            Ok((gains, fit, chaotic))
+        })
+        .collect();
+    let wall = t.elapsed().as_secs_f64();
+    let mut gains = Vec::new();
+    let mut fits = Vec::new();
+    let mut chaotic = 0;
+    for r in results {
+        let (g, f, c) = r?;
+        gains.push(g);
+        fits.push(f);
+        chaotic += usize::from(c);
+    }
+    // Wall time on all threads, scaled to one thread; twin runs excluded.
+    let per = wall * rayon::current_num_threads() as f64 / genomes.len() as f64 / if twin { 2.0 } else { 1.0 };
+    Ok((gains, fits, per, twin.then_some(chaotic)))
+}
+
+/// Gains measured on every k-th sample only, as from a decimated recording.
+fn decimated_gains(
+    ev: &Evaluator,
+    e: &mut crate::evaluate::Evaluation,
+    k: usize,
+) -> Result<BTreeMap<String, f64>, Error> {
+    let scene = ev.scene();
+    let traces = e.traces.take().unwrap_or_default();
+    let mut est: EstimatorSettings = ev.settings_for(e.dt, e.steps, None);
+    est.dt *= k as f64;
+    let mut out = BTreeMap::new();
+    for (case, signal) in &traces.output {
+        let s: Vec<f64> = signal.iter().step_by(k).copied().collect();
+        let mut denom = 0.0;
+        for (b, &i) in case.bits().iter().zip(&scene.ports.inputs) {
+            if *b {
+                let base = match scene.ports.direction {
+                    crate::scene::Direction::X => e.relaxed.x[i],
+                    crate::scene::Direction::Y => e.relaxed.y[i],
+                };
+                let d: Vec<f64> =
+                    drive_signal(base, scene.drive.amplitude, e.omega, e.dt, e.steps).into_iter().step_by(k).collect();
+                denom += est.amplitude(&d)?;
+            }
+        }
+        out.insert(case.gain_key().to_string(), crate::fitness::safe_ratio(est.amplitude(&s)?, denom));
+    }
+    Ok(out)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn ranks(v: &[f64]) -> Vec<f64> {
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+    let mut r = vec![0.0; v.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+            j += 1;
+        }
+        let avg = (i + j) as f64 / 2.0 + 1.0;
+        for &k in &idx[i..=j] {
+            r[k] = avg;
+        }
+        i = j + 1;
+    }
+    r
+}
+
+/// Spearman's rank correlation (Pearson on average ranks).
+pub fn spearman(a: &[f64], b: &[f64]) -> f64 {
+    let (ra, rb) = (ranks(a), ranks(b));
+    let n = ra.len() as f64;
+    let (ma, mb) = (ra.iter().sum::<f64>() / n, rb.iter().sum::<f64>() / n);
+    let cov: f64 = ra.iter().zip(&rb).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = ra.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = rb.iter().map(|y| (y - mb).powi(2)).sum();
+    if va == 0.0 || vb == 0.0 {
+        return 0.0;
+    }
+    cov / (va * vb).sqrt()
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    if b == 0.0 {
+        a.abs()
+    } else {
+        ((a - b) / b).abs()
+    }
+}
+
+/// Build the report: `genomes` random genomes of `base` from `seed`.
+pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn FnMut(&str)) -> Result<Report, Error> {
+    let genomes = crate::bench::genomes(&base.scene, count, seed);
+    let paper_list =
+        if base.scene.integration.neighbor_list == NeighborList::Published { "published" } else { "exact" };
+    // Heavy disks need long runs to settle (decay time 2m/B).
+    let mmax = base.scene.material.values.iter().cloned().fold(1.0, f64::max);
+    let b = base.scene.effects.damping.as_ref().map(|d| d.b).unwrap_or(1.0).max(1e-3);
+    let is_mass = base.scene.material.contrast == crate::scene::Contrast::Mass;
+    let t_ref = 15.0 * 2.0 * if is_mass { mmax } else { 1.0 } / b;
+    let diameter = crate::system::System::new(&base.scene, &genomes[0]).diameter;
+    let steps_for = |frac: f64, t: f64| ((t / (frac * diameter)).ceil() as usize).max(1000);
+    let reference =
+        setting("reference", "lock-in", "second-order", 1.0 / 160.0, steps_for(1.0 / 160.0, t_ref), "exact");
+    progress("reference");
+    let (ref_gains, ref_fit, _, _) = run(base, &reference, &genomes, false)?;
+    progress("reference check (half step, twice the length)");
+    let check = setting("check", "lock-in", "second-order", 1.0 / 320.0, steps_for(1.0 / 320.0, 2.0 * t_ref), "exact");
+    let (chk_gains, _, _, _) = run(base, &check, &genomes, false)?;
+    let reference_convergence = ref_gains
+        .iter()
+        .zip(&chk_gains)
+        .flat_map(|(a, b)| a.iter().map(move |(k, v)| rel(*v, b[k])))
+        .fold(0.0, f64::max);
+
+    let mut settings = vec![setting("paper numerics", "paper", "paper", 1.0 / 40.0, 10_000, paper_list)];
+    settings.push(setting("paper numerics, exact list", "paper", "paper", 1.0 / 40.0, 10_000, "exact"));
+    settings.push(setting("paper scheme, lock-in", "lock-in", "paper", 1.0 / 40.0, 10_000, "exact"));
+    for (est, len) in
+        [("paper", 1_000), ("lock-in", 1_000), ("paper", 100_000), ("lock-in", 100_000), ("lock-in", 1_000_000)]
+    {
+        settings.push(setting(&format!("{len} steps"), est, "second-order", 1.0 / 40.0, len, "exact"));
+    }
+    for frac in [10.0, 20.0, 40.0, 80.0, 160.0, 320.0, 640.0] {
+        for scheme in ["paper", "second-order"] {
+            if scheme == "second-order" && frac > 160.0 {
+                continue;
+            }
+            let f = 1.0 / frac;
+            settings.push(setting(&format!("D/{frac}"), "lock-in", scheme, f, steps_for(f, t_ref), "exact"));
+        }
+    }
+    for k in [10, 100] {
+        let mut s = setting(&format!("recorded every {k}"), "paper", "paper", 1.0 / 40.0, 10_000, paper_list);
+        s.record_every = k;
+        settings.push(s);
+    }
+    for tol in [1e-3, 1e-5] {
+        let mut s = setting(&format!("adaptive {tol:.0e}"), "adaptive", "second-order", 0.0, 4096, "exact");
+        s.tolerance = Some(tol);
+        settings.push(s);
+    }
+    let mut rows = Vec::new();
+    for s in settings {
+        progress(&s.label);
+        let twin = s.steps <= 100_000 && s.tolerance.is_none();
+        let (gains, fits, secs, chaotic) = run(base, &s, &genomes, twin)?;
+        let gerr: Vec<f64> =
+            gains.iter().zip(&ref_gains).flat_map(|(a, b)| a.iter().map(move |(k, v)| rel(*v, b[k]))).collect();
+        let ferr: Vec<f64> = fits.iter().zip(&ref_fit).map(|(a, b)| rel(*a, *b)).collect();
+        rows.push(Row {
+            seconds_per_eval: secs,
+            median_gain_error: median(gerr.clone()),
+            worst_gain_error: gerr.iter().cloned().fold(0.0, f64::max),
+            median_fitness_error: median(ferr.clone()),
+            worst_fitness_error: ferr.iter().cloned().fold(0.0, f64::max),
+            spearman: spearman(&fits, &ref_fit),
+            chaotic,
+            setting: s,
+        });
+    }
+    let mut orders = BTreeMap::new();
+    for scheme in ["paper", "second-order"] {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| r.setting.scheme == scheme && r.setting.label.starts_with("D/") && r.median_gain_error > 0.0)
+            .map(|r| (r.setting.dt_over_d.ln(), r.median_gain_error.ln()))
+            .collect();
+        // Slope over the steps whose error is still well above the reference's own.
+        let usable: Vec<(f64, f64)> =
+            pts.iter().copied().filter(|(_, e)| e.exp() > 30.0 * reference_convergence.max(1e-12)).collect();
+        if usable.len() >= 2 {
+            let n = usable.len() as f64;
+            let (mx, my) = (usable.iter().map(|p| p.0).sum::<f64>() / n, usable.iter().map(|p| p.1).sum::<f64>() / n);
+            let sxy: f64 = usable.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+            let sxx: f64 = usable.iter().map(|p| (p.0 - mx).powi(2)).sum();
+            orders.insert(scheme.to_string(), sxy / sxx);
+        }
+    }
+    let (_, paper_fit, _, _) = run(base, &rows[0].setting, &genomes, false)?;
+    let top = (genomes.len() / 4).max(1);
+    let best = |f: &[f64]| {
+        let mut i: Vec<usize> = (0..f.len()).collect();
+        i.sort_by(|&a, &b| f[b].total_cmp(&f[a]));
+        i.truncate(top);
+        i
+    };
+    let (bp, br) = (best(&paper_fit), best(&ref_fit));
+    let overlap = bp.iter().filter(|i| br.contains(i)).count();
+    let p = &rows[0];
+    let paper_statement = format!(
+        "With the paper's numerics (D/40, 10^4 steps, FFT interpolation) the fitness of {} random {} genomes is off from the converged value by a median {:.1}% and at worst {:.1}% (gains: median {:.1}%, worst {:.1}%); its ranking correlates with the converged one at Spearman {:.3}, and {} of the converged top {} are also its top {}.",
+        genomes.len(),
+        base.scene.name,
+        100.0 * p.median_fitness_error,
+        100.0 * p.worst_fitness_error,
+        100.0 * p.median_gain_error,
+        100.0 * p.worst_gain_error,
+        p.spearman,
+        overlap,
+        top,
+        top
+    );
+    Ok(Report {
+        scene: base.scene.name.clone(),
+        genomes: genomes.iter().map(|g| g.to_string()).collect(),
+        seed,
+        reference,
+        reference_convergence,
+        rows,
+        orders,
+        paper_top_overlap: (overlap, top),
+        paper_statement,
+    })
+}
+
+/// The report as a table for people.
+pub fn table(r: &Report) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "scene {} ({} genomes, seed {}); reference: second-order, D/160, {} steps, lock-in; halving its step and doubling its length changes a gain by at most {:.1e}",
+        r.scene,
+        r.genomes.len(),
+        r.seed,
+        r.reference.steps,
+        r.reference_convergence
+    );
+    let _ = writeln!(
+        s,
+        "{:<28} {:<9} {:<13} {:>8} {:>9} {:>10} {:>10} {:>10} {:>10} {:>8} {:>7}",
+        "setting",
+        "estimator",
+        "scheme",
+        "steps",
+        "ms/eval",
+        "gain med",
+        "gain max",
+        "fit med",
+        "fit max",
+        "spearman",
+        "chaotic"
+    );
+    for row in &r.rows {
+        let st = &row.setting;
+        let _ = writeln!(
+            s,
+            "{:<28} {:<9} {:<13} {:>8} {:>9.2} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>8.3} {:>7}",
+            st.label,
+            st.estimator,
+            st.scheme,
+            st.steps,
+            row.seconds_per_eval * 1e3,
+            row.median_gain_error,
+            row.worst_gain_error,
+            row.median_fitness_error,
+            row.worst_fitness_error,
+            row.spearman,
+            row.chaotic.map(|c| c.to_string()).unwrap_or_else(|| "-".into())
+        );
+    }
+    for (k, v) in &r.orders {
+        let _ = writeln!(s, "convergence order of the {k} scheme (from the step sweep): {v:.2}");
+    }
+    let _ = writeln!(s, "{}", r.paper_statement);
+    s
+}
+
+/// The report as CSV.
+pub fn csv(r: &Report) -> String {
+    let mut s = String::from("setting,estimator,scheme,dt_over_d,steps,neighbor_list,record_every,tolerance,ms_per_eval,median_gain_error,worst_gain_error,median_fitness_error,worst_fitness_error,spearman,chaotic\n");
+    for row in &r.rows {
+        let st = &row.setting;
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            st.label,
+            st.estimator,
+            st.scheme,
+            st.dt_over_d,
+            st.steps,
+            st.neighbor_list,
+            st.record_every,
+            st.tolerance.map(|t| t.to_string()).unwrap_or_default(),
+            row.seconds_per_eval * 1e3,
+            row.median_gain_error,
+            row.worst_gain_error,
+            row.median_fitness_error,
+            row.worst_fitness_error,
+            row.spearman,
+            row.chaotic.map(|c| c.to_string()).unwrap_or_default()
+        ));
+    }
+    s
+}
+
+/// Error against time, log-log, one curve per estimator.
+pub fn plot(r: &Report) -> Result<String, Error> {
+    use plotters::prelude::*;
+    let err = |e: &dyn std::fmt::Debug| Error::Invalid(format!("drawing the accuracy plot: {e:?}"));
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 600)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(&e))?;
+        let pts: Vec<(f64, f64)> =
+            r.rows.iter().map(|x| (x.seconds_per_eval * 1e3, x.median_fitness_error.max(1e-12))).collect();
+        let (tlo, thi) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.0), b.max(p.0)));
+        let (elo, ehi) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{}: fitness error against cost", r.scene), ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d((tlo * 0.7..thi * 1.5).log_scale(), (elo * 0.5..ehi * 2.0).log_scale())
+            .map_err(|e| err(&e))?;
+        chart
+            .configure_mesh()
+            .x_desc("milliseconds per evaluation (one thread)")
+            .y_desc("median relative fitness error")
+            .draw()
+            .map_err(|e| err(&e))?;
+        let palette = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44)];
+        for (k, est) in ["paper", "lock-in", "adaptive"].iter().enumerate() {
+            let c = palette[k];
+            let mut p: Vec<(f64, f64)> = r
+                .rows
+                .iter()
+                .filter(|x| x.setting.estimator == *est)
+                .map(|x| (x.seconds_per_eval * 1e3, x.median_fitness_error.max(1e-12)))
+                .collect();
+            p.sort_by(|a, b| a.0.total_cmp(&b.0));
+            if p.is_empty() {
+                continue;
+            }
+            chart
+                .draw_series(p.iter().map(|&q| Circle::new(q, 4, c.filled())))
+                .map_err(|e| err(&e))?
+                .label(*est)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+            chart.draw_series(LineSeries::new(p, c)).map_err(|e| err(&e))?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| err(&e))?;
+        root.present().map_err(|e| err(&e))?;
+    }
+    let _ = Case::ALL;
+    Ok(svg)
+}

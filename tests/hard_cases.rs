@@ -1,0 +1,264 @@
+//! Numerically hard cases: extreme contrasts, long energy-conserving runs,
+//! large drives, difficult relaxations, degenerate modes, zero
+//! denominators, chaotic responses, and the work a scene does not call for.
+
+use grainlogic::dynamics::{self, RunConfig};
+use grainlogic::scene::{Contrast, Direction, EffectName, NeighborList, Scheme, TimeStep};
+use grainlogic::system::System;
+use grainlogic::{Evaluator, Genome, LoadedScene, Options, Scene};
+
+fn loaded(scene: Scene) -> LoadedScene {
+    let source = scene.to_toml();
+    LoadedScene { scene, source, preset: None, origin: "test".into() }
+}
+
+fn extreme(contrast: Contrast) -> Scene {
+    let mut s = Scene::load(if contrast == Contrast::Mass { "and-mass" } else { "and-stiffness" }).unwrap().scene;
+    s.material.values = [1.0, 1000.0];
+    s.integration.neighbor_list = NeighborList::Exact;
+    s.integration.steps = 40_000;
+    s.measurement.estimator = grainlogic::scene::Estimator::LockIn;
+    s
+}
+
+#[test]
+fn ratio_1000_runs_stay_finite_and_converge_with_an_automatic_step() {
+    for contrast in [Contrast::Stiffness, Contrast::Mass] {
+        let mut s = extreme(contrast);
+        s.integration.dt = TimeStep::Auto;
+        s.integration.scheme = Scheme::SecondOrder;
+        // A gentle drive: the comparison is of numerics, not of a chaotic
+        // response to contacts opening (see the twin test for that).
+        if contrast == Contrast::Stiffness {
+            s.drive.amplitude = 0.001;
+        }
+        let g = "101100111000101011110000111010";
+        let ev = Evaluator::new(loaded(s.clone()));
+        let a = ev.evaluate(&ev.genome(g).unwrap(), Options::default()).unwrap();
+        assert!(a.gains.values().all(|v| v.is_finite() && *v > 0.0), "{contrast:?}: {:?}", a.gains);
+        for x in a.extremes.values() {
+            assert!(x.max_overlap < 0.5 && x.min_wall_gap > 0.0, "{contrast:?}: bounded motion {x:?}");
+        }
+        // Half the step, the same simulated time: the gains agree.
+        s.integration.auto_safety /= 2.0;
+        s.integration.steps *= 2;
+        let ev = Evaluator::new(loaded(s));
+        let b = ev.evaluate(&ev.genome(g).unwrap(), Options::default()).unwrap();
+        assert!((b.dt - a.dt / 2.0).abs() < 1e-15);
+        for (k, v) in &a.gains {
+            let rel = (b.gains[k] - v).abs() / v;
+            assert!(rel < 1e-3, "{contrast:?} {k}: {v} vs {} at half the step ({rel:.2e})", b.gains[k]);
+        }
+    }
+}
+
+#[test]
+fn a_step_beyond_the_stability_limit_is_refused_clearly() {
+    let mut s = extreme(Contrast::Stiffness);
+    s.integration.dt = TimeStep::Fraction(0.5);
+    let ev = Evaluator::new(loaded(s));
+    let g = ev.genome("111111111111111111111111111111").unwrap();
+    let err = ev.evaluate(&g, Options::default()).unwrap_err().to_string();
+    assert!(err.contains("time step") && err.contains("stability limit"), "{err}");
+    // The command line: a non-zero exit, the step and the limit, no NaN.
+    let dir = std::env::temp_dir().join(format!("grainlogic-hard-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("unstable.toml");
+    let mut s = extreme(Contrast::Stiffness);
+    s.integration.dt = TimeStep::Fraction(0.5);
+    std::fs::write(&f, s.to_toml()).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_grainlogic"))
+        .args(["evaluate", "--genome", "111111111111111111111111111111", "--scene"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(
+        !out.status.success() && text.contains("stability limit") && !text.contains("NaN") && !text.contains("inf"),
+        "{text}"
+    );
+}
+
+#[test]
+fn without_drive_or_damping_energy_stays_in_a_band_without_drift() {
+    let mut s = Scene::load("and-stiffness").unwrap().scene;
+    s.effects.damping = None;
+    s.integration.neighbor_list = NeighborList::Exact;
+    let g = Genome::parse("101010010001010100010110001000", &s).unwrap();
+    let ev = Evaluator::new(loaded(s.clone()));
+    let relaxed = ev.evaluate(&g, Options::default()).unwrap().relaxed;
+    let sys = System::new(&s, &g);
+    let inputs = s.ports.inputs;
+    // A small random velocity on the free disks (the inputs are held still).
+    let mut state = 12345u64;
+    let mut rnd = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let (mut vx, mut vy) = (vec![0.0; sys.n], vec![0.0; sys.n]);
+    for i in 0..sys.n {
+        if !inputs.contains(&i) {
+            vx[i] = 0.02 * rnd();
+            vy[i] = 0.02 * rnd();
+        }
+    }
+    let dt = sys.diameter / 40.0;
+    let energy = |x: &[f64], y: &[f64], vx: &[f64], vy: &[f64]| {
+        let free: Vec<f64> = (0..sys.n).map(|i| if inputs.contains(&i) { 0.0 } else { 1.0 }).collect();
+        let ke: f64 = (0..sys.n).map(|i| free[i] * 0.5 * sys.mass[i] * (vx[i] * vx[i] + vy[i] * vy[i])).sum();
+        ke + sys.energy(x, y, &[EffectName::Contact, EffectName::Walls])
+    };
+    let e0 = energy(&relaxed.x, &relaxed.y, &vx, &vy);
+    let mut band = Vec::new();
+    for steps in [1_000usize, 10_000, 100_000, 1_000_000] {
+        let cfg = RunConfig {
+            dt,
+            steps,
+            scheme: Scheme::Paper,
+            neighbor_list: NeighborList::Exact,
+            omega: 7.0,
+            inputs,
+            output: s.ports.output,
+            direction: Direction::X,
+            initial_velocity: Some((vx.clone(), vy.clone())),
+        };
+        let r = dynamics::run::<1>(&sys, &relaxed.x, &relaxed.y, &cfg, [[0.0, 0.0]], ["none"], None).unwrap();
+        let [x, y, u, w] = &r.final_state;
+        band.push((energy(x, y, u, w) - e0) / e0);
+    }
+    // Velocity Verlet: bounded O(dt^2) fluctuation, no secular drift.
+    let worst = band.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    assert!(worst < 1e-3, "relative energy error {band:?}");
+    assert!(band[3].abs() < 3.0 * band[0].abs().max(band[1].abs()).max(1e-6), "no drift over 10^6 steps: {band:?}");
+}
+
+#[test]
+fn a_large_drive_keeps_disks_apart_and_says_who_crossed_a_wall() {
+    let mut s = Scene::load("and-mass").unwrap().scene;
+    s.drive.amplitude = 0.05;
+    let ev = Evaluator::new(loaded(s.clone()));
+    let e = ev.evaluate(&ev.genome("010101111111000110101110111110").unwrap(), Options::default()).unwrap();
+    assert!(e.gains.values().all(|g| g.is_finite()));
+    let text = grainlogic::report::evaluation_text(&e);
+    for (case, x) in &e.extremes {
+        // Contacts open and close. The driven inputs are moved kinematically
+        // half a diameter into their neighbours, so overlaps can be deep, but
+        // centres never pass through each other.
+        assert!(x.max_overlap > 0.0 && x.max_overlap < 1.0, "case {case}: {x:?}");
+        assert!(x.max_overlap_pair[0] != x.max_overlap_pair[1]);
+        // The soft walls can be pushed through; then the report says which disk, when, in which case.
+        if x.min_wall_gap < 0.0 {
+            let line =
+                format!("disk {} crossed a wall by step {} in case {case}", x.min_wall_gap_disk, x.min_wall_gap_step);
+            assert!(text.contains(&line), "the report should say {line:?}:\n{text}");
+        }
+        assert!(x.min_wall_gap > -1.0, "case {case}: a disk centre went a whole radius through a wall");
+    }
+    assert!(e.extremes.values().any(|x| x.min_wall_gap < 0.0), "this drive is known to push a disk through a wall");
+}
+
+#[test]
+fn fire_on_a_strongly_mixed_packing_converges_or_reports() {
+    let mut s = extreme(Contrast::Stiffness);
+    s.relaxation.max_steps = 200_000;
+    s.integration.dt = TimeStep::Auto;
+    let ev = Evaluator::new(loaded(s.clone()));
+    for g in ["101010101010101010101010101010", "110011001100110011001100110011"] {
+        let e = ev.evaluate(&ev.genome(g).unwrap(), Options::default()).unwrap();
+        let r = &e.relaxation;
+        assert!(r.residual.is_finite() && r.steps > 0);
+        assert!(r.converged == (r.residual < 1e-11), "{g}: {r:?}");
+    }
+    // Rattlers: without compression no disk is pressed, yet relaxation ends at once.
+    s.lattice.compression = 0.0;
+    let ev = Evaluator::new(loaded(s));
+    let e = ev.evaluate(&ev.genome("101010101010101010101010101010").unwrap(), Options::default()).unwrap();
+    assert!(e.relaxation.converged, "{:?}", e.relaxation);
+}
+
+#[test]
+fn degenerate_modes_of_a_ring_are_sorted_orthonormal_and_analytic() {
+    // One periodic row of 8 compressed disks, no walls: a ring of springs with
+    // longitudinal and (negative-stiffness) transverse branches.
+    let mut s = Scene::default();
+    s.lattice.rows = 1;
+    s.lattice.columns = 8;
+    s.lattice.compression = 0.05;
+    s.effects.walls = false;
+    s.ports.inputs = [0, 1];
+    s.ports.output = 2;
+    let g = Genome::parse("00000000", &s).unwrap();
+    let sys = System::new(&s, &g);
+    let (x, y) = (sys.site_x.clone(), sys.site_y.clone());
+    let m = grainlogic::modes::modes(&sys, &x, &y, &[EffectName::Contact], true).unwrap();
+    let n = 8;
+    let d0 = s.lattice.spacing;
+    let d = sys.diameter;
+    let a = 1.0 / (d * d);
+    let b = (1.0 - d0 / d) / (d * d0);
+    let mut want: Vec<f64> = (1..n)
+        .flat_map(|q| {
+            let s2 = (std::f64::consts::PI * q as f64 / n as f64).sin().powi(2);
+            [(4.0 * a * s2).sqrt(), (4.0 * b * s2).sqrt()]
+        })
+        .collect();
+    want.sort_by(f64::total_cmp);
+    assert_eq!(m.frequencies.len(), want.len(), "two zero modes dropped");
+    assert!(m.frequencies.windows(2).all(|w| w[0] <= w[1]), "sorted");
+    for (got, w) in m.frequencies.iter().zip(&want) {
+        assert!((got - w).abs() < 1e-9 * w, "{got} vs analytic {w}");
+    }
+    let v = m.shapes.unwrap();
+    let gram = v.transpose() * &v;
+    let err = (gram - nalgebra::DMatrix::<f64>::identity(want.len(), want.len())).abs().max();
+    assert!(err < 1e-10, "mass-weighted shapes orthonormal to {err:.1e}");
+}
+
+#[test]
+fn zero_denominators_give_defined_finite_fitness() {
+    use grainlogic::fitness::{and_ness, xor_ness};
+    assert_eq!(and_ness(0.0, 0.0, 0.0), 0.0);
+    assert_eq!(xor_ness(0.0, 0.0, 0.0), 0.0);
+    let a = and_ness(0.3, 0.0, 0.0);
+    let x = xor_ness(0.0, 0.2, 0.1);
+    assert!(a.is_finite() && a >= 1e299 && x.is_finite() && x >= 1e299);
+    assert!((and_ness(1.0, 1.0, 1.0) - 1.0).abs() < 1e-15 && (xor_ness(1.0, 1.0, 1.0) - 1.0).abs() < 1e-15);
+}
+
+#[test]
+fn the_twin_flags_a_chaotic_genome_and_passes_a_regular_one() {
+    let ev = Evaluator::new(Scene::load("and-stiffness").unwrap());
+    let twin = |g: &str| {
+        ev.evaluate(&ev.genome(g).unwrap(), Options { twin: Some(1e-13), ..Options::default() }).unwrap().twin.unwrap()
+    };
+    let regular = twin("101010010001010100010110001000");
+    assert!(!regular.chaotic && regular.max_relative_change < 1e-9, "{regular:?}");
+    let chaotic = twin(CHAOTIC);
+    assert!(chaotic.chaotic, "{chaotic:?}");
+}
+
+/// A stiffness genome whose response is chaotic under the published
+/// neighbour list: 1e-13 in the packing moves a gain by far more than a
+/// regular response would.
+const CHAOTIC: &str = "110110000111010110110100111100";
+
+#[test]
+fn work_not_called_for_is_not_done() {
+    let mass = Evaluator::new(Scene::load("and-mass").unwrap());
+    for g in ["010101111111000110101110111110", "001011100001101011111001011010", "111000111000111000111000111000"] {
+        let e = mass.evaluate(&mass.genome(g).unwrap(), Options::default()).unwrap();
+        assert_eq!(e.work.eigensolves, 0, "nothing reads the modes");
+        assert_eq!(e.work.cases, 3);
+    }
+    assert_eq!(mass.relaxations(), 1, "the equilibrium of a mass contrast does not depend on the genome");
+    let stiff = Evaluator::new(Scene::load("and-stiffness").unwrap());
+    for g in ["101010010001010100010110001000", "010010101100000001011011011101"] {
+        let e = stiff.evaluate(&stiff.genome(g).unwrap(), Options::default()).unwrap();
+        assert_eq!(e.work.relaxations, 1);
+    }
+    assert_eq!(stiff.relaxations(), 2, "a stiffness contrast relaxes per genome");
+    assert_eq!(stiff.eigensolves(), 0);
+    let gap = Evaluator::new(Scene::load("bandgap-mass").unwrap());
+    let e = gap.evaluate(&Genome::example(gap.scene()), Options::default()).unwrap();
+    assert_eq!((e.work.cases, e.work.steps, e.work.eigensolves), (0, 0, 1), "modes only");
+}

@@ -1,0 +1,122 @@
+//! The Rerun viewer's files: `--rerun save:` writes a valid .rrd with the
+//! expected entities and frames, and a replay logs the same data as a live
+//! evaluation.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn rerun_cli() -> Option<String> {
+    match std::env::var("GRAINLOGIC_RERUN") {
+        Ok(p) => Some(p),
+        Err(_) => {
+            assert!(std::env::var("CI").is_err(), "CI must provide GRAINLOGIC_RERUN (see .ci/run)");
+            eprintln!("skipped: set GRAINLOGIC_RERUN to the rerun command of rerun-sdk==0.36.3");
+            None
+        }
+    }
+}
+
+fn tmpdir() -> PathBuf {
+    let d = std::env::temp_dir().join(format!("grainlogic-viewer-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn grainlogic(args: &[&str]) -> std::process::Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_grainlogic")).args(args).output().unwrap();
+    assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    out
+}
+
+#[test]
+fn saved_rrd_files_verify_and_replays_match_live_runs() {
+    let Some(rerun) = rerun_cli() else { return };
+    let d = tmpdir();
+    let (live, mcap, replay) = (d.join("live.rrd"), d.join("run.mcap"), d.join("replay.rrd"));
+    let g = "101010010001010100010110001000";
+    let save = |p: &PathBuf| format!("save:{}", p.display());
+    grainlogic(&["evaluate", "--scene", "and-stiffness", "--genome", g, "--modes", "--rerun", &save(&live)]);
+    grainlogic(&["evaluate", "--scene", "and-stiffness", "--genome", g, "--modes", "--record", mcap.to_str().unwrap()]);
+    grainlogic(&["replay", mcap.to_str().unwrap(), "--rerun", &save(&replay)]);
+    for f in [&live, &replay] {
+        let out = Command::new(&rerun).args(["rrd", "verify"]).arg(f).output().unwrap();
+        assert!(
+            out.status.success(),
+            "rerun rrd verify {}: {}{}",
+            f.display(),
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let out = Command::new(&rerun).args(["rrd", "print", "--verbose"]).arg(&live).output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for entity in [
+        "/case/11/disks",
+        "/case/10/ports",
+        "/case/01/signals/output_x",
+        "/case/11/signals/input_2",
+        "/case/11/spectrum/output",
+        "/case/11/spectrum/drive_frequency",
+        "/case/11/walls",
+        "/modes/eigenfrequencies",
+        "/modes/band_gap",
+        "/evaluation",
+    ] {
+        assert!(text.contains(entity), "{entity} missing from the .rrd");
+    }
+    assert!(
+        text.contains("10000") || text.contains("10_000") || text.contains("10 000"),
+        "10^4 frames per case expected"
+    );
+    let out = Command::new(&rerun).args(["rrd", "compare"]).arg(&live).arg(&replay).output().unwrap();
+    assert!(
+        out.status.success(),
+        "live and replay differ: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn evolve_logs_generations_to_an_rrd_file() {
+    let Some(rerun) = rerun_cli() else { return };
+    let d = tmpdir();
+    let rrd = d.join("evolve.rrd");
+    let out_dir = d.join("ev");
+    grainlogic(&[
+        "evolve",
+        "--scene",
+        "xor-mass",
+        "--population",
+        "6",
+        "--generations",
+        "5",
+        "--replicates",
+        "1",
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--rerun",
+        &format!("save:{}", rrd.display()),
+    ]);
+    let out = Command::new(&rerun).args(["rrd", "verify"]).arg(&rrd).output().unwrap();
+    assert!(out.status.success());
+    let out = Command::new(&rerun).args(["rrd", "print", "--verbose"]).arg(&rrd).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    for e in [
+        "/evolve/replicate_0/fitness/best",
+        "/evolve/replicate_0/fitness/mean",
+        "/evolve/replicate_0/best_design",
+        "/evolve/replicate_0/age_fitness",
+    ] {
+        assert!(text.contains(e), "{e} missing");
+    }
+}
+
+#[test]
+fn bad_rerun_targets_fail_clearly() {
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_grainlogic")).args(["evaluate", "--rerun", "sideways"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("sideways") && err.contains("save:FILE.rrd"), "{err}");
+}
