@@ -72,6 +72,10 @@ pub struct Report {
     /// Largest relative change of a gain when the reference's step is halved
     /// and its length doubled (it is converged when this is small).
     pub reference_convergence: f64,
+    /// That change genome by genome (largest over its gains).
+    pub reference_convergence_by_genome: Vec<f64>,
+    /// Genomes whose reference changes by less than 1e-6.
+    pub reference_converged: usize,
     /// Rows.
     pub rows: Vec<Row>,
     /// Convergence orders measured from the step sweeps, by scheme.
@@ -255,11 +259,13 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
     progress("reference check (half step, twice the length)");
     let check = setting("check", "lock-in", "second-order", 1.0 / 320.0, steps_for(1.0 / 320.0, 2.0 * t_ref), "exact");
     let (chk_gains, _, _, _) = run(base, &check, &genomes, false)?;
-    let reference_convergence = ref_gains
+    let by_genome: Vec<f64> = ref_gains
         .iter()
         .zip(&chk_gains)
-        .flat_map(|(a, b)| a.iter().map(move |(k, v)| rel(*v, b[k])))
-        .fold(0.0, f64::max);
+        .map(|(a, b)| a.iter().map(|(k, v)| rel(*v, b[k])).fold(0.0, f64::max))
+        .collect();
+    let reference_convergence = by_genome.iter().cloned().fold(0.0, f64::max);
+    let reference_converged = by_genome.iter().filter(|&&c| c < 1e-6).count();
 
     let mut settings = vec![setting("paper numerics", "paper", "paper", 1.0 / 40.0, 10_000, paper_list)];
     settings.push(setting("paper numerics, exact list", "paper", "paper", 1.0 / 40.0, 10_000, "exact"));
@@ -315,8 +321,8 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
             .map(|r| (r.setting.dt_over_d.ln(), r.median_gain_error.ln()))
             .collect();
         // Slope over the steps whose error is still well above the reference's own.
-        let usable: Vec<(f64, f64)> =
-            pts.iter().copied().filter(|(_, e)| e.exp() > 30.0 * reference_convergence.max(1e-12)).collect();
+        let floor = 30.0 * median(by_genome.clone()).max(1e-9);
+        let usable: Vec<(f64, f64)> = pts.iter().copied().filter(|(_, e)| e.exp() > floor).collect();
         if usable.len() >= 2 {
             let n = usable.len() as f64;
             let (mx, my) = (usable.iter().map(|p| p.0).sum::<f64>() / n, usable.iter().map(|p| p.1).sum::<f64>() / n);
@@ -355,6 +361,8 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
         seed,
         reference,
         reference_convergence,
+        reference_convergence_by_genome: by_genome,
+        reference_converged,
         rows,
         orders,
         paper_top_overlap: (overlap, top),
@@ -368,11 +376,14 @@ pub fn table(r: &Report) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "scene {} ({} genomes, seed {}); reference: second-order, D/160, {} steps, lock-in; halving its step and doubling its length changes a gain by at most {:.1e}",
+        "scene {} ({} genomes, seed {}); reference: second-order, D/160, {} steps, lock-in; halving its step and doubling its length changes a gain by less than 1e-6 for {} of {} genomes (median {:.1e}, worst {:.1e}: see the twin flags for responses that never converge)",
         r.scene,
         r.genomes.len(),
         r.seed,
         r.reference.steps,
+        r.reference_converged,
+        r.genomes.len(),
+        median(r.reference_convergence_by_genome.clone()),
         r.reference_convergence
     );
     let _ = writeln!(
@@ -487,13 +498,7 @@ pub fn plot(r: &Report) -> Result<String, Error> {
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
             chart.draw_series(LineSeries::new(p, c)).map_err(|e| err(&e))?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| err(&e))?;
+        crate::plot::legend(&mut chart, SeriesLabelPosition::UpperRight, "accuracy")?;
         root.present().map_err(|e| err(&e))?;
     }
     let _ = Case::ALL;

@@ -46,14 +46,8 @@ pub fn modes(sys: &System, x: &[f64], y: &[f64], which: &[EffectName], keep_shap
             ),
         });
     }
-    let mut k = sys.hessian(x, y, which);
+    let k = weighted_hessian(sys, x, y, which);
     let n2 = 2 * sys.n;
-    let w: Vec<f64> = (0..n2).map(|d| 1.0 / sys.mass[d / 2].sqrt()).collect();
-    for a in 0..n2 {
-        for b in 0..n2 {
-            k[(a, b)] *= w[a] * w[b];
-        }
-    }
     let eig = nalgebra::SymmetricEigen::new(k);
     let mut order: Vec<(f64, usize)> = eig.eigenvalues.iter().enumerate().map(|(i, &l)| (l.abs().sqrt(), i)).collect();
     order.sort_by(|a, b| a.0.total_cmp(&b.0));

@@ -57,7 +57,11 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 }
 
 /// Draw a chart's legend at `pos`.
-fn legend<'a, DB, CT>(chart: &mut ChartContext<'a, DB, CT>, pos: SeriesLabelPosition, what: &str) -> Result<(), Error>
+pub(crate) fn legend<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    pos: SeriesLabelPosition,
+    what: &str,
+) -> Result<(), Error>
 where
     DB: DrawingBackend + 'a,
     CT: plotters::coord::CoordTranslate,
