@@ -11,12 +11,12 @@ use crate::genome::Genome;
 use crate::measure::EstimatorSettings;
 use crate::scene::{Case, Estimator, LoadedScene, NeighborList, Scheme, TimeStep};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::Instant;
 
 /// One numerical setting.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Setting {
     /// Short label.
     pub label: String,
@@ -37,7 +37,7 @@ pub struct Setting {
 }
 
 /// One row of the report.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Row {
     /// The setting.
     pub setting: Setting,
@@ -59,7 +59,7 @@ pub struct Row {
 }
 
 /// The whole report.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Report {
     /// Scene.
     pub scene: String,
@@ -249,7 +249,7 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
     let mmax = base.scene.material.values.iter().cloned().fold(1.0, f64::max);
     let b = base.scene.effects.damping.as_ref().map(|d| d.b).unwrap_or(1.0).max(1e-3);
     let is_mass = base.scene.material.contrast == crate::scene::Contrast::Mass;
-    let t_ref = 15.0 * 2.0 * if is_mass { mmax } else { 1.0 } / b;
+    let t_ref = 40.0 * 2.0 * if is_mass { mmax } else { 1.0 } / b;
     let diameter = crate::system::System::new(&base.scene, &genomes[0]).diameter;
     let steps_for = |frac: f64, t: f64| ((t / (frac * diameter)).ceil() as usize).max(1000);
     let reference =
@@ -461,8 +461,10 @@ pub fn plot(r: &Report) -> Result<String, Error> {
     {
         let root = SVGBackend::with_string(&mut svg, (900, 600)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(&e))?;
+        // Rows identical to the reference (error 0) have no place on a log scale.
+        let shown = |x: &&Row| x.median_fitness_error > 0.0;
         let pts: Vec<(f64, f64)> =
-            r.rows.iter().map(|x| (x.seconds_per_eval * 1e3, x.median_fitness_error.max(1e-12))).collect();
+            r.rows.iter().filter(shown).map(|x| (x.seconds_per_eval * 1e3, x.median_fitness_error)).collect();
         let (tlo, thi) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.0), b.max(p.0)));
         let (elo, ehi) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
         let mut chart = ChartBuilder::on(&root)
@@ -476,6 +478,8 @@ pub fn plot(r: &Report) -> Result<String, Error> {
             .configure_mesh()
             .x_desc("milliseconds per evaluation (one thread)")
             .y_desc("median relative fitness error")
+            .x_label_formatter(&|v| format!("{v:.3}"))
+            .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()
             .map_err(|e| err(&e))?;
         let palette = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44)];
@@ -484,8 +488,9 @@ pub fn plot(r: &Report) -> Result<String, Error> {
             let mut p: Vec<(f64, f64)> = r
                 .rows
                 .iter()
+                .filter(shown)
                 .filter(|x| x.setting.estimator == *est)
-                .map(|x| (x.seconds_per_eval * 1e3, x.median_fitness_error.max(1e-12)))
+                .map(|x| (x.seconds_per_eval * 1e3, x.median_fitness_error))
                 .collect();
             p.sort_by(|a, b| a.0.total_cmp(&b.0));
             if p.is_empty() {
@@ -494,9 +499,20 @@ pub fn plot(r: &Report) -> Result<String, Error> {
             chart
                 .draw_series(p.iter().map(|&q| Circle::new(q, 4, c.filled())))
                 .map_err(|e| err(&e))?
-                .label(*est)
+                .label(format!("{est} (line: the least error at that cost)"))
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
-            chart.draw_series(LineSeries::new(p, c)).map_err(|e| err(&e))?;
+            // The curve: the best accuracy each cost buys (the lower envelope).
+            let mut best = f64::INFINITY;
+            let front: Vec<(f64, f64)> = p
+                .iter()
+                .filter(|q| {
+                    let keep = q.1 < best;
+                    best = best.min(q.1);
+                    keep
+                })
+                .copied()
+                .collect();
+            chart.draw_series(LineSeries::new(front, c.stroke_width(2))).map_err(|e| err(&e))?;
         }
         crate::plot::legend(&mut chart, SeriesLabelPosition::UpperRight, "accuracy")?;
         root.present().map_err(|e| err(&e))?;

@@ -25,6 +25,12 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, Error> {
 
 fn collect(dir: &Path) -> Result<Vec<PathBuf>, Error> {
     let mut written = Vec::new();
+    let accuracy = dir.join("accuracy.json");
+    if accuracy.exists() {
+        let r: crate::accuracy::Report = io::read_json(&accuracy)?;
+        plot::save(dir, "accuracy", &crate::accuracy::plot(&r)?)?;
+        written.extend(["accuracy.svg", "accuracy.png"].map(|f| dir.join(f)));
+    }
     let summary = dir.join("summary.json");
     if dir.join("samples.jsonl").exists() && summary.exists() {
         let s: RandomSummary = io::read_json(&summary)?;
