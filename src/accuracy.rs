@@ -9,7 +9,7 @@ use crate::error::Error;
 use crate::evaluate::{drive_signal, Evaluator, Options};
 use crate::genome::Genome;
 use crate::measure::EstimatorSettings;
-use crate::scene::{Case, Estimator, LoadedScene, NeighborList, Scheme, TimeStep};
+use crate::scene::{Estimator, LoadedScene, NeighborList, Scheme, TimeStep};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -125,9 +125,7 @@ fn run(
     let results: Vec<Result<(BTreeMap<String, f64>, f64, bool), Error>> = genomes
         .par_iter()
         .map(|g| {
-            let tw = Instant::now();
             let mut e = ev.evaluate(g, Options { keep_traces: s.record_every > 1, ..Options::default() })?;
-            let _ = tw;
             let mut gains = e.gains.clone();
             if s.record_every > 1 {
                 gains = decimated_gains(&ev, &mut e, s.record_every)?;
@@ -517,6 +515,5 @@ pub fn plot(r: &Report) -> Result<String, Error> {
         crate::plot::legend(&mut chart, SeriesLabelPosition::UpperRight, "accuracy")?;
         root.present().map_err(|e| err(&e))?;
     }
-    let _ = Case::ALL;
     Ok(svg)
 }

@@ -353,7 +353,7 @@ impl Evaluator {
                 let run = run_cases(&sys, &tx, &ty, &cfg, scene.drive.amplitude, &cases, None)?;
                 work.cases += cases.len();
                 work.steps += cases.len() * cfg.steps;
-                let inputs = input_amplitudes(&sys, &relaxed, &cfg, scene.drive.amplitude, &est)?;
+                let inputs = input_amplitudes(&relaxed, &cfg, scene.drive.amplitude, &est)?;
                 let mut worst: f64 = 0.0;
                 for (c, lane) in cases.iter().zip(&run.lanes) {
                     let g = gain(&est, &lane.output, *c, inputs)?;
@@ -418,7 +418,7 @@ impl Evaluator {
         let run = run_cases(sys, &relaxed.x, &relaxed.y, cfg, scene.drive.amplitude, cases, observer)?;
         work.cases += cases.len();
         work.steps += cases.len() * cfg.steps;
-        let inputs = input_amplitudes(sys, relaxed, cfg, scene.drive.amplitude, est)?;
+        let inputs = input_amplitudes(relaxed, cfg, scene.drive.amplitude, est)?;
         let mut gains = BTreeMap::new();
         let mut extremes = BTreeMap::new();
         for (c, lane) in cases.iter().zip(&run.lanes) {
@@ -475,14 +475,7 @@ pub fn drive_signal(base: f64, a: f64, omega: f64, dt: f64, steps: usize) -> Vec
 }
 
 /// The estimated amplitude of each input when driven.
-fn input_amplitudes(
-    sys: &System,
-    relaxed: &Relaxed,
-    cfg: &RunConfig,
-    a: f64,
-    est: &EstimatorSettings,
-) -> Result<[f64; 2], Error> {
-    let _ = sys;
+fn input_amplitudes(relaxed: &Relaxed, cfg: &RunConfig, a: f64, est: &EstimatorSettings) -> Result<[f64; 2], Error> {
     let mut out = [0.0; 2];
     for (k, &i) in cfg.inputs.iter().enumerate() {
         let base = match cfg.direction {

@@ -384,7 +384,7 @@ fn pair_forces<const L: usize>(
         for l in 0..L {
             let dx = b.wrap(xi[l] - xj[l]);
             let dy = yi[l] - yj[l];
-            let f = effects::contact_force_factor(p.k, p.inv_d, p.d2, dx * dx + dy * dy) * p.mask[l];
+            let f = effects::contact_force_factor(p.k, p.inv_d, dx * dx + dy * dy) * p.mask[l];
             gx[q][l] = f * dx;
             gy[q][l] = f * dy;
         }

@@ -56,10 +56,9 @@ pub mod effects {
     /// `inv_d = 1/d`: `f = k inv_d (1/r - inv_d)`; zero when not touching.
     /// Computed without branches (`1/r - 1/d` is negative exactly when the
     /// disks do not touch, and is clamped at 0) so that force loops
-    /// vectorise; `d2` is kept in the signature for the list's use.
+    /// vectorise.
     #[inline(always)]
-    pub fn contact_force_factor(k: f64, inv_d: f64, d2: f64, r2: f64) -> f64 {
-        let _ = d2;
+    pub fn contact_force_factor(k: f64, inv_d: f64, r2: f64) -> f64 {
         let inv_r = 1.0 / r2.sqrt();
         k * inv_d * positive_part(inv_r - inv_d)
     }
@@ -300,7 +299,7 @@ impl System {
                     let dx = b.wrap(x[i] - x[j]);
                     let dy = y[i] - y[j];
                     let d = self.pair_d(i, j);
-                    let f = effects::contact_force_factor(self.pair_k(i, j), 1.0 / d, d * d, dx * dx + dy * dy);
+                    let f = effects::contact_force_factor(self.pair_k(i, j), 1.0 / d, dx * dx + dy * dy);
                     fx[i] += f * dx;
                     fy[i] += f * dy;
                     fx[j] -= f * dx;
