@@ -50,10 +50,11 @@ pub struct CaseView {
     pub steps: Vec<u64>,
     /// Simulated time of each frame.
     pub times: Vec<f64>,
-    /// Positions per frame.
-    pub x: Vec<Vec<f64>>,
-    /// Positions per frame.
-    pub y: Vec<Vec<f64>>,
+    /// Every particle's position, frame after frame (`particles` per frame),
+    /// as the viewer draws them.
+    pub positions: Vec<[f32; 2]>,
+    /// Particles per frame.
+    pub particles: usize,
     /// Each input's displacement from its rest position, per frame.
     pub drive: Vec<Vec<f64>>,
     /// The output's displacement along the drive, per frame.
@@ -126,8 +127,11 @@ impl EvaluationView {
                 CaseView {
                     steps: frames.iter().map(|f| f.step).collect(),
                     times: frames.iter().map(|f| f.time).collect(),
-                    x: frames.iter().map(|f| f.x.clone()).collect(),
-                    y: frames.iter().map(|f| f.y.clone()).collect(),
+                    positions: frames
+                        .iter()
+                        .flat_map(|f| f.x.iter().zip(&f.y).map(|(&a, &b)| [a as f32, b as f32]))
+                        .collect(),
+                    particles: p.x.len(),
                     spectrum: spectrum(&output, dt, e.omega),
                     drive,
                     output,
@@ -239,11 +243,7 @@ mod imp {
                         &rerun::Points2D::update_fields().with_radii(radii.clone()).with_colors(colors.clone()),
                     )
                     .map_err(rr_err)?;
-                let pos: Vec<[f32; 2]> =
-                    c.x.iter()
-                        .zip(&c.y)
-                        .flat_map(|(x, y)| x.iter().zip(y).map(|(&a, &b)| [a as f32, b as f32]))
-                        .collect();
+                let pos = c.positions.clone();
                 let cols = rerun::Points2D::update_fields()
                     .with_positions(pos)
                     .columns(std::iter::repeat_n(n, c.times.len()))
@@ -265,7 +265,7 @@ mod imp {
                     )
                     .map_err(rr_err)?;
                 let ppos: Vec<[f32; 2]> =
-                    c.x.iter().zip(&c.y).flat_map(|(x, y)| ports.iter().map(|&i| [x[i] as f32, y[i] as f32])).collect();
+                    c.positions.chunks(c.particles.max(1)).flat_map(|frame| ports.iter().map(|&i| frame[i])).collect();
                 let cols = rerun::Points2D::update_fields()
                     .with_positions(ppos)
                     .columns(std::iter::repeat_n(ports.len(), c.times.len()))
