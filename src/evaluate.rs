@@ -349,18 +349,21 @@ impl Evaluator {
         let value = fitness_value(kind, &gains, modes.as_ref().and_then(|m| m.band_gap));
         let twin = match opts.twin {
             Some(eps) if !cases.is_empty() => {
-                let (tx, ty) = perturbed(&relaxed, eps, &scene.ports.inputs);
-                let run = run_cases(&sys, &tx, &ty, &cfg, scene.drive.amplitude, &cases, None)?;
-                work.cases += cases.len();
-                work.steps += cases.len() * cfg.steps;
-                let inputs = input_amplitudes(&relaxed, &cfg, scene.drive.amplitude, &est)?;
-                let mut worst: f64 = 0.0;
-                for (c, lane) in cases.iter().zip(&run.lanes) {
-                    let g = gain(&est, &lane.output, *c, inputs)?;
-                    let g0 = gains[c.gain_key()];
-                    let rel = if g0 != 0.0 { ((g - g0) / g0).abs() } else { (g - g0).abs() };
-                    worst = worst.max(rel);
-                }
+                // The inputs are not moved, so their drive is the same.
+                let (x, y) = perturbed(&relaxed, eps, &scene.ports.inputs);
+                let moved = Relaxed { x, y, ..(*relaxed).clone() };
+                let (g, _, _) = self.simulate(&sys, &moved, &cfg, &cases, &est, None, &mut work)?;
+                let worst = g
+                    .iter()
+                    .map(|(k, v)| {
+                        let g0 = gains[k];
+                        if g0 != 0.0 {
+                            ((v - g0) / g0).abs()
+                        } else {
+                            (v - g0).abs()
+                        }
+                    })
+                    .fold(0.0, f64::max);
                 let amplification = worst / (eps / sys.diameter);
                 Some(Twin {
                     eps,
