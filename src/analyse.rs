@@ -64,13 +64,12 @@ impl Signals {
             output.insert(label.clone(), s.clone());
         }
         let mut inputs = BTreeMap::new();
-        for (label, drives) in &rec.drives {
-            let k = drives.first().map(|d| d.position.len()).unwrap_or(0);
-            let per: Vec<(Vec<f64>, f64)> = (0..k)
-                .map(|i| {
-                    let s = drives.iter().map(|d| d.position.get(i).copied().unwrap_or(f64::NAN)).collect();
-                    (s, drives[0].amplitude.get(i).copied().unwrap_or(0.0))
-                })
+        for (label, series) in &rec.inputs {
+            let amps = rec.amplitudes.get(label);
+            let per: Vec<(Vec<f64>, f64)> = series
+                .iter()
+                .enumerate()
+                .map(|(i, s)| (s.clone(), amps.and_then(|a| a.get(i)).copied().unwrap_or(0.0)))
                 .collect();
             inputs.insert(label.clone(), per);
         }

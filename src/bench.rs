@@ -99,12 +99,18 @@ pub struct RecordingBench {
     pub scene: String,
     /// Decimation (record every K steps).
     pub record_every: usize,
-    /// zstd level (0: no compression).
-    pub zstd_level: u32,
+    /// zstd level (null: no compression; negative: zstd's fast levels).
+    pub zstd_level: Option<i32>,
     /// Milliseconds per evaluation without recording.
     pub ms_plain: f64,
-    /// Milliseconds per evaluation with recording.
+    /// Milliseconds per evaluation with recording (wall time: the writer
+    /// thread runs beside the simulation).
     pub ms_recorded: f64,
+    /// CPU milliseconds per evaluation without recording, all threads.
+    pub cpu_ms_plain: Option<f64>,
+    /// CPU milliseconds per evaluation with recording, all threads (the
+    /// simulation and the writer thread).
+    pub cpu_ms_recorded: Option<f64>,
     /// Recording overhead, percent of the plain evaluation.
     pub overhead_percent: f64,
     /// Bytes per recording.
@@ -120,21 +126,22 @@ pub fn recording(
     ev: &Evaluator,
     count: usize,
     every: usize,
-    zstd_level: u32,
+    zstd_level: Option<i32>,
     seed: u64,
 ) -> Result<RecordingBench, Error> {
     let gs = genomes(ev.scene(), count, seed);
     let dir = std::env::temp_dir().join(format!("grainlogic-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?;
     ev.evaluate(&gs[0], Options::default())?;
-    let t = Instant::now();
+    let (t, c) = (Instant::now(), cpu_seconds());
     for g in &gs {
         ev.evaluate(g, Options::default())?;
     }
     let plain = t.elapsed().as_secs_f64() / count as f64;
+    let cpu_plain = per_evaluation(c, cpu_seconds(), count);
     let mut bytes = 0;
     let mut files = Vec::new();
-    let t = Instant::now();
+    let (t, c) = (Instant::now(), cpu_seconds());
     for (k, g) in gs.iter().enumerate() {
         let path = dir.join(format!("{k}.mcap"));
         let mut rec = crate::record::Recorder::create_with_level(&path, every, &ev.loaded, g, zstd_level)?;
@@ -145,6 +152,7 @@ pub fn recording(
         files.push(path);
     }
     let recorded = t.elapsed().as_secs_f64() / count as f64;
+    let cpu_recorded = per_evaluation(c, cpu_seconds(), count);
     let t = Instant::now();
     for f in &files {
         let r = crate::record::Recording::read_signals(f)?;
@@ -158,9 +166,30 @@ pub fn recording(
         zstd_level,
         ms_plain: plain * 1e3,
         ms_recorded: recorded * 1e3,
+        cpu_ms_plain: cpu_plain,
+        cpu_ms_recorded: cpu_recorded,
         overhead_percent: (recorded - plain) / plain * 100.0,
         bytes: bytes / count as u64,
         ms_analyse: analyse * 1e3,
         analyse_speedup: plain / analyse,
     })
+}
+
+/// CPU time this process has used, all threads, in seconds.
+#[cfg(unix)]
+pub fn cpu_seconds() -> Option<f64> {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    (rc == 0).then_some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
+}
+
+/// CPU time this process has used (not available on this platform).
+#[cfg(not(unix))]
+pub fn cpu_seconds() -> Option<f64> {
+    None
+}
+
+fn per_evaluation(start: Option<f64>, end: Option<f64>, count: usize) -> Option<f64> {
+    Some((end? - start?) / count as f64 * 1e3)
 }

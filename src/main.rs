@@ -365,33 +365,39 @@ fn run() -> Result<ExitCode> {
             BenchWhich::Recording { scene, evaluations, seed, format } => {
                 let ev = Evaluator::new(Scene::load(&scene)?);
                 let mut rows = Vec::new();
-                for (every, level) in [(1, 1), (1, 0), (1, 3), (10, 1), (100, 1)] {
+                let fast = Some(grainlogic::record::DEFAULT_ZSTD_LEVEL);
+                for (every, level) in [(1, fast), (1, Some(-1)), (1, Some(1)), (1, None), (10, fast), (100, fast)] {
                     rows.push(grainlogic::bench::recording(&ev, evaluations, every, level, seed)?);
                 }
                 match format {
                     Format::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
                     Format::Text => {
                         println!(
-                            "{:<15} {:>6} {:>5} {:>9} {:>11} {:>9} {:>11} {:>11} {:>9}",
+                            "{:<15} {:>6} {:>5} {:>9} {:>11} {:>9} {:>12} {:>11} {:>11} {:>9}",
                             "scene",
                             "every",
                             "zstd",
                             "ms plain",
                             "ms recorded",
                             "overhead",
+                            "cpu overhead",
                             "bytes",
                             "ms analyse",
                             "speedup"
                         );
                         for r in &rows {
                             println!(
-                                "{:<15} {:>6} {:>5} {:>9.2} {:>11.2} {:>8.0}% {:>11} {:>11.2} {:>8.1}x",
+                                "{:<15} {:>6} {:>5} {:>9.2} {:>11.2} {:>8.0}% {:>12} {:>11} {:>11.2} {:>8.1}x",
                                 r.scene,
                                 r.record_every,
-                                r.zstd_level,
+                                r.zstd_level.map_or("none".to_string(), |l| l.to_string()),
                                 r.ms_plain,
                                 r.ms_recorded,
                                 r.overhead_percent,
+                                match (r.cpu_ms_plain, r.cpu_ms_recorded) {
+                                    (Some(p), Some(c)) => format!("{:.0}%", (c - p) / p * 100.0),
+                                    _ => "-".into(),
+                                },
                                 r.bytes,
                                 r.ms_analyse,
                                 r.analyse_speedup

@@ -12,8 +12,9 @@ use crate::genome::Genome;
 use crate::modes::Modes;
 use crate::scene::{Contrast, Direction, EffectName, LoadedScene, PairRule};
 use crate::system::System;
+use prost::Message as _;
 use std::collections::BTreeMap;
-use std::io::BufWriter;
+use std::io::{BufWriter, Read};
 use std::path::{Path, PathBuf};
 
 /// The generated protobuf types of schema version 1.
@@ -25,9 +26,11 @@ pub mod proto {
 /// The encoded FileDescriptorSet of the schemas, stored in every Schema record.
 pub const DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/descriptor_set.bin"));
 
-/// The zstd level recordings are compressed with: the fastest, since the
-/// trajectories' mantissas hardly compress (see `grainlogic bench recording`).
-pub const DEFAULT_ZSTD_LEVEL: u32 = 1;
+/// The zstd level recordings are compressed with: a fast (negative) level.
+/// The trajectories' mantissas hardly compress at any level (level 1 saves
+/// 25%, this one 16%), while this level compresses four times faster and
+/// decompresses five times faster (see `grainlogic bench recording`).
+pub const DEFAULT_ZSTD_LEVEL: i32 = -5;
 
 /// The schema version this build writes.
 pub const SCHEMA_VERSION: u32 = 1;
@@ -58,9 +61,9 @@ fn schema_name(message: &str) -> String {
     format!("{PACKAGE}.{message}")
 }
 
-fn mcap_err(path: &Path, what: &str) -> impl Fn(mcap::McapError) -> Error {
-    let (path, what) = (path.display().to_string(), what.to_string());
-    move |e| Error::Invalid(format!("{path}: {what}: {e}"))
+/// The error of an MCAP operation on `path` (built only when one occurs).
+fn mcap_err<'a>(path: &'a Path, what: &'a str) -> impl Fn(mcap::McapError) -> Error + 'a {
+    move |e| Error::Invalid(format!("{}: {what}: {e}", path.display()))
 }
 
 /// Nanoseconds of simulated time (1 unit = 1 s).
@@ -68,43 +71,223 @@ pub fn log_time(t: f64) -> u64 {
     (t * 1e9).round().max(0.0) as u64
 }
 
+/// Frames handed from the simulation to the writer thread in one go.
+const BLOCK_FRAMES: usize = 256;
+
+/// Blocks in flight between the simulation and the writer thread.
+const BLOCKS_IN_FLIGHT: usize = 4;
+
+/// Frames of the run, in the order the simulation produced them.
+#[derive(Default)]
+struct Block {
+    lane: Vec<u8>,
+    step: Vec<u64>,
+    /// Per frame, every particle's x, then every y.
+    xy: Vec<f64>,
+}
+
+impl Block {
+    fn len(&self) -> usize {
+        self.step.len()
+    }
+    fn clear(&mut self) {
+        self.lane.clear();
+        self.step.clear();
+        self.xy.clear();
+    }
+}
+
+/// What the writer thread is asked to do, in file order.
+enum Job {
+    /// An encoded message on a topic of a schema.
+    Message { schema: &'static str, topic: String, time: u64, bytes: Vec<u8> },
+    /// A run starts: its lanes' drive and frame channels.
+    Start(Box<RunInfo>),
+    /// Frames of the run.
+    Frames(Block),
+}
+
 /// Writes one evaluation. Use as the evaluation's [`Observer`], then call
 /// [`Recorder::finish`].
+///
+/// The simulation only copies each kept frame into a block; a writer thread
+/// encodes the messages, compresses the chunks and writes the file, so the
+/// two overlap.
 pub struct Recorder {
-    writer: Option<mcap::Writer<BufWriter<std::fs::File>>>,
+    jobs: Option<std::sync::mpsc::SyncSender<Job>>,
+    spare: std::sync::mpsc::Receiver<Block>,
+    thread: Option<std::thread::JoinHandle<Result<u64, Error>>>,
+    block: Block,
     path: PathBuf,
     tmp: PathBuf,
     every: usize,
-    schemas: BTreeMap<&'static str, u16>,
-    lanes: Vec<Option<(u16, u16)>>,
-    info: Option<RunInfo>,
-    sequence: u32,
+    dt: f64,
     last_time: f64,
-    buf: Vec<u8>,
-    frame: proto::Frame,
-    drive: proto::Drive,
     packing_written: bool,
     scene: LoadedScene,
     genome: Genome,
-    error: Option<Error>,
-    /// Bytes of message payload written.
+    /// Bytes of message payload written (known after [`Recorder::finish`]).
     pub payload_bytes: u64,
+}
+
+/// The writer thread's side: the MCAP writer and the channels.
+struct Sink {
+    writer: mcap::Writer<BufWriter<std::fs::File>>,
+    tmp: PathBuf,
+    schemas: BTreeMap<&'static str, u16>,
+    channels: BTreeMap<String, u16>,
+    lanes: Vec<(u16, u16)>,
+    info: Option<RunInfo>,
+    sequence: u32,
+    buf: Vec<u8>,
+    frame: proto::Frame,
+    drive: proto::Drive,
+    payload_bytes: u64,
+}
+
+impl Sink {
+    fn channel(&mut self, schema: &'static str, topic: &str) -> Result<u16, Error> {
+        if let Some(&id) = self.channels.get(topic) {
+            return Ok(id);
+        }
+        let id = self
+            .writer
+            .add_channel(self.schemas[schema], topic, "protobuf", &BTreeMap::new())
+            .map_err(mcap_err(&self.tmp, "channel"))?;
+        self.channels.insert(topic.to_string(), id);
+        Ok(id)
+    }
+
+    fn write_bytes(&mut self, channel: u16, time: u64, bytes: &[u8]) -> Result<(), Error> {
+        self.sequence += 1;
+        self.payload_bytes += bytes.len() as u64;
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: self.sequence,
+            log_time: time,
+            publish_time: time,
+        };
+        self.writer.write_to_known_channel(&header, bytes).map_err(mcap_err(&self.tmp, "message"))
+    }
+
+    fn write<M: prost::Message>(&mut self, channel: u16, time: u64, msg: &M) -> Result<(), Error> {
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        msg.encode(&mut buf).expect("a Vec grows");
+        let r = self.write_bytes(channel, time, &buf);
+        self.buf = buf;
+        r
+    }
+
+    fn job(&mut self, job: Job, spare: &std::sync::mpsc::Sender<Block>) -> Result<(), Error> {
+        match job {
+            Job::Message { schema, topic, time, bytes } => {
+                let ch = self.channel(schema, &topic)?;
+                self.write_bytes(ch, time, &bytes)
+            }
+            Job::Start(info) => {
+                self.lanes.clear();
+                for label in &info.labels {
+                    let pair =
+                        (self.channel("Drive", &topics::drive(label))?, self.channel("Frame", &topics::frames(label))?);
+                    self.lanes.push(pair);
+                }
+                self.info = Some(*info);
+                Ok(())
+            }
+            Job::Frames(mut block) => {
+                let r = self.frames(&block);
+                block.clear();
+                // The simulation may have finished; then the block is not needed.
+                let _ = spare.send(block);
+                r
+            }
+        }
+    }
+
+    fn frames(&mut self, block: &Block) -> Result<(), Error> {
+        let info = self.info.take().expect("Start comes before frames");
+        let n = info.x0.len();
+        let r = (|| {
+            for k in 0..block.len() {
+                let (lane, step) = (block.lane[k] as usize, block.step[k]);
+                let Some(&(drive_ch, frame_ch)) = self.lanes.get(lane) else { continue };
+                let (x, y) = block.xy[2 * n * k..2 * n * (k + 1)].split_at(n);
+                let time = step as f64 * info.dt;
+                let t = log_time(time);
+                let mut drive = std::mem::take(&mut self.drive);
+                drive.step = step;
+                drive.time = time;
+                drive.particle.clear();
+                drive.particle.extend(info.inputs.iter().map(|&i| i as u32));
+                drive.position.clear();
+                drive.position.extend(info.inputs.iter().map(|&i| match info.direction {
+                    Direction::X => x[i],
+                    Direction::Y => y[i],
+                }));
+                drive.amplitude.clear();
+                drive.amplitude.extend_from_slice(&info.amplitudes[lane]);
+                let r = self.write(drive_ch, t, &drive);
+                self.drive = drive;
+                r?;
+                let mut frame = std::mem::take(&mut self.frame);
+                frame.step = step;
+                frame.time = time;
+                frame.x.clear();
+                frame.x.extend_from_slice(x);
+                frame.y.clear();
+                frame.y.extend_from_slice(y);
+                let r = self.write(frame_ch, t, &frame);
+                self.frame = frame;
+                r?;
+            }
+            Ok(())
+        })();
+        self.info = Some(info);
+        r
+    }
+
+    /// Write everything asked for, then close the file (still under its
+    /// temporary name).
+    fn run(
+        mut self,
+        jobs: std::sync::mpsc::Receiver<Job>,
+        spare: std::sync::mpsc::Sender<Block>,
+    ) -> Result<u64, Error> {
+        let mut result = Ok(());
+        for job in jobs {
+            // After an error the rest is drained unwritten; the error is reported.
+            if result.is_ok() {
+                result = self.job(job, &spare);
+            }
+        }
+        result?;
+        self.writer.finish().map_err(mcap_err(&self.tmp, "cannot finish"))?;
+        let file = self
+            .writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| Error::Io { path: self.tmp.display().to_string(), source: e.into_error() })?;
+        drop(file);
+        Ok(self.payload_bytes)
+    }
 }
 
 impl Recorder {
     /// Start a recording of `genome` in `scene` at `path`, keeping every
     /// `every`-th frame.
     pub fn create(path: &Path, every: usize, scene: &LoadedScene, genome: &Genome) -> Result<Recorder, Error> {
-        Recorder::create_with_level(path, every, scene, genome, DEFAULT_ZSTD_LEVEL)
+        Recorder::create_with_level(path, every, scene, genome, Some(DEFAULT_ZSTD_LEVEL))
     }
 
-    /// As [`Recorder::create`], with a zstd level (0: no compression).
+    /// As [`Recorder::create`], with a zstd level (`None`: no compression;
+    /// negative levels are zstd's fast levels).
     pub fn create_with_level(
         path: &Path,
         every: usize,
         scene: &LoadedScene,
         genome: &Genome,
-        zstd_level: u32,
+        zstd_level: Option<i32>,
     ) -> Result<Recorder, Error> {
         if every == 0 {
             return Err(Error::Invalid("--record-every must be at least 1".into()));
@@ -114,11 +297,14 @@ impl Recorder {
         }
         let tmp = crate::io::temp_name(path);
         let file = std::fs::File::create(&tmp).map_err(|e| Error::Io { path: tmp.display().to_string(), source: e })?;
+        // The mcap crate hands the level to zstd as `level as i32`, so a
+        // negative level passes through as its two's complement (tested:
+        // a fast level gives a larger file than level 1).
         let opts = mcap::WriteOptions::new()
-            .compression((zstd_level > 0).then_some(mcap::Compression::Zstd))
-            .compression_level(zstd_level)
+            .compression(zstd_level.map(|_| mcap::Compression::Zstd))
+            .compression_level(zstd_level.unwrap_or(0) as u32)
             .compression_threads(0)
-            .chunk_size(Some(4 << 20))
+            .chunk_size(Some(1 << 20))
             .profile("")
             .library(format!("grainlogic {}", crate::VERSION));
         let mut writer =
@@ -129,23 +315,38 @@ impl Recorder {
                 writer.add_schema(&schema_name(m), "protobuf", DESCRIPTOR_SET).map_err(mcap_err(&tmp, "schema"))?;
             schemas.insert(m, id);
         }
-        let mut r = Recorder {
-            writer: Some(writer),
-            path: path.to_path_buf(),
-            tmp,
-            every,
+        let sink = Sink {
+            writer,
+            tmp: tmp.clone(),
             schemas,
+            channels: BTreeMap::new(),
             lanes: Vec::new(),
             info: None,
             sequence: 0,
-            last_time: 0.0,
             buf: Vec::with_capacity(1024),
             frame: proto::Frame::default(),
             drive: proto::Drive::default(),
+            payload_bytes: 0,
+        };
+        let (jobs, job_rx) = std::sync::mpsc::sync_channel(BLOCKS_IN_FLIGHT);
+        let (spare_tx, spare) = std::sync::mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("recording writer".into())
+            .spawn(move || sink.run(job_rx, spare_tx))
+            .map_err(|e| Error::Io { path: tmp.display().to_string(), source: e })?;
+        let mut r = Recorder {
+            jobs: Some(jobs),
+            spare,
+            thread: Some(thread),
+            block: Block::default(),
+            path: path.to_path_buf(),
+            tmp,
+            every,
+            dt: 0.0,
+            last_time: 0.0,
             packing_written: false,
             scene: scene.clone(),
             genome: genome.clone(),
-            error: None,
             payload_bytes: 0,
         };
         let msg = proto::Scene {
@@ -156,109 +357,73 @@ impl Recorder {
             origin: scene.origin.clone(),
             schema_version: SCHEMA_VERSION,
         };
-        let ch = r.channel("Scene", topics::SCENE)?;
-        r.write(ch, 0, &msg)?;
+        r.message("Scene", topics::SCENE, 0, &msg);
         Ok(r)
     }
 
-    fn channel(&mut self, schema: &str, topic: &str) -> Result<u16, Error> {
-        let w = self.writer.as_mut().expect("open");
-        w.add_channel(self.schemas[schema], topic, "protobuf", &BTreeMap::new()).map_err(mcap_err(&self.tmp, "channel"))
+    /// Hand a job to the writer thread; if it has stopped, its error is
+    /// reported by [`Recorder::finish`].
+    fn send(&mut self, job: Job) {
+        if let Some(jobs) = &self.jobs {
+            if jobs.send(job).is_err() {
+                self.jobs = None;
+            }
+        }
     }
 
-    fn write<M: prost::Message>(&mut self, channel: u16, time: u64, msg: &M) -> Result<(), Error> {
-        self.buf.clear();
-        msg.encode(&mut self.buf).expect("a Vec grows");
-        self.sequence += 1;
-        self.payload_bytes += self.buf.len() as u64;
-        let header = mcap::records::MessageHeader {
-            channel_id: channel,
-            sequence: self.sequence,
-            log_time: time,
-            publish_time: time,
-        };
-        let w = self.writer.as_mut().expect("open");
-        match w.write_to_known_channel(&header, &self.buf) {
-            Ok(()) => Ok(()),
-            Err(e) => Err(mcap_err(&self.tmp, "message")(e)),
+    fn message<M: prost::Message>(&mut self, schema: &'static str, topic: &str, time: u64, msg: &M) {
+        let bytes = msg.encode_to_vec();
+        self.send(Job::Message { schema, topic: topic.to_string(), time, bytes });
+    }
+
+    fn flush_block(&mut self) {
+        if self.block.len() == 0 {
+            return;
         }
+        let next = self.spare.try_recv().unwrap_or_default();
+        let block = std::mem::replace(&mut self.block, next);
+        self.send(Job::Frames(block));
     }
 
     /// Write the packing, modes and evaluation, close the file and give it
     /// its final name.
+    ///
+    /// The file is renamed into place but not synced to disk: a crash of
+    /// this process leaves only the temporary file; a power cut right after
+    /// can leave a truncated recording, which readers report as truncated.
     pub fn finish(mut self, ev: &Evaluator, e: &Evaluation, modes: Option<&Modes>) -> Result<PathBuf, Error> {
-        if let Some(err) = self.error.take() {
-            return Err(err);
-        }
+        self.flush_block();
         if !self.packing_written {
-            self.write_packing(&e.relaxed.x, &e.relaxed.y)?;
+            self.write_packing(&e.relaxed.x, &e.relaxed.y);
         }
         if let Some(m) = modes {
-            let ch = self.channel("Modes", topics::MODES)?;
-            self.write(ch, 0, &modes_message(m))?;
+            self.message("Modes", topics::MODES, 0, &modes_message(m));
         }
         let msg = evaluation_message(ev, e, self.every);
-        let ch = self.channel("Evaluation", topics::EVALUATION)?;
         let t = log_time(self.last_time);
-        self.write(ch, t, &msg)?;
-        let mut w = self.writer.take().expect("open");
-        w.finish().map_err(mcap_err(&self.tmp, "cannot finish"))?;
-        let file = w
-            .into_inner()
-            .into_inner()
-            .map_err(|e| Error::Io { path: self.tmp.display().to_string(), source: e.into_error() })?;
-        file.sync_all().map_err(|e| Error::Io { path: self.tmp.display().to_string(), source: e })?;
-        drop(file);
+        self.message("Evaluation", topics::EVALUATION, t, &msg);
+        self.jobs = None;
+        let thread = self.thread.take().expect("joined once");
+        let result = match thread.join() {
+            Ok(r) => r,
+            Err(_) => Err(Error::Invalid(format!("{}: the recording's writer thread panicked", self.tmp.display()))),
+        };
+        match result {
+            Ok(bytes) => self.payload_bytes = bytes,
+            Err(e) => {
+                let _ = std::fs::remove_file(&self.tmp);
+                return Err(e);
+            }
+        }
         std::fs::rename(&self.tmp, &self.path)
             .map_err(|e| Error::Io { path: self.path.display().to_string(), source: e })?;
         Ok(self.path.clone())
     }
 
-    fn frame_inner(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) -> Result<(), Error> {
-        if !step.is_multiple_of(self.every) {
-            return Ok(());
-        }
-        let info = self.info.as_ref().expect("start() comes first");
-        let Some((drive_ch, frame_ch)) = self.lanes.get(lane).copied().flatten() else {
-            return Ok(());
-        };
-        let time = step as f64 * info.dt;
-        let t = log_time(time);
-        let mut drive = std::mem::take(&mut self.drive);
-        drive.step = step as u64;
-        drive.time = time;
-        drive.particle.clear();
-        drive.particle.extend(info.inputs.iter().map(|&i| i as u32));
-        drive.position.clear();
-        drive.position.extend(info.inputs.iter().map(|&i| match info.direction {
-            Direction::X => x[i],
-            Direction::Y => y[i],
-        }));
-        drive.amplitude.clear();
-        drive.amplitude.extend_from_slice(&info.amplitudes[lane]);
-        let r = self.write(drive_ch, t, &drive);
-        self.drive = drive;
-        r?;
-        let mut frame = std::mem::take(&mut self.frame);
-        frame.step = step as u64;
-        frame.time = time;
-        frame.x.clear();
-        frame.x.extend_from_slice(x);
-        frame.y.clear();
-        frame.y.extend_from_slice(y);
-        let r = self.write(frame_ch, t, &frame);
-        self.frame = frame;
-        r?;
-        self.last_time = self.last_time.max(time);
-        Ok(())
-    }
-
-    fn write_packing(&mut self, x: &[f64], y: &[f64]) -> Result<(), Error> {
+    fn write_packing(&mut self, x: &[f64], y: &[f64]) {
         let msg = packing_message(&self.scene, &self.genome, x, y);
-        let ch = self.channel("Packing", topics::PACKING)?;
-        self.write(ch, 0, &msg)?;
+        self.message("Packing", topics::PACKING, 0, &msg);
         self.packing_written = true;
-        Ok(())
     }
 }
 
@@ -266,32 +431,25 @@ impl Observer for Recorder {
     fn start(&mut self, info: &RunInfo) {
         // The packing comes first, so readers know the ports before the frames.
         if !self.packing_written {
-            if let Err(e) = self.write_packing(&info.x0, &info.y0) {
-                self.error.get_or_insert(e);
-            }
+            self.write_packing(&info.x0, &info.y0);
         }
-        let mut lanes = Vec::new();
-        for label in &info.labels {
-            let pair =
-                match (self.channel("Drive", &topics::drive(label)), self.channel("Frame", &topics::frames(label))) {
-                    (Ok(d), Ok(f)) => Some((d, f)),
-                    (Err(e), _) | (_, Err(e)) => {
-                        self.error.get_or_insert(e);
-                        None
-                    }
-                };
-            lanes.push(pair);
-        }
-        self.lanes = lanes;
-        self.info = Some(info.clone());
+        self.flush_block();
+        self.dt = info.dt;
+        self.send(Job::Start(Box::new(info.clone())));
     }
 
     fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
-        if self.error.is_some() {
+        if !step.is_multiple_of(self.every) {
             return;
         }
-        if let Err(e) = self.frame_inner(lane, step, x, y) {
-            self.error = Some(e);
+        let b = &mut self.block;
+        b.lane.push(lane as u8);
+        b.step.push(step as u64);
+        b.xy.extend_from_slice(x);
+        b.xy.extend_from_slice(y);
+        self.last_time = self.last_time.max(step as f64 * self.dt);
+        if self.block.len() >= BLOCK_FRAMES {
+            self.flush_block();
         }
     }
 }
@@ -299,7 +457,9 @@ impl Observer for Recorder {
 impl Drop for Recorder {
     fn drop(&mut self) {
         // An unfinished recording never takes the final name.
-        if self.writer.is_some() {
+        if let Some(thread) = self.thread.take() {
+            self.jobs = None;
+            let _ = thread.join();
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
@@ -406,13 +566,14 @@ pub fn in_memory(ev: &Evaluator, genome: &Genome, modes: bool) -> Result<(Evalua
             let label = info.labels[lane].clone();
             let time = step as f64 * info.dt;
             let along = |i: usize| if info.direction == Direction::Y { y[i] } else { x[i] };
-            self.rec.drives.entry(label.clone()).or_default().push(proto::Drive {
+            let drive = proto::Drive {
                 step: step as u64,
                 time,
                 particle: info.inputs.iter().map(|&i| i as u32).collect(),
                 position: info.inputs.iter().map(|&i| along(i)).collect(),
                 amplitude: info.amplitudes[lane].to_vec(),
-            });
+            };
+            self.rec.push_drive(&label, &drive, true);
             self.rec.outputs.entry(label.clone()).or_default().push(along(info.output));
             self.rec.frames.entry(label).or_default().push(proto::Frame {
                 step: step as u64,
@@ -461,8 +622,15 @@ pub struct Recording {
     pub evaluation: Option<proto::Evaluation>,
     /// `/case/<label>/frames`, by case label, in file order.
     pub frames: BTreeMap<String, Vec<proto::Frame>>,
-    /// `/case/<label>/drive`, by case label.
+    /// `/case/<label>/drive`, by case label (kept by [`Recording::read`],
+    /// not by [`Recording::read_signals`]).
     pub drives: BTreeMap<String, Vec<proto::Drive>>,
+    /// Each input's prescribed coordinate, one per drive message, by case
+    /// label and input (always read).
+    pub inputs: BTreeMap<String, Vec<Vec<f64>>>,
+    /// Each input's drive amplitude, by case label (from the case's first
+    /// drive message).
+    pub amplitudes: BTreeMap<String, Vec<f64>>,
     /// The output particle's coordinate along the drive direction, by case
     /// label, one per frame (always read, also when `frames` is skipped).
     pub outputs: BTreeMap<String, Vec<f64>>,
@@ -471,11 +639,30 @@ pub struct Recording {
 }
 
 fn decode<M: prost::Message + Default>(path: &Path, topic: &str, n: usize, data: &[u8]) -> Result<M, Error> {
-    M::decode(data)
-        .map_err(|e| Error::Invalid(format!("{}: message {n} on {topic} does not decode: {e}", path.display())))
+    M::decode(data).map_err(|e| undecodable(path, topic, n, e))
+}
+
+fn undecodable(path: &Path, topic: &str, n: usize, e: prost::DecodeError) -> Error {
+    Error::Invalid(format!("{}: message {n} on {topic} does not decode: {e}", path.display()))
 }
 
 impl Recording {
+    /// Add a drive message of case `label` to [`Recording::inputs`] and
+    /// [`Recording::amplitudes`] (and to [`Recording::drives`] if `keep`).
+    pub fn push_drive(&mut self, label: &str, d: &proto::Drive, keep: bool) {
+        if !self.inputs.contains_key(label) {
+            self.inputs.insert(label.to_string(), vec![Vec::new(); d.position.len()]);
+            self.amplitudes.insert(label.to_string(), d.amplitude.clone());
+        }
+        let series = self.inputs.get_mut(label).expect("inserted");
+        for (k, s) in series.iter_mut().enumerate() {
+            s.push(d.position.get(k).copied().unwrap_or(f64::NAN));
+        }
+        if keep {
+            self.drives.entry(label.to_string()).or_default().push(d.clone());
+        }
+    }
+
     /// Read a recording, failing with a message that names the file and
     /// what is broken if it is truncated, corrupt or not a grainlogic file.
     pub fn read(path: &Path) -> Result<Recording, Error> {
@@ -504,106 +691,72 @@ impl Recording {
     }
 
     fn read_lenient_as(path: &Path, keep_frames: bool) -> Result<(Recording, Option<String>), Error> {
-        let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.display().to_string(), source: e })?;
-        if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
+        let io = |e| Error::Io { path: path.display().to_string(), source: e };
+        let file = std::fs::File::open(path).map_err(io)?;
+        let size = file.metadata().map_err(io)?.len();
+        let mut input = std::io::BufReader::with_capacity(1 << 16, file);
+        let mut magic = [0u8; 8];
+        if size < 8 || input.read_exact(&mut magic).is_err() || magic != mcap::MAGIC {
             return Err(Error::Invalid(format!("{}: not an MCAP file (no MCAP magic at the start)", path.display())));
         }
-        let mut rec = Recording { path: path.to_path_buf(), ..Recording::default() };
-        let complete = bytes.len() >= 16 && &bytes[bytes.len() - 8..] == mcap::MAGIC;
-        let mut stream = mcap::read::RawMessageStream::new_with_options(
-            &bytes,
-            mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs,
-        )
-        .map_err(mcap_err(path, "unreadable"))?;
-        let mut problem = None;
-        // Frames that arrive before the packing (which names the output) are decoded whole.
-        let mut pending: BTreeMap<String, Vec<proto::Frame>> = BTreeMap::new();
+        // Records are read one at a time into buffers that are reused, so
+        // that a recording's size in memory is one chunk, not the file.
+        let mut reading = Reading::new(path, keep_frames);
+        let (mut body, mut inflated) = (Vec::new(), Vec::new());
+        let mut unzstd = zstd::bulk::Decompressor::new().map_err(io)?;
+        let (mut offset, mut complete, mut damage) = (8u64, false, None);
         loop {
-            let raw = match stream.next() {
-                None => break,
-                Some(Ok(m)) => m,
-                Some(Err(e)) => {
-                    problem = Some(format!(
-                        "{}: truncated or corrupt after {} intact messages: {e}",
-                        path.display(),
-                        rec.messages
-                    ));
+            let mut head = [0u8; 9];
+            match input.read_exact(&mut head) {
+                Ok(()) => {}
+                Err(_) => {
+                    damage = Some("the file ends before its footer".to_string());
                     break;
                 }
-            };
-            let Some(channel) = stream.get_channel(raw.header.channel_id) else {
-                problem = Some(format!(
-                    "{}: message {} names an unknown channel {}",
-                    path.display(),
-                    rec.messages + 1,
-                    raw.header.channel_id
-                ));
+            }
+            let op = head[0];
+            let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+            offset += 9;
+            if len > size.saturating_sub(offset) {
+                damage = Some(format!("a record at byte {} runs past the end of the file", offset - 9));
                 break;
+            }
+            body.resize(len as usize, 0);
+            if input.read_exact(&mut body).is_err() {
+                damage = Some("the file ends inside a record".to_string());
+                break;
+            }
+            offset += len;
+            use mcap::records::op;
+            let step = match op {
+                op::CHUNK => match chunk_records(&body, &mut unzstd, &mut inflated) {
+                    Ok(()) => reading.chunk(&inflated),
+                    Err(e) => Err(ReadStop::Damage(e)),
+                },
+                op::MESSAGE if body.len() >= 22 => reading.message(u16::from_le_bytes([body[0], body[1]]), &body[22..]),
+                op::SCHEMA | op::CHANNEL => match mcap::read::parse_record(op, &body) {
+                    Ok(r) => reading.record(&r),
+                    Err(e) => Err(ReadStop::Damage(e.to_string())),
+                },
+                op::FOOTER => {
+                    complete = input.read_exact(&mut magic).is_ok() && magic == mcap::MAGIC;
+                    break;
+                }
+                // Indexes, statistics and the rest: what they say is in the records read.
+                _ => Ok(()),
             };
-            rec.messages += 1;
-            let topic = channel.topic.as_str();
-            if let Some(s) = &channel.schema {
-                if !s.name.starts_with(PACKAGE) && rec.scene.is_none() {
-                    return Err(Error::Invalid(format!(
-                        "{}: not a grainlogic recording (channel {topic} has schema {:?}, expected {PACKAGE}.*)",
-                        path.display(),
-                        s.name
-                    )));
+            match step {
+                Ok(()) => {}
+                Err(ReadStop::Damage(e)) => {
+                    damage = Some(e);
+                    break;
                 }
-            }
-            let n = rec.messages;
-            let data: &[u8] = &raw.data;
-            match topic {
-                topics::SCENE => rec.scene = Some(decode(path, topic, n, data)?),
-                topics::PACKING => rec.packing = Some(decode(path, topic, n, data)?),
-                topics::MODES => rec.modes = Some(decode(path, topic, n, data)?),
-                topics::EVALUATION => rec.evaluation = Some(decode(path, topic, n, data)?),
-                t => {
-                    let parts: Vec<&str> = t.split('/').collect();
-                    match parts.as_slice() {
-                        ["", "case", label, "frames"] => {
-                            let port = rec.packing.as_ref().map(|p| (p.output as usize, p.direction == "y"));
-                            match (keep_frames, port) {
-                                (false, Some((out, along_y))) => {
-                                    let v = match frame_coordinate(data, out, along_y) {
-                                        Some(v) => v,
-                                        None => {
-                                            let f: proto::Frame = decode(path, topic, n, data)?;
-                                            let s = if along_y { &f.y } else { &f.x };
-                                            s.get(out).copied().unwrap_or(f64::NAN)
-                                        }
-                                    };
-                                    rec.outputs.entry(label.to_string()).or_default().push(v);
-                                }
-                                (true, _) => {
-                                    let f: proto::Frame = decode(path, topic, n, data)?;
-                                    rec.frames.entry(label.to_string()).or_default().push(f);
-                                }
-                                (false, None) => {
-                                    let f: proto::Frame = decode(path, topic, n, data)?;
-                                    pending.entry(label.to_string()).or_default().push(f);
-                                }
-                            }
-                        }
-                        ["", "case", label, "drive"] => {
-                            let d: proto::Drive = decode(path, topic, n, data)?;
-                            rec.drives.entry(label.to_string()).or_default().push(d);
-                        }
-                        _ => {}
-                    }
-                }
+                Err(ReadStop::Fatal(e)) => return Err(e),
             }
         }
-        if let Some(p) = &rec.packing {
-            let (out, along_y) = (p.output as usize, p.direction == "y");
-            let coordinate =
-                |f: &proto::Frame| (if along_y { &f.y } else { &f.x }).get(out).copied().unwrap_or(f64::NAN);
-            for (label, frames) in pending.iter().chain(rec.frames.iter()) {
-                if !rec.outputs.contains_key(label) || keep_frames {
-                    rec.outputs.insert(label.clone(), frames.iter().map(coordinate).collect());
-                }
-            }
-        }
+        let mut rec = reading.finish();
+        let mut problem = damage
+            .map(|e| format!("{}: truncated or corrupt after {} intact messages: {e}", path.display(), rec.messages));
         if rec.scene.is_none() {
             return Err(Error::Invalid(format!(
                 "{}: not a grainlogic recording (no {} channel){}",
@@ -636,6 +789,249 @@ impl Recording {
         }
         Ok((rec, problem))
     }
+}
+
+/// The records of a Chunk record's body, decompressed into `out` and
+/// checked against the chunk's CRC.
+fn chunk_records(body: &[u8], unzstd: &mut zstd::bulk::Decompressor, out: &mut Vec<u8>) -> Result<(), String> {
+    // message start and end time (u64 each), uncompressed size (u64) and CRC
+    // (u32), compression (string), compressed size (u64), records
+    let short = || "a chunk's header is cut short".to_string();
+    let u64_at = |i: usize| body.get(i..i + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")));
+    let size = u64_at(16).ok_or_else(short)?;
+    let crc = u32::from_le_bytes(body.get(24..28).ok_or_else(short)?.try_into().expect("4 bytes"));
+    let name_len = u32::from_le_bytes(body.get(28..32).ok_or_else(short)?.try_into().expect("4 bytes")) as usize;
+    let name = body.get(32..32 + name_len).ok_or_else(short)?;
+    let stored = u64_at(32 + name_len).ok_or_else(short)?;
+    let data = usize::try_from(stored)
+        .ok()
+        .and_then(|n| body.get(40 + name_len..40 + name_len + n))
+        .ok_or_else(|| "a chunk's records run past its end".to_string())?;
+    let size = usize::try_from(size).map_err(|_| "a chunk's size does not fit in memory".to_string())?;
+    out.clear();
+    match name {
+        b"" => out.extend_from_slice(data),
+        b"zstd" => {
+            out.reserve(size);
+            unzstd.decompress_to_buffer(data, out).map_err(|e| format!("a zstd chunk does not decompress: {e}"))?;
+        }
+        other => {
+            return Err(format!(
+                "a chunk uses compression {:?}, which this build does not read",
+                String::from_utf8_lossy(other)
+            ))
+        }
+    }
+    if out.len() != size {
+        return Err(format!("a chunk holds {} bytes, its header says {size}", out.len()));
+    }
+    if crc != 0 && crc32fast::hash(out) != crc {
+        return Err("a chunk's CRC does not match its contents".into());
+    }
+    Ok(())
+}
+
+/// Why reading stopped early.
+enum ReadStop {
+    /// The file is damaged here; what came before stays.
+    Damage(String),
+    /// The file is not a grainlogic recording at all.
+    Fatal(Error),
+}
+
+impl From<String> for ReadStop {
+    fn from(e: String) -> Self {
+        ReadStop::Damage(e)
+    }
+}
+
+/// What a channel carries, resolved once per channel.
+#[derive(Clone, Copy)]
+enum Role {
+    Scene,
+    Packing,
+    Modes,
+    Evaluation,
+    /// Frames of the case `labels[i]`.
+    Frames(usize),
+    /// Drive of the case `labels[i]`.
+    Drive(usize),
+    Other,
+}
+
+/// The state of reading one recording's messages in file order.
+struct Reading<'p> {
+    path: &'p Path,
+    keep_frames: bool,
+    rec: Recording,
+    schemas: BTreeMap<u16, String>,
+    roles: BTreeMap<u16, Role>,
+    labels: Vec<String>,
+    drive: proto::Drive,
+    /// Frames that arrive before the packing (which names the output) are decoded whole.
+    pending: BTreeMap<String, Vec<proto::Frame>>,
+}
+
+impl<'p> Reading<'p> {
+    fn new(path: &'p Path, keep_frames: bool) -> Self {
+        Reading {
+            path,
+            keep_frames,
+            rec: Recording { path: path.to_path_buf(), ..Recording::default() },
+            schemas: BTreeMap::new(),
+            roles: BTreeMap::new(),
+            labels: Vec::new(),
+            drive: proto::Drive::default(),
+            pending: BTreeMap::new(),
+        }
+    }
+
+    fn label(&mut self, label: &str) -> usize {
+        match self.labels.iter().position(|l| l == label) {
+            Some(i) => i,
+            None => {
+                self.labels.push(label.to_string());
+                self.labels.len() - 1
+            }
+        }
+    }
+
+    fn record(&mut self, r: &mcap::records::Record) -> Result<(), ReadStop> {
+        match r {
+            mcap::records::Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name.clone());
+            }
+            mcap::records::Record::Channel(c) => {
+                let role = match c.topic.as_str() {
+                    topics::SCENE => Role::Scene,
+                    topics::PACKING => Role::Packing,
+                    topics::MODES => Role::Modes,
+                    topics::EVALUATION => Role::Evaluation,
+                    t => match t.split('/').collect::<Vec<_>>().as_slice() {
+                        ["", "case", label, "frames"] => Role::Frames(self.label(label)),
+                        ["", "case", label, "drive"] => Role::Drive(self.label(label)),
+                        _ => Role::Other,
+                    },
+                };
+                self.roles.insert(c.id, role);
+                if let Some(name) = self.schemas.get(&c.schema_id) {
+                    if !name.starts_with(PACKAGE) && self.rec.scene.is_none() {
+                        return Err(ReadStop::Fatal(Error::Invalid(format!(
+                            "{}: not a grainlogic recording (channel {} has schema {name:?}, expected {PACKAGE}.*)",
+                            self.path.display(),
+                            c.topic
+                        ))));
+                    }
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// The records of a decompressed chunk.
+    fn chunk(&mut self, mut b: &[u8]) -> Result<(), ReadStop> {
+        while !b.is_empty() {
+            if b.len() < 9 {
+                return Err("a chunk ends inside a record".to_string().into());
+            }
+            let op = b[0];
+            let len = u64::from_le_bytes(b[1..9].try_into().expect("8 bytes"));
+            let body = usize::try_from(len)
+                .ok()
+                .and_then(|len| b.get(9..9 + len))
+                .ok_or_else(|| "a record runs past the end of its chunk".to_string())?;
+            b = &b[9 + body.len()..];
+            if op == mcap::records::op::MESSAGE {
+                // channel id (u16), sequence (u32), log and publish time (u64 each), data
+                if body.len() < 22 {
+                    return Err("a message record is too short".to_string().into());
+                }
+                let channel = u16::from_le_bytes([body[0], body[1]]);
+                self.message(channel, &body[22..])?;
+            } else {
+                let r = mcap::read::parse_record(op, body).map_err(|e| e.to_string())?;
+                self.record(&r)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn message(&mut self, channel: u16, data: &[u8]) -> Result<(), ReadStop> {
+        let Some(&role) = self.roles.get(&channel) else {
+            return Err(format!("message {} names an unknown channel {channel}", self.rec.messages + 1).into());
+        };
+        self.rec.messages += 1;
+        let (path, n, rec) = (self.path, self.rec.messages, &mut self.rec);
+        let fatal = ReadStop::Fatal;
+        match role {
+            Role::Scene => rec.scene = Some(decode(path, topics::SCENE, n, data).map_err(fatal)?),
+            Role::Packing => rec.packing = Some(decode(path, topics::PACKING, n, data).map_err(fatal)?),
+            Role::Modes => rec.modes = Some(decode(path, topics::MODES, n, data).map_err(fatal)?),
+            Role::Evaluation => rec.evaluation = Some(decode(path, topics::EVALUATION, n, data).map_err(fatal)?),
+            Role::Frames(i) => {
+                let label = &self.labels[i];
+                let port = rec.packing.as_ref().map(|p| (p.output as usize, p.direction == "y"));
+                let decoded =
+                    || proto::Frame::decode(data).map_err(|e| fatal(undecodable(path, &topics::frames(label), n, e)));
+                match (self.keep_frames, port) {
+                    (false, Some((out, along_y))) => {
+                        let v = match frame_coordinate(data, out, along_y) {
+                            Some(v) => v,
+                            None => {
+                                let f = decoded()?;
+                                let s = if along_y { &f.y } else { &f.x };
+                                s.get(out).copied().unwrap_or(f64::NAN)
+                            }
+                        };
+                        outputs_of(&mut rec.outputs, label).push(v);
+                    }
+                    (true, _) => {
+                        let f = decoded()?;
+                        rec.frames.entry(label.clone()).or_default().push(f);
+                    }
+                    (false, None) => {
+                        let f = decoded()?;
+                        self.pending.entry(label.clone()).or_default().push(f);
+                    }
+                }
+            }
+            Role::Drive(i) => {
+                let label = &self.labels[i];
+                // Decoded into one reused message: no allocation per step.
+                let d = &mut self.drive;
+                d.clear();
+                d.merge(data).map_err(|e| fatal(undecodable(path, &topics::drive(label), n, e)))?;
+                rec.push_drive(label, d, self.keep_frames);
+            }
+            Role::Other => {}
+        }
+        Ok(())
+    }
+
+    /// The recording read, with each case's output coordinate.
+    fn finish(mut self) -> Recording {
+        let mut rec = self.rec;
+        if let Some(p) = &rec.packing {
+            let (out, along_y) = (p.output as usize, p.direction == "y");
+            let coordinate =
+                |f: &proto::Frame| (if along_y { &f.y } else { &f.x }).get(out).copied().unwrap_or(f64::NAN);
+            for (label, frames) in std::mem::take(&mut self.pending).iter().chain(rec.frames.iter()) {
+                if !rec.outputs.contains_key(label) || self.keep_frames {
+                    rec.outputs.insert(label.clone(), frames.iter().map(coordinate).collect());
+                }
+            }
+        }
+        rec
+    }
+}
+
+/// The output series of a case, created on its first frame.
+fn outputs_of<'a>(outputs: &'a mut BTreeMap<String, Vec<f64>>, label: &str) -> &'a mut Vec<f64> {
+    if !outputs.contains_key(label) {
+        outputs.insert(label.to_string(), Vec::new());
+    }
+    outputs.get_mut(label).expect("inserted")
 }
 
 /// The coordinate of particle `i` in an encoded `Frame` (packed `x` is field

@@ -66,6 +66,26 @@ fn a_full_rate_recording_round_trips_exactly() {
 }
 
 #[test]
+fn every_compression_level_reads_back_the_same_and_fast_levels_take_effect() {
+    let d = tmpdir("levels");
+    let ev = Evaluator::new(Scene::load("and-mass").unwrap());
+    let g = Genome::example(ev.scene());
+    let mut sizes = Vec::new();
+    let mut outputs = Vec::new();
+    for (k, level) in [None, Some(1), Some(-5)].into_iter().enumerate() {
+        let path = d.join(format!("{k}.mcap"));
+        let mut rec = Recorder::create_with_level(&path, 2, &ev.loaded, &g, level).unwrap();
+        let e = ev.evaluate(&g, Options { observer: Some(&mut rec), ..Options::default() }).unwrap();
+        rec.finish(&ev, &e, None).unwrap();
+        sizes.push(std::fs::metadata(&path).unwrap().len());
+        outputs.push(Recording::read_signals(&path).unwrap().outputs);
+    }
+    assert!(outputs.iter().all(|o| o == &outputs[0] && o["11"].len() == 5000));
+    // zstd at level 1 compresses more than its fast level -5, which still compresses.
+    assert!(sizes[1] < sizes[2] && sizes[2] < sizes[0], "sizes (none, 1, -5): {sizes:?}");
+}
+
+#[test]
 fn decimated_recordings_keep_every_kth_step() {
     let d = tmpdir("decimated");
     let path = d.join("r.mcap");
