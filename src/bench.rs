@@ -130,15 +130,8 @@ pub fn recording(
     seed: u64,
 ) -> Result<RecordingBench, Error> {
     let gs = genomes(ev.scene(), count, seed);
-    let dir = std::env::temp_dir().join(format!("grainlogic-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?;
-    ev.evaluate(&gs[0], Options::default())?;
-    let (t, c) = (Instant::now(), cpu_seconds());
-    for g in &gs {
-        ev.evaluate(g, Options::default())?;
-    }
-    let plain = t.elapsed().as_secs_f64() / count as f64;
-    let cpu_plain = per_evaluation(c, cpu_seconds(), count);
+    let dir = scratch_dir("recording")?;
+    let (plain, cpu_plain) = plain_cost(ev, &gs)?;
     let mut bytes = 0;
     let mut files = Vec::new();
     let (t, c) = (Instant::now(), cpu_seconds());
@@ -175,6 +168,23 @@ pub fn recording(
     })
 }
 
+/// A fresh folder for a benchmark's files.
+fn scratch_dir(name: &str) -> Result<std::path::PathBuf, Error> {
+    let dir = std::env::temp_dir().join(format!("grainlogic-bench-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?;
+    Ok(dir)
+}
+
+/// Seconds and CPU milliseconds per plain evaluation of `gs` (after one to warm up).
+fn plain_cost(ev: &Evaluator, gs: &[Genome]) -> Result<(f64, Option<f64>), Error> {
+    ev.evaluate(&gs[0], Options::default())?;
+    let (t, c) = (Instant::now(), cpu_seconds());
+    for g in gs {
+        ev.evaluate(g, Options::default())?;
+    }
+    Ok((t.elapsed().as_secs_f64() / gs.len() as f64, per_evaluation(c, cpu_seconds(), gs.len())))
+}
+
 /// CPU time this process has used, all threads, in seconds.
 #[cfg(unix)]
 pub fn cpu_seconds() -> Option<f64> {
@@ -192,4 +202,53 @@ pub fn cpu_seconds() -> Option<f64> {
 
 fn per_evaluation(start: Option<f64>, end: Option<f64>, count: usize) -> Option<f64> {
     Some((end? - start?) / count as f64 * 1e3)
+}
+
+/// Cost of showing an evaluation in the viewer (logging to a `.rrd` file).
+#[derive(Debug, Clone, Serialize)]
+pub struct ViewerBench {
+    /// Scene.
+    pub scene: String,
+    /// Steps between logged samples (null: the default, about 30 per drive period).
+    pub rerun_every: Option<u64>,
+    /// Milliseconds per evaluation without the viewer.
+    pub ms_plain: f64,
+    /// Milliseconds per evaluation gathered and logged to a `.rrd` file.
+    pub ms_logged: f64,
+    /// Logging overhead, percent of the plain evaluation.
+    pub overhead_percent: f64,
+    /// CPU milliseconds per evaluation without the viewer, all threads.
+    pub cpu_ms_plain: Option<f64>,
+    /// CPU milliseconds per evaluation with logging, all threads.
+    pub cpu_ms_logged: Option<f64>,
+    /// Bytes per `.rrd` file.
+    pub bytes: u64,
+}
+
+/// Time `count` evaluations with and without logging them to `.rrd` files,
+/// drawn every `every` steps (`None`: the default).
+pub fn viewer(ev: &Evaluator, count: usize, every: Option<u64>, seed: u64) -> Result<ViewerBench, Error> {
+    let gs = genomes(ev.scene(), count, seed);
+    let dir = scratch_dir("viewer")?;
+    let (plain, cpu_plain) = plain_cost(ev, &gs)?;
+    let mut bytes = 0;
+    let (t, c) = (Instant::now(), cpu_seconds());
+    for (k, g) in gs.iter().enumerate() {
+        let path = dir.join(format!("{k}.rrd"));
+        crate::viz::show_live(&crate::viz::Target::Save(path.clone()), ev, g, false, every)?;
+        bytes += std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    }
+    let logged = t.elapsed().as_secs_f64() / count as f64;
+    let cpu_logged = per_evaluation(c, cpu_seconds(), count);
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(ViewerBench {
+        scene: ev.scene().name.clone(),
+        rerun_every: every,
+        ms_plain: plain * 1e3,
+        ms_logged: logged * 1e3,
+        overhead_percent: (logged - plain) / plain * 100.0,
+        cpu_ms_plain: cpu_plain,
+        cpu_ms_logged: cpu_logged,
+        bytes: bytes / count as u64,
+    })
 }

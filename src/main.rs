@@ -56,6 +56,9 @@ enum Command {
         /// Show the evaluation in Rerun: save:FILE.rrd, spawn, connect or connect:URL.
         #[arg(long, value_name = "TARGET")]
         rerun: Option<String>,
+        /// Log every K-th step to Rerun (default: about 30 frames per drive period).
+        #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+        rerun_every: Option<u64>,
         /// Record every K-th step only.
         #[arg(long, value_name = "K", default_value_t = 1)]
         record_every: usize,
@@ -67,6 +70,9 @@ enum Command {
         /// save:FILE.rrd, spawn, connect or connect:URL.
         #[arg(long, value_name = "TARGET")]
         rerun: String,
+        /// Log every K-th step (default: about 30 frames per drive period).
+        #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+        rerun_every: Option<u64>,
     },
     /// Recompute gains, fitness and band gap from recordings alone (no simulation).
     Analyse {
@@ -194,6 +200,23 @@ enum RecordWhich {
     All,
 }
 
+/// What a cost benchmark measures on.
+#[derive(clap::Args)]
+struct CostArgs {
+    /// A preset name or a scene TOML file.
+    #[arg(long, default_value = "and-stiffness")]
+    scene: String,
+    /// Evaluations per measurement.
+    #[arg(long, default_value_t = 20)]
+    evaluations: usize,
+    /// Seed of the random genomes.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "text")]
+    format: Format,
+}
+
 #[derive(Subcommand)]
 enum BenchWhich {
     /// What accuracy costs in time: random genomes under a grid of numerical settings.
@@ -215,20 +238,10 @@ enum BenchWhich {
         out: Option<PathBuf>,
     },
     /// Recording overhead (time and bytes per evaluation) and analyser throughput.
-    Recording {
-        /// A preset name or a scene TOML file.
-        #[arg(long, default_value = "and-stiffness")]
-        scene: String,
-        /// Evaluations per measurement.
-        #[arg(long, default_value_t = 20)]
-        evaluations: usize,
-        /// Seed of the random genomes.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Output format.
-        #[arg(long, value_enum, default_value = "text")]
-        format: Format,
-    },
+    Recording(CostArgs),
+    /// Cost of showing an evaluation in Rerun (logged to a .rrd file), at the
+    /// default frame rate and at every step.
+    Viewer(CostArgs),
     /// Evaluations per second for each preset, on one thread and on all threads.
     Throughput {
         /// Evaluations per measurement (band-gap scenes use 20 times as many).
@@ -313,23 +326,32 @@ fn run() -> Result<ExitCode> {
             eprintln!("{} figure files written", files.len());
             Ok(ExitCode::SUCCESS)
         }
-        Some(Command::Evaluate { scene, genome, modes, twin, format, record, record_every, tolerance, rerun }) => {
-            evaluate(
-                &scene,
-                genome.as_deref(),
-                modes,
-                twin,
-                format,
-                record.as_deref(),
-                record_every,
-                tolerance,
-                rerun.as_deref(),
-            )
-        }
-        Some(Command::Replay { file, rerun }) => {
+        Some(Command::Evaluate {
+            scene,
+            genome,
+            modes,
+            twin,
+            format,
+            record,
+            record_every,
+            tolerance,
+            rerun,
+            rerun_every,
+        }) => evaluate(
+            &scene,
+            genome.as_deref(),
+            modes,
+            twin,
+            format,
+            record.as_deref(),
+            record_every,
+            tolerance,
+            rerun.as_deref().map(|r| (r, rerun_every)),
+        ),
+        Some(Command::Replay { file, rerun, rerun_every }) => {
             let target = grainlogic::viz::Target::parse(&rerun)?;
             let rec = grainlogic::record::Recording::read(&file)?;
-            let cases = show(&target, &rec)?;
+            let cases = show(&target, rec, rerun_every)?;
             eprintln!("replayed {} ({cases} cases, no simulation)", file.display());
             Ok(ExitCode::SUCCESS)
         }
@@ -362,7 +384,7 @@ fn run() -> Result<ExitCode> {
                 }
                 Ok(ExitCode::SUCCESS)
             }
-            BenchWhich::Recording { scene, evaluations, seed, format } => {
+            BenchWhich::Recording(CostArgs { scene, evaluations, seed, format }) => {
                 let ev = Evaluator::new(Scene::load(&scene)?);
                 let mut rows = Vec::new();
                 let fast = Some(grainlogic::record::DEFAULT_ZSTD_LEVEL);
@@ -401,6 +423,38 @@ fn run() -> Result<ExitCode> {
                                 r.bytes,
                                 r.ms_analyse,
                                 r.analyse_speedup
+                            );
+                        }
+                    }
+                }
+                Ok(ExitCode::SUCCESS)
+            }
+            BenchWhich::Viewer(CostArgs { scene, evaluations, seed, format }) => {
+                let ev = Evaluator::new(Scene::load(&scene)?);
+                let mut rows = Vec::new();
+                for every in [None, Some(1)] {
+                    rows.push(grainlogic::bench::viewer(&ev, evaluations, every, seed)?);
+                }
+                match format {
+                    Format::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
+                    Format::Text => {
+                        println!(
+                            "{:<15} {:>8} {:>9} {:>10} {:>9} {:>12} {:>11}",
+                            "scene", "every", "ms plain", "ms logged", "overhead", "cpu overhead", "bytes"
+                        );
+                        for r in &rows {
+                            println!(
+                                "{:<15} {:>8} {:>9.2} {:>10.2} {:>8.0}% {:>12} {:>11}",
+                                r.scene,
+                                r.rerun_every.map_or("default".to_string(), |k| k.to_string()),
+                                r.ms_plain,
+                                r.ms_logged,
+                                r.overhead_percent,
+                                match (r.cpu_ms_plain, r.cpu_ms_logged) {
+                                    (Some(p), Some(c)) => format!("{:.0}%", (c - p) / p * 100.0),
+                                    _ => "-".into(),
+                                },
+                                r.bytes
                             );
                         }
                     }
@@ -460,10 +514,10 @@ fn evaluate(
     record: Option<&std::path::Path>,
     record_every: usize,
     tolerance: Option<f64>,
-    rerun: Option<&str>,
+    rerun: Option<(&str, Option<u64>)>,
 ) -> Result<ExitCode> {
-    let target = rerun.map(grainlogic::viz::Target::parse).transpose()?;
-    let wants_viewer = target.is_some();
+    let target = rerun.map(|(t, _)| grainlogic::viz::Target::parse(t)).transpose()?;
+    let rerun_every = rerun.and_then(|(_, k)| k);
     let mut loaded = Scene::load(scene)?;
     if let Some(t) = tolerance {
         loaded.scene.integration.tolerance = Some(t);
@@ -478,35 +532,34 @@ fn evaluate(
         Some(p) => Some(grainlogic::record::Recorder::create(p, record_every, &ev.loaded, &genome)?),
         None => None,
     };
-    let (e, live) = if recorder.is_none() && wants_viewer && twin.is_none() {
-        // For the viewer alone: gather the recording's messages in memory.
-        let (e, rec) = grainlogic::record::in_memory(&ev, &genome, modes)?;
-        (e, Some(rec))
-    } else {
-        let opts = Options {
-            modes,
-            twin,
-            keep_traces: recorder.is_some(),
-            observer: recorder.as_mut().map(|r| r as &mut dyn grainlogic::dynamics::Observer),
-        };
-        let mut e =
-            ev.evaluate(&genome, opts).with_context(|| format!("evaluating {genome} in {}", ev.loaded.origin))?;
-        let traces = e.traces.take();
-        let mut live = None;
-        if let Some(r) = recorder {
-            let path = r.finish(&ev, &e, traces.as_ref().and_then(|t| t.modes.as_ref()))?;
-            eprintln!("recorded {}", path.display());
-            if wants_viewer {
-                live = Some(grainlogic::record::Recording::read(&path)?);
-            }
-        } else if wants_viewer {
-            live = Some(grainlogic::record::in_memory(&ev, &genome, modes)?.1);
+    let e = match &target {
+        // For the viewer alone: logged while it runs.
+        Some(t) if recorder.is_none() && twin.is_none() => {
+            grainlogic::viz::show_live(t, &ev, &genome, modes, rerun_every)?.0
         }
-        (e, live)
+        _ => {
+            let opts = Options {
+                modes,
+                twin,
+                keep_traces: recorder.is_some(),
+                observer: recorder.as_mut().map(|r| r as &mut dyn grainlogic::dynamics::Observer),
+            };
+            let mut e =
+                ev.evaluate(&genome, opts).with_context(|| format!("evaluating {genome} in {}", ev.loaded.origin))?;
+            let traces = e.traces.take();
+            if let Some(r) = recorder {
+                let path = r.finish(&ev, &e, traces.as_ref().and_then(|t| t.modes.as_ref()))?;
+                eprintln!("recorded {}", path.display());
+                if let Some(t) = &target {
+                    // The view of the archive: what a replay shows.
+                    show(t, grainlogic::record::Recording::read(&path)?, rerun_every)?;
+                }
+            } else if let Some(t) = &target {
+                grainlogic::viz::show_live(t, &ev, &genome, modes, rerun_every)?;
+            }
+            e
+        }
     };
-    if let (Some(t), Some(rec)) = (&target, live) {
-        show(t, &rec)?;
-    }
     match format {
         Format::Json => println!("{}", serde_json::to_string_pretty(&e)?),
         Format::Text => print!("{}", grainlogic::report::evaluation_text(&e)),
@@ -514,13 +567,10 @@ fn evaluate(
     Ok(ExitCode::SUCCESS)
 }
 
-/// Show a recording (read back or gathered live) in the viewer; returns its number of cases.
-fn show(target: &grainlogic::viz::Target, rec: &grainlogic::record::Recording) -> Result<usize> {
-    let view = grainlogic::viz::EvaluationView::from_recording(rec)?;
-    let viewer = grainlogic::viz::Viewer::open(target, &format!("{} {}", view.scene, view.genome))?;
-    viewer.log_evaluation(&view)?;
-    viewer.close()?;
-    Ok(view.cases.len())
+/// Show a recording (read back or gathered live) in the viewer, every
+/// `every` steps; returns its number of cases.
+fn show(target: &grainlogic::viz::Target, rec: grainlogic::record::Recording, every: Option<u64>) -> Result<usize> {
+    Ok(grainlogic::viz::show(target, rec, every)?)
 }
 
 fn analyse(files: &[PathBuf], omega: Option<f64>, estimator: Option<&str>, format: Format) -> Result<ExitCode> {

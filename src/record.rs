@@ -349,15 +349,7 @@ impl Recorder {
             genome: genome.clone(),
             payload_bytes: 0,
         };
-        let msg = proto::Scene {
-            toml: scene.source.clone(),
-            preset: scene.preset.clone().unwrap_or_default(),
-            genome: genome.to_string(),
-            tool_version: crate::VERSION.to_string(),
-            origin: scene.origin.clone(),
-            schema_version: SCHEMA_VERSION,
-        };
-        r.message("Scene", topics::SCENE, 0, &msg);
+        r.message("Scene", topics::SCENE, 0, &scene_message(scene, genome));
         Ok(r)
     }
 
@@ -465,6 +457,18 @@ impl Drop for Recorder {
     }
 }
 
+/// The `/scene` message of `genome` in `scene`.
+pub fn scene_message(scene: &LoadedScene, genome: &Genome) -> proto::Scene {
+    proto::Scene {
+        toml: scene.source.clone(),
+        preset: scene.preset.clone().unwrap_or_default(),
+        genome: genome.to_string(),
+        tool_version: crate::VERSION.to_string(),
+        origin: scene.origin.clone(),
+        schema_version: SCHEMA_VERSION,
+    }
+}
+
 /// The `/packing` message of the run starting at `(x, y)`.
 pub fn packing_message(loaded: &LoadedScene, genome: &Genome, x: &[f64], y: &[f64]) -> proto::Packing {
     let scene = &loaded.scene;
@@ -548,56 +552,68 @@ pub fn evaluation_message(ev: &Evaluator, e: &Evaluation, every: usize) -> proto
 }
 
 /// Evaluate `genome` and gather, in memory, what a full-rate recording of
-/// it would hold (the same messages), with the evaluation.
-pub fn in_memory(ev: &Evaluator, genome: &Genome, modes: bool) -> Result<(Evaluation, Recording), Error> {
-    struct Collect {
-        info: Option<RunInfo>,
-        rec: Recording,
-        scene: LoadedScene,
-        genome: Genome,
+/// it would hold, with the evaluation: the messages, except the frames,
+/// which are handed to `tap` (the viewer's live logger), if any.
+pub fn in_memory(
+    ev: &Evaluator,
+    genome: &Genome,
+    modes: bool,
+    mut tap: Option<&mut dyn Observer>,
+) -> Result<(Evaluation, Recording), Error> {
+    /// One lane's signals, gathered by index (no lookups per step).
+    #[derive(Default)]
+    struct Lane {
+        output: Vec<f64>,
+        inputs: Vec<Vec<f64>>,
     }
-    impl Observer for Collect {
+    struct Collect<'t> {
+        info: Option<RunInfo>,
+        lanes: Vec<Lane>,
+        tap: Option<&'t mut dyn Observer>,
+    }
+    impl Observer for Collect<'_> {
         fn start(&mut self, info: &RunInfo) {
-            self.rec.packing = Some(packing_message(&self.scene, &self.genome, &info.x0, &info.y0));
+            self.lanes = (0..info.labels.len())
+                .map(|_| Lane {
+                    output: Vec::with_capacity(info.steps),
+                    inputs: vec![Vec::with_capacity(info.steps); info.inputs.len()],
+                })
+                .collect();
             self.info = Some(info.clone());
+            if let Some(t) = self.tap.as_deref_mut() {
+                t.start(info);
+            }
         }
         fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
             let info = self.info.as_ref().expect("start() comes first");
-            let label = info.labels[lane].clone();
-            let time = step as f64 * info.dt;
-            let along = |i: usize| if info.direction == Direction::Y { y[i] } else { x[i] };
-            let drive = proto::Drive {
-                step: step as u64,
-                time,
-                particle: info.inputs.iter().map(|&i| i as u32).collect(),
-                position: info.inputs.iter().map(|&i| along(i)).collect(),
-                amplitude: info.amplitudes[lane].to_vec(),
-            };
-            self.rec.push_drive(&label, &drive, true);
-            self.rec.outputs.entry(label.clone()).or_default().push(along(info.output));
-            self.rec.frames.entry(label).or_default().push(proto::Frame {
-                step: step as u64,
-                time,
-                x: x.to_vec(),
-                y: y.to_vec(),
-            });
+            let along = if info.direction == Direction::Y { y } else { x };
+            let l = &mut self.lanes[lane];
+            for (s, &i) in l.inputs.iter_mut().zip(&info.inputs) {
+                s.push(along[i]);
+            }
+            l.output.push(along[info.output]);
+            if let Some(t) = self.tap.as_deref_mut() {
+                t.frame(lane, step, x, y);
+            }
         }
     }
-    let mut c = Collect { info: None, rec: Recording::default(), scene: ev.loaded.clone(), genome: genome.clone() };
-    c.rec.scene = Some(proto::Scene {
-        toml: ev.loaded.source.clone(),
-        preset: ev.loaded.preset.clone().unwrap_or_default(),
-        genome: genome.to_string(),
-        tool_version: crate::VERSION.to_string(),
-        origin: ev.loaded.origin.clone(),
-        schema_version: SCHEMA_VERSION,
-    });
+    let mut c = Collect { info: None, lanes: Vec::new(), tap: tap.take() };
     let mut e = ev.evaluate(
         genome,
         crate::evaluate::Options { modes, keep_traces: true, observer: Some(&mut c), ..Default::default() },
     )?;
+    let mut rec = Recording::default();
+    if let Some(info) = &c.info {
+        for (k, lane) in c.lanes.into_iter().enumerate() {
+            let label = info.labels[k].clone();
+            rec.outputs.insert(label.clone(), lane.output);
+            rec.inputs.insert(label.clone(), lane.inputs);
+            rec.amplitudes.insert(label, info.amplitudes[k].to_vec());
+        }
+        rec.packing = Some(packing_message(&ev.loaded, genome, &info.x0, &info.y0));
+    }
+    rec.scene = Some(scene_message(&ev.loaded, genome));
     let m = e.traces.take().and_then(|t| t.modes);
-    let mut rec = c.rec;
     if rec.packing.is_none() {
         rec.packing = Some(packing_message(&ev.loaded, genome, &e.relaxed.x, &e.relaxed.y));
     }
@@ -605,6 +621,29 @@ pub fn in_memory(ev: &Evaluator, genome: &Genome, modes: bool) -> Result<(Evalua
     rec.evaluation = Some(evaluation_message(ev, &e, 1));
     rec.path = PathBuf::from(format!("(live evaluation of {genome})"));
     Ok((e, rec))
+}
+
+/// The frames of one case as the viewer draws them: steps, times and
+/// every particle's position in f32, frame after frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Track {
+    /// Step of each frame.
+    pub steps: Vec<u64>,
+    /// Simulated time of each frame.
+    pub times: Vec<f64>,
+    /// `particles` positions per frame.
+    pub positions: Vec<[f32; 2]>,
+    /// Particles per frame.
+    pub particles: usize,
+}
+
+impl Track {
+    /// Add a frame.
+    pub fn push(&mut self, step: u64, time: f64, x: &[f64], y: &[f64]) {
+        self.steps.push(step);
+        self.times.push(time);
+        self.positions.extend(x.iter().zip(y).map(|(&a, &b)| [a as f32, b as f32]));
+    }
 }
 
 /// A recording read back.
@@ -647,6 +686,17 @@ fn undecodable(path: &Path, topic: &str, n: usize, e: prost::DecodeError) -> Err
 }
 
 impl Recording {
+    /// The frames of case `label` whose step is a multiple of `every`, as drawn.
+    pub fn track(&self, label: &str, particles: usize, every: u64) -> Option<Track> {
+        let keep = |s: u64| s.is_multiple_of(every.max(1));
+        let frames = self.frames.get(label)?;
+        let mut t = Track { particles, ..Track::default() };
+        for f in frames.iter().filter(|f| keep(f.step)) {
+            t.push(f.step, f.time, &f.x, &f.y);
+        }
+        Some(t)
+    }
+
     /// Add a drive message of case `label` to [`Recording::inputs`] and
     /// [`Recording::amplitudes`] (and to [`Recording::drives`] if `keep`).
     pub fn push_drive(&mut self, label: &str, d: &proto::Drive, keep: bool) {

@@ -6,7 +6,7 @@
 //! Trajectories and time series go out column by column (`send_columns`).
 
 use crate::error::Error;
-use crate::record::Recording;
+use crate::record::{Recording, Track};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -43,15 +43,36 @@ impl Target {
     }
 }
 
-/// One case of an evaluation, as shown.
+/// Frames drawn per drive period: the disks' trajectories and the time
+/// series are logged every [`frame_every`] steps (about 30 frames a period:
+/// in the paper scenes every 11th step, which the viewer plays at about 36
+/// frames per second of simulated time). The spectrum and the gains shown
+/// are computed from every step.
+pub const FRAMES_PER_PERIOD: f64 = 30.0;
+
+/// The steps between drawn frames of a run with time step `dt` at drive
+/// frequency `omega`, recorded every `record_every` steps: a multiple of
+/// `record_every`, so that a replay draws the frames a live run draws.
+pub fn frame_every(dt: f64, omega: f64, record_every: u64) -> u64 {
+    let period = 2.0 * std::f64::consts::PI / omega;
+    let k = (period / (FRAMES_PER_PERIOD * dt)).floor();
+    let k = if k.is_finite() && k >= 1.0 { k as u64 } else { 1 };
+    let r = record_every.max(1);
+    r * k.div_ceil(r)
+}
+
+/// Drawn frames logged in one go: a live run logs its frames in blocks of
+/// this many as it goes, and a replay in the same blocks.
+pub const BLOCK_FRAMES: usize = 512;
+
+/// Drawn frames of a case, with their samples of the time series.
 #[derive(Debug, Clone, Default, PartialEq)]
-pub struct CaseView {
-    /// Steps of the frames.
+pub struct Block {
+    /// Step of each frame.
     pub steps: Vec<u64>,
     /// Simulated time of each frame.
     pub times: Vec<f64>,
-    /// Every particle's position, frame after frame (`particles` per frame),
-    /// as the viewer draws them.
+    /// `particles` positions per frame.
     pub positions: Vec<[f32; 2]>,
     /// Particles per frame.
     pub particles: usize,
@@ -59,7 +80,34 @@ pub struct CaseView {
     pub drive: Vec<Vec<f64>>,
     /// The output's displacement along the drive, per frame.
     pub output: Vec<f64>,
-    /// Magnitude spectrum of the output's second half: (omega, |X|).
+}
+
+impl Block {
+    fn clear(&mut self) {
+        self.steps.clear();
+        self.times.clear();
+        self.positions.clear();
+        for d in &mut self.drive {
+            d.clear();
+        }
+        self.output.clear();
+    }
+}
+
+/// One case of an evaluation, as shown.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CaseView {
+    /// Step of each drawn sample of the time series (those of the frames).
+    pub steps: Vec<u64>,
+    /// Simulated time of each drawn sample.
+    pub times: Vec<f64>,
+    /// The packing's frames as drawn (every [`frame_every`] steps).
+    pub frames: Track,
+    /// Each input's displacement from its rest position, per drawn sample.
+    pub drive: Vec<Vec<f64>>,
+    /// The output's displacement along the drive, per drawn sample.
+    pub output: Vec<f64>,
+    /// Magnitude spectrum of the output's second half, from every sample: (omega, |X|).
     pub spectrum: (Vec<f64>, Vec<f64>),
     /// The gain of this case.
     pub gain: f64,
@@ -70,6 +118,8 @@ pub struct CaseView {
 pub struct EvaluationView {
     /// Scene name.
     pub scene: String,
+    /// The labels of the cases shown.
+    pub labels: Vec<String>,
     /// Genome.
     pub genome: String,
     /// Relaxed positions.
@@ -102,46 +152,77 @@ pub struct EvaluationView {
     pub fitness: (String, f64),
 }
 
+impl CaseView {
+    /// The drawn frames in blocks of [`BLOCK_FRAMES`], as a live run logs them.
+    pub fn blocks(&self) -> Vec<Block> {
+        let f = &self.frames;
+        let n = f.particles;
+        (0..f.steps.len())
+            .step_by(BLOCK_FRAMES)
+            .map(|a| {
+                let b = (a + BLOCK_FRAMES).min(f.steps.len());
+                Block {
+                    steps: f.steps[a..b].to_vec(),
+                    times: f.times[a..b].to_vec(),
+                    positions: f.positions[a * n..b * n].to_vec(),
+                    particles: n,
+                    drive: self.drive.iter().map(|d| d[a..b].to_vec()).collect(),
+                    output: self.output[a..b].to_vec(),
+                }
+            })
+            .collect()
+    }
+}
+
 impl EvaluationView {
-    /// The view of an archived recording (no simulation).
-    pub fn from_recording(rec: &Recording) -> Result<EvaluationView, Error> {
+    /// The input particles, then the output.
+    pub fn ports(&self) -> Vec<usize> {
+        self.inputs.iter().copied().chain([self.output]).collect()
+    }
+
+    /// The view of a recording, archived or gathered live (no simulation):
+    /// what is drawn every `every` steps (by default [`frame_every`]; a
+    /// multiple of the recording's own decimation), the spectrum and gains
+    /// from every sample.
+    pub fn from_recording(mut rec: Recording, every_asked: Option<u64>) -> Result<EvaluationView, Error> {
         let bad = |what: &str| Error::Invalid(format!("{}: the recording has no {what}", rec.path.display()));
-        let scene = rec.scene.as_ref().ok_or_else(|| bad("/scene"))?;
-        let p = rec.packing.as_ref().ok_or_else(|| bad("/packing"))?;
-        let e = rec.evaluation.as_ref().ok_or_else(|| bad("/evaluation"))?;
-        let analysed = crate::analyse::analyse(rec, Default::default())?;
+        let scene = rec.scene.clone().ok_or_else(|| bad("/scene"))?;
+        let p = rec.packing.clone().ok_or_else(|| bad("/packing"))?;
+        let e = rec.evaluation.clone().ok_or_else(|| bad("/evaluation"))?;
+        let analysed = crate::analyse::analyse(&rec, Default::default())?;
         let along_y = p.direction == "y";
         let inputs: Vec<usize> = p.inputs.iter().map(|&i| i as usize).collect();
         let out = p.output as usize;
         let rest = |i: usize| if along_y { p.y[i] } else { p.x[i] };
-        let dt = e.dt * e.record_every.max(1) as f64;
+        let every = e.record_every.max(1);
+        let dt = e.dt * every as f64;
+        let drawn = match every_asked {
+            Some(k) => every * k.max(1).div_ceil(every),
+            None => frame_every(e.dt, e.omega, every),
+        };
+        // Samples of the time series that are drawn: every `stride`-th.
+        let stride = (drawn / every) as usize;
         let mut cases = BTreeMap::new();
-        for (label, frames) in &rec.frames {
-            let drives = rec.drives.get(label).cloned().unwrap_or_default();
-            let output: Vec<f64> =
-                frames.iter().map(|f| (if along_y { f.y[out] } else { f.x[out] }) - rest(out)).collect();
-            let drive =
-                (0..inputs.len()).map(|k| drives.iter().map(|d| d.position[k] - rest(inputs[k])).collect()).collect();
-            cases.insert(
-                label.clone(),
-                CaseView {
-                    steps: frames.iter().map(|f| f.step).collect(),
-                    times: frames.iter().map(|f| f.time).collect(),
-                    positions: frames
-                        .iter()
-                        .flat_map(|f| f.x.iter().zip(&f.y).map(|(&a, &b)| [a as f32, b as f32]))
-                        .collect(),
-                    particles: p.x.len(),
-                    spectrum: spectrum(&output, dt, e.omega),
-                    drive,
-                    output,
-                    gain: analysed.gains.get(&format!("G{label}")).copied().unwrap_or(0.0),
-                },
-            );
+        for (label, series) in std::mem::take(&mut rec.outputs) {
+            let output: Vec<f64> = series.iter().map(|v| v - rest(out)).collect();
+            let drive: Vec<Vec<f64>> = match rec.inputs.get(&label) {
+                Some(s) => s.iter().zip(&inputs).map(|(s, &i)| s.iter().map(|v| v - rest(i)).collect()).collect(),
+                None => Vec::new(),
+            };
+            let spectrum = spectrum(&output, dt, e.omega);
+            let thin = |s: &[f64]| s.iter().step_by(stride).copied().collect::<Vec<f64>>();
+            // Sample k was taken at step k * every, as the recorder writes it.
+            let steps: Vec<u64> = (0..output.len() as u64).step_by(stride).map(|k| k * every).collect();
+            let times = steps.iter().map(|&s| s as f64 * e.dt).collect();
+            let frames = rec.track(&label, p.x.len(), drawn).unwrap_or_default();
+            let gain = analysed.gains.get(&format!("G{label}")).copied().unwrap_or(0.0);
+            let (drive, output) = (drive.iter().map(|d| thin(d)).collect(), thin(&output));
+            cases.insert(label, CaseView { steps, times, frames, spectrum, drive, output, gain });
         }
         let bits = scene.genome.bytes().map(|b| b - b'0').collect();
         Ok(EvaluationView {
             scene: analysed.scene.clone(),
+            labels: cases.keys().cloned().collect(),
             genome: scene.genome.clone(),
             x0: p.x.clone(),
             y0: p.y.clone(),
@@ -159,6 +240,129 @@ impl EvaluationView {
             fitness: (e.fitness_name.clone(), analysed.fitness.value),
         })
     }
+}
+
+/// Show a recording (read back or gathered live) at `target`, drawn every
+/// `every` steps (default [`frame_every`]); returns its number of cases.
+pub fn show(target: &Target, rec: Recording, every: Option<u64>) -> Result<usize, Error> {
+    let view = EvaluationView::from_recording(rec, every)?;
+    let viewer = Viewer::open(target, &format!("{} {}", view.scene, view.genome))?;
+    viewer.log_evaluation(&view)?;
+    viewer.close()?;
+    Ok(view.cases.len())
+}
+
+/// Logs a run to the viewer while it is simulated: the packing when the
+/// run starts, then the drawn frames in blocks of [`BLOCK_FRAMES`], so that
+/// the viewer's threads encode them while the simulation goes on.
+pub struct LiveLogger<'a> {
+    viewer: &'a Viewer,
+    /// The packing part of the view, completed when the run starts.
+    view: EvaluationView,
+    asked: Option<u64>,
+    every: u64,
+    info: Option<crate::dynamics::RunInfo>,
+    blocks: Vec<Block>,
+    error: Option<Error>,
+}
+
+impl<'a> LiveLogger<'a> {
+    /// A logger of `genome` in `ev`'s scene, drawn every `every` steps
+    /// (default [`frame_every`]).
+    pub fn new(viewer: &'a Viewer, ev: &crate::Evaluator, genome: &crate::Genome, every: Option<u64>) -> Self {
+        let scene = ev.scene();
+        let sys = crate::system::System::new(scene, genome);
+        let view = EvaluationView {
+            scene: scene.name.clone(),
+            genome: genome.to_string(),
+            radius: sys.radius.clone(),
+            bits: genome.bits.clone(),
+            inputs: scene.ports.inputs.to_vec(),
+            output: scene.ports.output,
+            lx: sys.boundary.lx,
+            ly: sys.boundary.ly,
+            ..EvaluationView::default()
+        };
+        LiveLogger { viewer, view, asked: every, every: 1, info: None, blocks: Vec::new(), error: None }
+    }
+
+    fn flush(&mut self, lane: usize) {
+        let label = &self.info.as_ref().expect("started").labels[lane];
+        if self.blocks[lane].steps.is_empty() || self.error.is_some() {
+            return;
+        }
+        if let Err(e) = self.viewer.log_block(&self.view, label, &self.blocks[lane]) {
+            self.error = Some(e);
+        }
+        self.blocks[lane].clear();
+    }
+
+    /// Log what is left of the run; the first error of the run, if any.
+    pub fn finish(mut self) -> Result<(), Error> {
+        for lane in 0..self.blocks.len() {
+            self.flush(lane);
+        }
+        self.error.map_or(Ok(()), Err)
+    }
+}
+
+impl crate::dynamics::Observer for LiveLogger<'_> {
+    fn start(&mut self, info: &crate::dynamics::RunInfo) {
+        self.every = self.asked.unwrap_or_else(|| frame_every(info.dt, info.omega, 1)).max(1);
+        self.view.x0 = info.x0.clone();
+        self.view.y0 = info.y0.clone();
+        self.view.labels = info.labels.clone();
+        let n = info.x0.len();
+        let block = Block {
+            particles: n,
+            drive: vec![Vec::with_capacity(BLOCK_FRAMES); info.inputs.len()],
+            positions: Vec::with_capacity(BLOCK_FRAMES * n),
+            ..Block::default()
+        };
+        self.blocks = vec![block; info.labels.len()];
+        self.info = Some(info.clone());
+        if let Err(e) = self.viewer.log_packing(&self.view) {
+            self.error.get_or_insert(e);
+        }
+    }
+
+    fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
+        if !(step as u64).is_multiple_of(self.every) {
+            return;
+        }
+        let info = self.info.as_ref().expect("start() comes first");
+        let (along, rest) = if info.direction == crate::scene::Direction::Y { (y, &info.y0) } else { (x, &info.x0) };
+        let b = &mut self.blocks[lane];
+        b.steps.push(step as u64);
+        b.times.push(step as f64 * info.dt);
+        b.positions.extend(x.iter().zip(y).map(|(&a, &c)| [a as f32, c as f32]));
+        for (d, &i) in b.drive.iter_mut().zip(&info.inputs) {
+            d.push(along[i] - rest[i]);
+        }
+        b.output.push(along[info.output] - rest[info.output]);
+        if b.steps.len() == BLOCK_FRAMES {
+            self.flush(lane);
+        }
+    }
+}
+
+/// Evaluate `genome` and show it at `target` while it runs (drawn every
+/// `every` steps, default [`frame_every`]); the evaluation and its number of cases.
+pub fn show_live(
+    target: &Target,
+    ev: &crate::Evaluator,
+    genome: &crate::Genome,
+    modes: bool,
+    every: Option<u64>,
+) -> Result<(crate::Evaluation, usize), Error> {
+    let viewer = Viewer::open(target, &format!("{} {genome}", ev.scene().name))?;
+    let mut logger = LiveLogger::new(&viewer, ev, genome, every);
+    let (e, rec) = crate::record::in_memory(ev, genome, modes, Some(&mut logger))?;
+    logger.finish()?;
+    let view = EvaluationView::from_recording(rec, every)?;
+    viewer.log_results(&view)?;
+    viewer.close()?;
+    Ok((e, view.cases.len()))
 }
 
 /// The output's magnitude spectrum (second half of the run), up to four
@@ -220,6 +424,19 @@ mod imp {
         /// time) the packing, ports, drive and output; the output spectrum
         /// with the drive frequency; the modes and band gap; gains and fitness.
         pub fn log_evaluation(&self, v: &EvaluationView) -> Result<(), Error> {
+            self.log_packing(v)?;
+            for (label, c) in &v.cases {
+                for b in c.blocks() {
+                    self.log_block(v, label, &b)?;
+                }
+            }
+            self.log_results(v)
+        }
+
+        /// Log what is drawn before the packing moves: the box and walls,
+        /// the relaxed packing, and per case the disks' radii and colours and
+        /// the ports' marks. Uses the view's packing fields and case labels only.
+        pub fn log_packing(&self, v: &EvaluationView) -> Result<(), Error> {
             let colors: Vec<[u8; 4]> = v.bits.iter().map(|&b| if b == 0 { LIGHT } else { HEAVY }).collect();
             let radii: Vec<f32> = v.radius.iter().map(|&r| r as f32).collect();
             self.box_lines("packing", v.lx, v.ly)?;
@@ -230,31 +447,33 @@ mod imp {
                     &rerun::Points2D::new(rest).with_radii(radii.clone()).with_colors(colors.clone()),
                 )
                 .map_err(rr_err)?;
-            let n = v.x0.len();
-            for (label, c) in &v.cases {
-                let time = || TimeColumn::new_duration_secs("time", c.times.iter().copied());
-                let step = || TimeColumn::new_sequence("step", c.steps.iter().map(|&s| s as i64));
+            for label in &v.labels {
                 let base = format!("case/{label}");
                 self.box_lines(&base, v.lx, v.ly)?;
-                // Disks: radii and colours once, positions as one column of frames.
+                // Disks: radii and colours once; positions come in blocks of frames.
                 self.rec
                     .log_static(
                         format!("{base}/disks"),
                         &rerun::Points2D::update_fields().with_radii(radii.clone()).with_colors(colors.clone()),
                     )
                     .map_err(rr_err)?;
-                let pos = c.positions.clone();
-                let cols = rerun::Points2D::update_fields()
-                    .with_positions(pos)
-                    .columns(std::iter::repeat_n(n, c.times.len()))
-                    .map_err(rr_err)?;
-                self.rec.send_columns(format!("{base}/disks"), [time(), step()], cols).map_err(rr_err)?;
                 // Ports: inputs red, output green.
-                let ports: Vec<usize> = v.inputs.iter().copied().chain([v.output]).collect();
+                let ports = v.ports();
                 let port_colors: Vec<[u8; 4]> =
                     ports.iter().map(|&i| if i == v.output { [0, 170, 0, 255] } else { [220, 30, 30, 255] }).collect();
                 let port_labels: Vec<String> =
                     ports.iter().map(|&i| if i == v.output { format!("out {i}") } else { format!("in {i}") }).collect();
+                let names: Vec<String> =
+                    v.inputs.iter().map(|i| format!("input {i}")).chain(["output x".to_string()]).collect();
+                let input_colors = [[220, 30, 30, 255], [230, 140, 30, 255]];
+                let series_colors: Vec<[u8; 4]> =
+                    (0..v.inputs.len()).map(|k| input_colors[k % 2]).chain([[0, 170, 0, 255]]).collect();
+                self.rec
+                    .log_static(
+                        format!("{base}/signals"),
+                        &rerun::SeriesLines::new().with_names(names).with_colors(series_colors),
+                    )
+                    .map_err(rr_err)?;
                 self.rec
                     .log_static(
                         format!("{base}/ports"),
@@ -264,22 +483,43 @@ mod imp {
                             .with_labels(port_labels),
                     )
                     .map_err(rr_err)?;
-                let ppos: Vec<[f32; 2]> =
-                    c.positions.chunks(c.particles.max(1)).flat_map(|frame| ports.iter().map(|&i| frame[i])).collect();
-                let cols = rerun::Points2D::update_fields()
-                    .with_positions(ppos)
-                    .columns(std::iter::repeat_n(ports.len(), c.times.len()))
-                    .map_err(rr_err)?;
-                self.rec.send_columns(format!("{base}/ports"), [time(), step()], cols).map_err(rr_err)?;
-                // Time series.
-                for (k, d) in c.drive.iter().enumerate() {
-                    let cols = rerun::Scalars::new(d.iter().copied()).columns_of_unit_batches().map_err(rr_err)?;
-                    self.rec
-                        .send_columns(format!("{base}/signals/input_{}", v.inputs[k]), [time(), step()], cols)
-                        .map_err(rr_err)?;
-                }
-                let cols = rerun::Scalars::new(c.output.iter().copied()).columns_of_unit_batches().map_err(rr_err)?;
-                self.rec.send_columns(format!("{base}/signals/output_x"), [time(), step()], cols).map_err(rr_err)?;
+            }
+            Ok(())
+        }
+
+        /// Log a block of drawn frames of case `label`: the disks' and ports'
+        /// positions and the drive and output time series, column by column.
+        pub fn log_block(&self, v: &EvaluationView, label: &str, b: &Block) -> Result<(), Error> {
+            let time = || TimeColumn::new_duration_secs("time", b.times.iter().copied());
+            let step = || TimeColumn::new_sequence("step", b.steps.iter().map(|&s| s as i64));
+            let base = format!("case/{label}");
+            let n = b.particles.max(1);
+            let cols = rerun::Points2D::update_fields()
+                .with_positions(b.positions.iter().copied())
+                .columns(std::iter::repeat_n(n, b.steps.len()))
+                .map_err(rr_err)?;
+            self.rec.send_columns(format!("{base}/disks"), [time(), step()], cols).map_err(rr_err)?;
+            let ports = v.ports();
+            let ppos: Vec<[f32; 2]> = b.positions.chunks(n).flat_map(|frame| ports.iter().map(|&i| frame[i])).collect();
+            let cols = rerun::Points2D::update_fields()
+                .with_positions(ppos)
+                .columns(std::iter::repeat_n(ports.len(), b.steps.len()))
+                .map_err(rr_err)?;
+            self.rec.send_columns(format!("{base}/ports"), [time(), step()], cols).map_err(rr_err)?;
+            // The inputs' drives and the output, as the series of one plot.
+            let k = b.drive.len() + 1;
+            let values: Vec<f64> =
+                (0..b.steps.len()).flat_map(|j| b.drive.iter().map(move |d| d[j]).chain([b.output[j]])).collect();
+            let cols = rerun::Scalars::new(values).columns(std::iter::repeat_n(k, b.steps.len())).map_err(rr_err)?;
+            self.rec.send_columns(format!("{base}/signals"), [time(), step()], cols).map_err(rr_err)
+        }
+
+        /// Log what is known once the run is over: per case the output
+        /// spectrum, the drive frequency and the gain; the modes and band
+        /// gap; gains and fitness.
+        pub fn log_results(&self, v: &EvaluationView) -> Result<(), Error> {
+            for (label, c) in &v.cases {
+                let base = format!("case/{label}");
                 // Spectrum, and the drive frequency as a single bar.
                 let (w, m) = &c.spectrum;
                 self.rec
@@ -382,6 +622,18 @@ mod imp {
         }
         /// Unreachable without a viewer.
         pub fn log_evaluation(&self, _v: &EvaluationView) -> Result<(), Error> {
+            Ok(())
+        }
+        /// Unreachable without a viewer.
+        pub fn log_packing(&self, _v: &EvaluationView) -> Result<(), Error> {
+            Ok(())
+        }
+        /// Unreachable without a viewer.
+        pub fn log_block(&self, _v: &EvaluationView, _label: &str, _b: &Block) -> Result<(), Error> {
+            Ok(())
+        }
+        /// Unreachable without a viewer.
+        pub fn log_results(&self, _v: &EvaluationView) -> Result<(), Error> {
             Ok(())
         }
         /// Unreachable without a viewer.

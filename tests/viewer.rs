@@ -28,6 +28,18 @@ fn grainlogic(args: &[&str]) -> std::process::Output {
     out
 }
 
+/// Rows of `entity`'s chunks holding `component`, from `rerun rrd print --verbose`.
+fn rows(text: &str, entity: &str, component: &str) -> usize {
+    let column = format!("{entity}@{component}");
+    text.lines()
+        .filter(|l| l.contains(&format!(" - {entity} - ")) && l.contains(&column))
+        .map(|l| {
+            let n = l.split(" with ").nth(1).and_then(|r| r.split(' ').next()).unwrap();
+            n.parse::<usize>().unwrap()
+        })
+        .sum()
+}
+
 #[test]
 fn saved_rrd_files_verify_and_replays_match_live_runs() {
     let Some(rerun) = rerun_cli() else { return };
@@ -54,22 +66,44 @@ fn saved_rrd_files_verify_and_replays_match_live_runs() {
     for entity in [
         "/case/11/disks",
         "/case/10/ports",
-        "/case/01/signals/output_x",
-        "/case/11/signals/input_2",
+        "/case/01/signals",
         "/case/11/spectrum/output",
         "/case/11/spectrum/drive_frequency",
         "/case/11/walls",
+        "/case/11/periodic_box",
+        "/packing/relaxed",
         "/modes/eigenfrequencies",
         "/modes/band_gap",
         "/evaluation",
     ] {
         assert!(text.contains(entity), "{entity} missing from the .rrd");
     }
-    assert!(
-        text.contains("10000") || text.contains("10_000") || text.contains("10 000"),
-        "10^4 frames per case expected"
-    );
-    let out = Command::new(&rerun).args(["rrd", "compare"]).arg(&live).arg(&replay).output().unwrap();
+    // Frames are drawn about 30 times per drive period: every k-th of the 10^4 steps.
+    let json = grainlogic(&["evaluate", "--scene", "and-stiffness", "--genome", g, "--format", "json"]);
+    let e: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    let (dt, omega) = (e["dt"].as_f64().unwrap(), e["omega"].as_f64().unwrap());
+    let k = grainlogic::viz::frame_every(dt, omega, 1);
+    let per_period = 2.0 * std::f64::consts::PI / omega / (k as f64 * dt);
+    assert!((30.0..33.0).contains(&per_period), "{per_period} frames per period");
+    let frames = (0..10_000u64).filter(|s| s % k == 0).count();
+    for case in ["11", "10", "01"] {
+        for (entity, component) in
+            [("disks", "Points2D:positions"), ("ports", "Points2D:positions"), ("signals", "Scalars:scalars")]
+        {
+            let path = format!("/case/{case}/{entity}");
+            assert_eq!(rows(&text, &path, component), frames, "{path}");
+        }
+    }
+    // Every step on request.
+    let all = d.join("all.rrd");
+    grainlogic(&["evaluate", "--scene", "and-stiffness", "--genome", g, "--rerun", &save(&all), "--rerun-every", "1"]);
+    let out = Command::new(&rerun).args(["rrd", "print", "--verbose"]).arg(&all).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(rows(&text, "/case/10/disks", "Points2D:positions"), 10_000);
+    assert_eq!(rows(&text, "/case/10/signals", "Scalars:scalars"), 10_000);
+    // The live run logs its frames while it simulates, the replay after
+    // reading them: the same data, in another order.
+    let out = Command::new(&rerun).args(["rrd", "compare", "--unordered"]).arg(&live).arg(&replay).output().unwrap();
     assert!(
         out.status.success(),
         "live and replay differ: {}{}",
