@@ -315,12 +315,15 @@ impl Evaluator {
         let mut est = self.estimator_settings(dt);
         let mut adaptive = None;
         if !cases.is_empty() {
+            let mut last = None;
             if let Some(tol) = scene.integration.tolerance {
                 // Adaptive: double the run until the lock-in gains agree to `tol`.
                 let mut previous: Option<BTreeMap<String, f64>> = None;
                 loop {
                     est = self.settings_for(dt, cfg.steps, Some(Estimator::LockIn));
-                    let (g, _, _) = self.simulate(&sys, &relaxed, &cfg, &cases, &est, None, &mut work)?;
+                    let this = self.simulate(&sys, &relaxed, &cfg, &cases, &est, None, &mut work)?;
+                    let g = this.0.clone();
+                    last = Some(this);
                     let change =
                         previous.as_ref().map(|p| g.iter().map(|(k, v)| ((v - p[k]) / v).abs()).fold(0.0, f64::max));
                     let done = change.is_some_and(|c| c < tol) || cfg.steps * 2 > scene.integration.max_steps;
@@ -337,7 +340,12 @@ impl Evaluator {
                     cfg.steps *= 2;
                 }
             }
-            let (g, ex, run) = self.simulate(&sys, &relaxed, &cfg, &cases, &est, opts.observer.take(), &mut work)?;
+            // The adaptive loop's last run is the result, unless an observer
+            // has to see it happen.
+            let (g, ex, run) = match (last, opts.observer.take()) {
+                (Some(done), None) => done,
+                (_, observer) => self.simulate(&sys, &relaxed, &cfg, &cases, &est, observer, &mut work)?,
+            };
             gains = g;
             extremes = ex;
             if let Some(t) = traces.as_mut() {

@@ -262,3 +262,45 @@ fn work_not_called_for_is_not_done() {
     let e = gap.evaluate(&Genome::example(gap.scene()), Options::default()).unwrap();
     assert_eq!((e.work.cases, e.work.steps, e.work.eigensolves), (0, 0, 1), "modes only");
 }
+
+#[test]
+fn the_adaptive_mode_steps_by_the_highest_mode_and_stops_when_the_gains_settle() {
+    let mut s = Scene::load("and-stiffness").unwrap().scene;
+    s.integration.neighbor_list = NeighborList::Exact;
+    s.integration.scheme = Scheme::SecondOrder;
+    s.integration.tolerance = Some(1e-4);
+    s.integration.steps = 4096;
+    let g = "101010010001010100010110001000";
+    let ev = Evaluator::new(loaded(s.clone()));
+    let genome = ev.genome(g).unwrap();
+    let a = ev.evaluate(&genome, Options::default()).unwrap();
+    let ad = a.adaptive.clone().expect("an adaptive evaluation reports its error");
+    assert!(ad.converged && ad.error_estimate < 1e-4, "{ad:?}");
+    assert_eq!(a.steps, ad.steps);
+
+    // The step: the safety factor times the Verlet limit 2/w_max, w_max from
+    // the mass-weighted Hessian of every dynamic effect.
+    let sys = System::new(&s, &genome);
+    let h = sys.hessian(&a.relaxed.x, &a.relaxed.y, &sys.dynamic_effects());
+    let inv_sqrt_m: Vec<f64> = sys.mass.iter().flat_map(|m| [1.0 / m.sqrt(); 2]).collect();
+    let w = nalgebra::DMatrix::from_fn(h.nrows(), h.ncols(), |i, j| h[(i, j)] * inv_sqrt_m[i] * inv_sqrt_m[j]);
+    let w_max = w.symmetric_eigenvalues().iter().cloned().fold(0.0, f64::max).sqrt();
+    let expected_dt = s.integration.auto_safety * 2.0 / w_max;
+    assert!((a.dt - expected_dt).abs() < 1e-12 * expected_dt, "dt {} against {expected_dt}", a.dt);
+
+    // Runs of 4096, 8192, ... steps up to the accepted one, each simulated once.
+    assert!(ad.steps >= 2 * 4096 && (ad.steps / 4096).is_power_of_two(), "{ad:?}");
+    assert_eq!(a.work.steps, 3 * (2 * ad.steps - 4096), "no run is simulated twice");
+
+    // Its gains agree with a run twice as long at the same step to within
+    // a small multiple of the tolerance.
+    s.integration.tolerance = None;
+    s.integration.dt = TimeStep::Fraction(a.dt / sys.diameter);
+    s.integration.steps = 2 * ad.steps;
+    let ev = Evaluator::new(loaded(s));
+    let b = ev.evaluate(&genome, Options::default()).unwrap();
+    for (k, v) in &a.gains {
+        let rel = (b.gains[k] - v).abs() / b.gains[k];
+        assert!(rel < 1e-3, "{k}: adaptive {v} against {} from a run twice as long ({rel:.1e})", b.gains[k]);
+    }
+}
