@@ -183,7 +183,12 @@ fn a_third_party_reader_decodes_a_fresh_recording() {
     let path = d.join("fresh.mcap");
     let live = record("and-mass", Some("001011100001101011111001011010"), &path, 1);
     let tool = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/decode_recording.py");
-    let out = Command::new(python).arg(tool).arg(&path).arg("--json").output().unwrap();
+    let out = Command::new(&python)
+        .arg(tool)
+        .arg(&path)
+        .arg("--json")
+        .output()
+        .unwrap_or_else(|e| panic!("GRAINLOGIC_PYTHON={python} does not run ({e}); .ci/run installs it"));
     assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let g = v["G11"].as_f64().unwrap();

@@ -7,7 +7,12 @@ use std::process::Command;
 
 fn rerun_cli() -> Option<String> {
     match std::env::var("GRAINLOGIC_RERUN") {
-        Ok(p) => Some(p),
+        Ok(p) => {
+            if let Err(e) = Command::new(&p).arg("--version").output() {
+                panic!("GRAINLOGIC_RERUN={p} does not run ({e}); .ci/run installs it");
+            }
+            Some(p)
+        }
         Err(_) => {
             assert!(std::env::var("CI").is_err(), "CI must provide GRAINLOGIC_RERUN (see .ci/run)");
             eprintln!("skipped: set GRAINLOGIC_RERUN to the rerun command of rerun-sdk==0.36.3");
