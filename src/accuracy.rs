@@ -36,13 +36,9 @@ pub struct Setting {
     pub tolerance: Option<f64>,
 }
 
-/// One row of the report.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Row {
-    /// The setting.
-    pub setting: Setting,
-    /// Seconds per evaluation (one thread).
-    pub seconds_per_eval: f64,
+/// Errors of one setting against the reference over a set of genomes.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ErrorStats {
     /// Median relative error of the gains against the reference.
     pub median_gain_error: f64,
     /// Worst relative error of the gains.
@@ -53,6 +49,46 @@ pub struct Row {
     pub worst_fitness_error: f64,
     /// Spearman rank correlation of the fitness with the reference's.
     pub spearman: f64,
+}
+
+impl ErrorStats {
+    /// The errors of `gains`, `fits` against the reference over the genomes `over`.
+    fn new(
+        gains: &[BTreeMap<String, f64>],
+        fits: &[f64],
+        ref_gains: &[BTreeMap<String, f64>],
+        ref_fit: &[f64],
+        over: &[usize],
+    ) -> ErrorStats {
+        let gerr: Vec<f64> =
+            over.iter().flat_map(|&k| gains[k].iter().map(move |(n, v)| rel(*v, ref_gains[k][n]))).collect();
+        let ferr: Vec<f64> = over.iter().map(|&k| rel(fits[k], ref_fit[k])).collect();
+        let pick = |v: &[f64]| -> Vec<f64> { over.iter().map(|&k| v[k]).collect() };
+        ErrorStats {
+            median_gain_error: median(gerr.clone()),
+            worst_gain_error: gerr.iter().cloned().fold(0.0, f64::max),
+            median_fitness_error: median(ferr.clone()),
+            worst_fitness_error: ferr.iter().cloned().fold(0.0, f64::max),
+            spearman: spearman(&pick(fits), &pick(ref_fit)),
+        }
+    }
+}
+
+/// One row of the report.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Row {
+    /// The setting.
+    pub setting: Setting,
+    /// Seconds per evaluation (one thread).
+    pub seconds_per_eval: f64,
+    /// Errors over the genomes whose reference converged (those with a
+    /// periodic response): against an unconverged reference an error means
+    /// nothing.
+    #[serde(flatten)]
+    pub errors: ErrorStats,
+    /// Errors over every genome, the aperiodic ones included.
+    #[serde(default)]
+    pub all_genomes: Option<ErrorStats>,
     /// Evaluations flagged chaotic by a perturbed twin (eps = 1e-12),
     /// for settings of at most 10^5 steps.
     pub chaotic: Option<usize>,
@@ -76,6 +112,13 @@ pub struct Report {
     pub reference_convergence_by_genome: Vec<f64>,
     /// Genomes whose reference changes by less than 1e-6.
     pub reference_converged: usize,
+    /// Genomes (indices) whose response is aperiodic: at the reference's
+    /// step, doubling the run changes a gain by 1e-6 or more.
+    #[serde(default)]
+    pub reference_aperiodic: Vec<usize>,
+    /// That length-only change genome by genome.
+    #[serde(default)]
+    pub reference_length_change_by_genome: Vec<f64>,
     /// Rows.
     pub rows: Vec<Row>,
     /// Convergence orders measured from the step sweeps, by scheme.
@@ -250,20 +293,42 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
     let t_ref = 40.0 * 2.0 * if is_mass { mmax } else { 1.0 } / b;
     let diameter = crate::system::System::new(&base.scene, &genomes[0]).diameter;
     let steps_for = |frac: f64, t: f64| ((t / (frac * diameter)).ceil() as usize).max(1000);
-    let reference =
-        setting("reference", "lock-in", "second-order", 1.0 / 160.0, steps_for(1.0 / 160.0, t_ref), "exact");
-    progress("reference");
-    let (ref_gains, ref_fit, _, _) = run(base, &reference, &genomes, false)?;
+    // The reference: the second-order scheme at D/160 and D/320 over twice
+    // the settling time, Richardson-extrapolated (its dt^2 error cancels).
+    // Its check: the same from D/320 and D/640 over twice that length.
+    let second =
+        |label: &str, frac: f64, t: f64| setting(label, "lock-in", "second-order", frac, steps_for(frac, t), "exact");
+    let kind = base.scene.fitness.kind;
+    type Gains = Vec<BTreeMap<String, f64>>;
+    // The extrapolated gains, and the runs they come from (coarse, fine).
+    let extrapolated = |coarse: &Setting, fine: &Setting| -> Result<(Gains, Gains, Gains), Error> {
+        let (c, _, _, _) = run(base, coarse, &genomes, false)?;
+        let (f, _, _, _) = run(base, fine, &genomes, false)?;
+        let r = c
+            .iter()
+            .zip(&f)
+            .map(|(c, f)| f.iter().map(|(k, v)| (k.clone(), (4.0 * v - c[k]) / 3.0)).collect())
+            .collect();
+        Ok((r, c, f))
+    };
+    let reference = second("reference", 1.0 / 320.0, 2.0 * t_ref);
+    progress("reference (D/160 and D/320, extrapolated)");
+    let (ref_gains, _, ref_fine) = extrapolated(&second("reference, coarse", 1.0 / 160.0, 2.0 * t_ref), &reference)?;
+    let ref_fit: Vec<f64> = ref_gains.iter().map(|g| crate::evaluate::fitness_value(kind, g, None)).collect();
     progress("reference check (half step, twice the length)");
-    let check = setting("check", "lock-in", "second-order", 1.0 / 320.0, steps_for(1.0 / 320.0, 2.0 * t_ref), "exact");
-    let (chk_gains, _, _, _) = run(base, &check, &genomes, false)?;
-    let by_genome: Vec<f64> = ref_gains
-        .iter()
-        .zip(&chk_gains)
-        .map(|(a, b)| a.iter().map(|(k, v)| rel(*v, b[k])).fold(0.0, f64::max))
-        .collect();
+    let (chk_gains, chk_coarse, _) =
+        extrapolated(&second("check, coarse", 1.0 / 320.0, 4.0 * t_ref), &second("check", 1.0 / 640.0, 4.0 * t_ref))?;
+    let largest_change = |a: &[BTreeMap<String, f64>], b: &[BTreeMap<String, f64>]| -> Vec<f64> {
+        a.iter().zip(b).map(|(a, b)| a.iter().map(|(k, v)| rel(*v, b[k])).fold(0.0, f64::max)).collect()
+    };
+    let by_genome = largest_change(&ref_gains, &chk_gains);
+    // At one step (D/320), twice the length: a response that keeps changing
+    // is aperiodic and has no converged gain at any step.
+    let by_length = largest_change(&ref_fine, &chk_coarse);
+    let reference_aperiodic: Vec<usize> = (0..genomes.len()).filter(|&k| by_length[k] >= 1e-6).collect();
     let reference_convergence = by_genome.iter().cloned().fold(0.0, f64::max);
     let reference_converged = by_genome.iter().filter(|&&c| c < 1e-6).count();
+    let periodic: Vec<usize> = (0..genomes.len()).filter(|k| !reference_aperiodic.contains(k)).collect();
 
     let mut settings = vec![setting("paper numerics", "paper", "paper", 1.0 / 40.0, 10_000, paper_list)];
     settings.push(setting("paper numerics, exact list", "paper", "paper", 1.0 / 40.0, 10_000, "exact"));
@@ -279,7 +344,7 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
                 continue;
             }
             let f = 1.0 / frac;
-            settings.push(setting(&format!("D/{frac}"), "lock-in", scheme, f, steps_for(f, t_ref), "exact"));
+            settings.push(setting(&format!("D/{frac}"), "lock-in", scheme, f, steps_for(f, 2.0 * t_ref), "exact"));
         }
     }
     for k in [10, 100] {
@@ -293,20 +358,19 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
         settings.push(s);
     }
     let mut rows = Vec::new();
+    let mut paper_fit = Vec::new();
     for s in settings {
         progress(&s.label);
         let twin = s.steps <= 100_000 && s.tolerance.is_none();
         let (gains, fits, secs, chaotic) = run(base, &s, &genomes, twin)?;
-        let gerr: Vec<f64> =
-            gains.iter().zip(&ref_gains).flat_map(|(a, b)| a.iter().map(move |(k, v)| rel(*v, b[k]))).collect();
-        let ferr: Vec<f64> = fits.iter().zip(&ref_fit).map(|(a, b)| rel(*a, *b)).collect();
+        let all: Vec<usize> = (0..genomes.len()).collect();
+        if rows.is_empty() {
+            paper_fit = fits.clone();
+        }
         rows.push(Row {
             seconds_per_eval: secs,
-            median_gain_error: median(gerr.clone()),
-            worst_gain_error: gerr.iter().cloned().fold(0.0, f64::max),
-            median_fitness_error: median(ferr.clone()),
-            worst_fitness_error: ferr.iter().cloned().fold(0.0, f64::max),
-            spearman: spearman(&fits, &ref_fit),
+            errors: ErrorStats::new(&gains, &fits, &ref_gains, &ref_fit, &periodic),
+            all_genomes: Some(ErrorStats::new(&gains, &fits, &ref_gains, &ref_fit, &all)),
             chaotic,
             setting: s,
         });
@@ -315,11 +379,13 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
     for scheme in ["paper", "second-order"] {
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter(|r| r.setting.scheme == scheme && r.setting.label.starts_with("D/") && r.median_gain_error > 0.0)
-            .map(|r| (r.setting.dt_over_d.ln(), r.median_gain_error.ln()))
+            .filter(|r| {
+                r.setting.scheme == scheme && r.setting.label.starts_with("D/") && r.errors.median_gain_error > 0.0
+            })
+            .map(|r| (r.setting.dt_over_d.ln(), r.errors.median_gain_error.ln()))
             .collect();
         // Slope over the steps whose error is still well above the reference's own.
-        let floor = 30.0 * median(by_genome.clone()).max(1e-9);
+        let floor = 30.0 * median(periodic.iter().map(|&k| by_genome[k]).collect()).max(1e-9);
         let usable: Vec<(f64, f64)> = pts.iter().copied().filter(|(_, e)| e.exp() > floor).collect();
         if usable.len() >= 2 {
             let n = usable.len() as f64;
@@ -329,19 +395,21 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
             orders.insert(scheme.to_string(), sxy / sxx);
         }
     }
-    let (_, paper_fit, _, _) = run(base, &rows[0].setting, &genomes, false)?;
-    let top = (genomes.len() / 4).max(1);
+    // Would evolution under the paper's numerics pick the same designs? The
+    // top quarter of the periodic genomes under each.
+    let top = (periodic.len() / 4).max(1);
     let best = |f: &[f64]| {
-        let mut i: Vec<usize> = (0..f.len()).collect();
+        let mut i = periodic.clone();
         i.sort_by(|&a, &b| f[b].total_cmp(&f[a]));
         i.truncate(top);
         i
     };
     let (bp, br) = (best(&paper_fit), best(&ref_fit));
     let overlap = bp.iter().filter(|i| br.contains(i)).count();
-    let p = &rows[0];
+    let (p, pa) = (&rows[0].errors, rows[0].all_genomes.clone().unwrap_or_default());
     let paper_statement = format!(
-        "With the paper's numerics (D/40, 10^4 steps, FFT interpolation) the fitness of {} random {} genomes is off from the converged value by a median {:.1}% and at worst {:.1}% (gains: median {:.1}%, worst {:.1}%); its ranking correlates with the converged one at Spearman {:.3}, and {} of the converged top {} are also its top {}.",
+        "With the paper's numerics (D/40, 10^4 steps, FFT interpolation) the fitness of the {} of {} random {} genomes with a converged reference is off from the converged value by a median {:.1}% and at worst {:.1}% (gains: median {:.1}%, worst {:.1}%); its ranking correlates with the converged one at Spearman {:.3}, and {} of the converged top {} are also its top {}. Over all {} genomes, the aperiodic ones included: fitness median {:.1}%, worst {:.1}%, Spearman {:.3}.",
+        periodic.len(),
         genomes.len(),
         base.scene.name,
         100.0 * p.median_fitness_error,
@@ -351,7 +419,11 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
         p.spearman,
         overlap,
         top,
-        top
+        top,
+        genomes.len(),
+        100.0 * pa.median_fitness_error,
+        100.0 * pa.worst_fitness_error,
+        pa.spearman,
     );
     Ok(Report {
         scene: base.scene.name.clone(),
@@ -361,6 +433,8 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
         reference_convergence,
         reference_convergence_by_genome: by_genome,
         reference_converged,
+        reference_aperiodic,
+        reference_length_change_by_genome: by_length,
         rows,
         orders,
         paper_top_overlap: (overlap, top),
@@ -372,18 +446,38 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
 pub fn table(r: &Report) -> String {
     use std::fmt::Write;
     let mut s = String::new();
+    let n = r.genomes.len();
+    let converged: Vec<f64> =
+        (0..n).filter(|k| !r.reference_aperiodic.contains(k)).map(|k| r.reference_convergence_by_genome[k]).collect();
     let _ = writeln!(
         s,
-        "scene {} ({} genomes, seed {}); reference: second-order, D/160, {} steps, lock-in; halving its step and doubling its length changes a gain by less than 1e-6 for {} of {} genomes (median {:.1e}, worst {:.1e}: see the twin flags for responses that never converge)",
-        r.scene,
-        r.genomes.len(),
-        r.seed,
-        r.reference.steps,
-        r.reference_converged,
-        r.genomes.len(),
-        median(r.reference_convergence_by_genome.clone()),
-        r.reference_convergence
+        "scene {} ({n} genomes, seed {}); reference: second-order, lock-in, {} steps at D/320 and half as many at D/160, Richardson-extrapolated",
+        r.scene, r.seed, r.reference.steps
     );
+    let _ = writeln!(
+        s,
+        "halving its steps and doubling its length changes a gain by less than 1e-6 for {} of {n} genomes; of the {} with a periodic response the largest change is {:.1e}",
+        r.reference_converged,
+        converged.len(),
+        converged.iter().cloned().fold(0.0, f64::max)
+    );
+    if !r.reference_aperiodic.is_empty() {
+        let changes: Vec<String> = r
+            .reference_aperiodic
+            .iter()
+            .map(|&k| format!("{} ({:.1e})", r.genomes[k], r.reference_length_change_by_genome[k]))
+            .collect();
+        let _ = writeln!(
+            s,
+            "aperiodic (doubling the run at D/320 changes a gain by at least 1e-6; no step converges them): {}",
+            changes.join(", ")
+        );
+        let _ = writeln!(
+            s,
+            "errors and rank correlations below are over the {} genomes with a converged reference (over all genomes: JSON field all_genomes)",
+            converged.len()
+        );
+    }
     let _ = writeln!(
         s,
         "{:<28} {:<9} {:<13} {:>8} {:>9} {:>10} {:>10} {:>10} {:>10} {:>8} {:>7}",
@@ -409,11 +503,11 @@ pub fn table(r: &Report) -> String {
             st.scheme,
             st.steps,
             row.seconds_per_eval * 1e3,
-            row.median_gain_error,
-            row.worst_gain_error,
-            row.median_fitness_error,
-            row.worst_fitness_error,
-            row.spearman,
+            row.errors.median_gain_error,
+            row.errors.worst_gain_error,
+            row.errors.median_fitness_error,
+            row.errors.worst_fitness_error,
+            row.errors.spearman,
             row.chaotic.map(|c| c.to_string()).unwrap_or_else(|| "-".into())
         );
     }
@@ -440,11 +534,11 @@ pub fn csv(r: &Report) -> String {
             st.record_every,
             st.tolerance.map(|t| t.to_string()).unwrap_or_default(),
             row.seconds_per_eval * 1e3,
-            row.median_gain_error,
-            row.worst_gain_error,
-            row.median_fitness_error,
-            row.worst_fitness_error,
-            row.spearman,
+            row.errors.median_gain_error,
+            row.errors.worst_gain_error,
+            row.errors.median_fitness_error,
+            row.errors.worst_fitness_error,
+            row.errors.spearman,
             row.chaotic.map(|c| c.to_string()).unwrap_or_default()
         ));
     }
@@ -460,9 +554,9 @@ pub fn plot(r: &Report) -> Result<String, Error> {
         let root = SVGBackend::with_string(&mut svg, (900, 600)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(&e))?;
         // Rows identical to the reference (error 0) have no place on a log scale.
-        let shown = |x: &&Row| x.median_fitness_error > 0.0;
+        let shown = |x: &&Row| x.errors.median_fitness_error > 0.0;
         let pts: Vec<(f64, f64)> =
-            r.rows.iter().filter(shown).map(|x| (x.seconds_per_eval * 1e3, x.median_fitness_error)).collect();
+            r.rows.iter().filter(shown).map(|x| (x.seconds_per_eval * 1e3, x.errors.median_fitness_error)).collect();
         let (tlo, thi) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.0), b.max(p.0)));
         let (elo, ehi) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
         let mut chart = ChartBuilder::on(&root)
@@ -488,7 +582,7 @@ pub fn plot(r: &Report) -> Result<String, Error> {
                 .iter()
                 .filter(shown)
                 .filter(|x| x.setting.estimator == *est)
-                .map(|x| (x.seconds_per_eval * 1e3, x.median_fitness_error))
+                .map(|x| (x.seconds_per_eval * 1e3, x.errors.median_fitness_error))
                 .collect();
             p.sort_by(|a, b| a.0.total_cmp(&b.0));
             if p.is_empty() {
