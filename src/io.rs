@@ -1,4 +1,4 @@
-//! Files: atomic writes (temporary file, then rename) and JSON lines.
+//! Files: atomic writes (temporary file, then rename), JSON lines, CSV fields.
 
 use crate::error::Error;
 use serde::de::DeserializeOwned;
@@ -82,4 +82,28 @@ pub fn append_jsonl<T: Serialize>(path: &Path, values: &[T]) -> Result<(), Error
     }
     f.write_all(text.as_bytes()).map_err(|e| io_err(path, e))?;
     f.sync_all().map_err(|e| io_err(path, e))
+}
+
+/// A text field for a CSV row (RFC 4180): quoted, with inner quotes
+/// doubled, when it holds a comma, a quote or a line break; as it is
+/// otherwise.
+pub fn csv_field(s: &str) -> std::borrow::Cow<'_, str> {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\"")).into()
+    } else {
+        s.into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::csv_field;
+
+    #[test]
+    fn csv_fields_are_quoted_only_when_they_must_be() {
+        assert_eq!(csv_field("paper numerics"), "paper numerics");
+        assert_eq!(csv_field("paper numerics, exact list"), "\"paper numerics, exact list\"");
+        assert_eq!(csv_field("a \"b\""), "\"a \"\"b\"\"\"");
+        assert_eq!(csv_field("two\nlines"), "\"two\nlines\"");
+    }
 }

@@ -635,8 +635,8 @@ fn rescore(paths: &[PathBuf], fitness: &str, top: Option<usize>, format: TableFo
                     g("G10"),
                     g("G01"),
                     r.genome,
-                    r.scene,
-                    r.file
+                    grainlogic::io::csv_field(&r.scene),
+                    grainlogic::io::csv_field(&r.file)
                 );
             }
         }
