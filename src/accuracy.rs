@@ -331,7 +331,14 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
     let periodic: Vec<usize> = (0..genomes.len()).filter(|k| !reference_aperiodic.contains(k)).collect();
 
     let mut settings = vec![setting("paper numerics", "paper", "paper", 1.0 / 40.0, 10_000, paper_list)];
-    settings.push(setting("paper numerics, exact list", "paper", "paper", 1.0 / 40.0, 10_000, "exact"));
+    // The same with the other contact search: the exact one for scenes
+    // that reproduce the published list, the published one otherwise.
+    let (other_label, other_list) = if paper_list == "published" {
+        ("paper numerics, exact list", "exact")
+    } else {
+        ("paper numerics, published list", "published")
+    };
+    settings.push(setting(other_label, "paper", "paper", 1.0 / 40.0, 10_000, other_list));
     settings.push(setting("paper scheme, lock-in", "lock-in", "paper", 1.0 / 40.0, 10_000, "exact"));
     for (est, len) in
         [("paper", 1_000), ("lock-in", 1_000), ("paper", 100_000), ("lock-in", 100_000), ("lock-in", 1_000_000)]
@@ -480,7 +487,7 @@ pub fn table(r: &Report) -> String {
     }
     let _ = writeln!(
         s,
-        "{:<28} {:<9} {:<13} {:>8} {:>9} {:>10} {:>10} {:>10} {:>10} {:>8} {:>7}",
+        "{:<30} {:<9} {:<13} {:>8} {:>9} {:>10} {:>10} {:>10} {:>10} {:>8} {:>7}",
         "setting",
         "estimator",
         "scheme",
@@ -497,7 +504,7 @@ pub fn table(r: &Report) -> String {
         let st = &row.setting;
         let _ = writeln!(
             s,
-            "{:<28} {:<9} {:<13} {:>8} {:>9.2} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>8.3} {:>7}",
+            "{:<30} {:<9} {:<13} {:>8} {:>9.2} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>8.3} {:>7}",
             st.label,
             st.estimator,
             st.scheme,
@@ -525,7 +532,7 @@ pub fn csv(r: &Report) -> String {
         let st = &row.setting;
         s.push_str(&format!(
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            st.label,
+            crate::io::csv_field(&st.label),
             st.estimator,
             st.scheme,
             st.dt_over_d,
