@@ -65,6 +65,11 @@ pub trait Observer {
     fn start(&mut self, _info: &RunInfo) {}
     /// Called after the drive is applied at `step` (positions of lane `lane`).
     fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]);
+    /// Whether [`Observer::frame`] is to be called at `step`; a run copies
+    /// no positions out at the steps no observer wants.
+    fn wants(&self, _step: usize) -> bool {
+        true
+    }
 }
 
 /// The result of one lane.
@@ -243,7 +248,7 @@ fn run_impl<const L: usize>(
             };
             lanes[l].output.push(o);
         }
-        if let Some(obs) = observer.as_deref_mut() {
+        if let Some(obs) = observer.as_deref_mut().filter(|o| o.wants(step)) {
             for l in 0..L {
                 for i in 0..n {
                     scratch_x[i] = x[i][l];

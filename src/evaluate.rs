@@ -579,4 +579,8 @@ impl Observer for SkipLane<'_> {
             self.inner.frame(lane, step, x, y);
         }
     }
+
+    fn wants(&self, step: usize) -> bool {
+        self.inner.wants(step)
+    }
 }

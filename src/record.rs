@@ -560,60 +560,57 @@ pub fn in_memory(
     modes: bool,
     mut tap: Option<&mut dyn Observer>,
 ) -> Result<(Evaluation, Recording), Error> {
-    /// One lane's signals, gathered by index (no lookups per step).
-    #[derive(Default)]
-    struct Lane {
-        output: Vec<f64>,
-        inputs: Vec<Vec<f64>>,
-    }
+    /// Passes the tap the frames it wants and keeps the run's description;
+    /// the signals come from the evaluation's traces afterwards.
     struct Collect<'t> {
         info: Option<RunInfo>,
-        lanes: Vec<Lane>,
         tap: Option<&'t mut dyn Observer>,
     }
     impl Observer for Collect<'_> {
         fn start(&mut self, info: &RunInfo) {
-            self.lanes = (0..info.labels.len())
-                .map(|_| Lane {
-                    output: Vec::with_capacity(info.steps),
-                    inputs: vec![Vec::with_capacity(info.steps); info.inputs.len()],
-                })
-                .collect();
             self.info = Some(info.clone());
             if let Some(t) = self.tap.as_deref_mut() {
                 t.start(info);
             }
         }
+        fn wants(&self, step: usize) -> bool {
+            self.tap.as_deref().is_some_and(|t| t.wants(step))
+        }
         fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
-            let info = self.info.as_ref().expect("start() comes first");
-            let along = if info.direction == Direction::Y { y } else { x };
-            let l = &mut self.lanes[lane];
-            for (s, &i) in l.inputs.iter_mut().zip(&info.inputs) {
-                s.push(along[i]);
-            }
-            l.output.push(along[info.output]);
             if let Some(t) = self.tap.as_deref_mut() {
                 t.frame(lane, step, x, y);
             }
         }
     }
-    let mut c = Collect { info: None, lanes: Vec::new(), tap: tap.take() };
+    let mut c = Collect { info: None, tap: tap.take() };
     let mut e = ev.evaluate(
         genome,
         crate::evaluate::Options { modes, keep_traces: true, observer: Some(&mut c), ..Default::default() },
     )?;
     let mut rec = Recording::default();
+    let traces = e.traces.take().unwrap_or_default();
     if let Some(info) = &c.info {
-        for (k, lane) in c.lanes.into_iter().enumerate() {
-            let label = info.labels[k].clone();
-            rec.outputs.insert(label.clone(), lane.output);
-            rec.inputs.insert(label.clone(), lane.inputs);
-            rec.amplitudes.insert(label, info.amplitudes[k].to_vec());
+        // What the frames would hold: the output as the run sampled it, and
+        // the inputs where the drive put them (the same expression).
+        for (k, label) in info.labels.iter().enumerate() {
+            let output = traces.output.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone());
+            rec.outputs.insert(label.clone(), output.unwrap_or_default());
+            let inputs = info
+                .inputs
+                .iter()
+                .zip(info.amplitudes[k])
+                .map(|(&i, a)| {
+                    let base = if info.direction == Direction::Y { info.y0[i] } else { info.x0[i] };
+                    crate::evaluate::drive_signal(base, a, info.omega, info.dt, info.steps)
+                })
+                .collect();
+            rec.inputs.insert(label.clone(), inputs);
+            rec.amplitudes.insert(label.clone(), info.amplitudes[k].to_vec());
         }
         rec.packing = Some(packing_message(&ev.loaded, genome, &info.x0, &info.y0));
     }
     rec.scene = Some(scene_message(&ev.loaded, genome));
-    let m = e.traces.take().and_then(|t| t.modes);
+    let m = traces.modes;
     if rec.packing.is_none() {
         rec.packing = Some(packing_message(&ev.loaded, genome, &e.relaxed.x, &e.relaxed.y));
     }

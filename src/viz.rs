@@ -326,8 +326,12 @@ impl crate::dynamics::Observer for LiveLogger<'_> {
         }
     }
 
+    fn wants(&self, step: usize) -> bool {
+        (step as u64).is_multiple_of(self.every)
+    }
+
     fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
-        if !(step as u64).is_multiple_of(self.every) {
+        if !self.wants(step) {
             return;
         }
         let info = self.info.as_ref().expect("start() comes first");
