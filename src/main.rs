@@ -416,10 +416,7 @@ fn run() -> Result<ExitCode> {
                                 r.ms_plain,
                                 r.ms_recorded,
                                 r.overhead_percent,
-                                match (r.cpu_ms_plain, r.cpu_ms_recorded) {
-                                    (Some(p), Some(c)) => format!("{:.0}%", (c - p) / p * 100.0),
-                                    _ => "-".into(),
-                                },
+                                cpu_overhead(r.cpu_ms_plain, r.cpu_ms_recorded),
                                 r.bytes,
                                 r.ms_analyse,
                                 r.analyse_speedup
@@ -450,10 +447,7 @@ fn run() -> Result<ExitCode> {
                                 r.ms_plain,
                                 r.ms_logged,
                                 r.overhead_percent,
-                                match (r.cpu_ms_plain, r.cpu_ms_logged) {
-                                    (Some(p), Some(c)) => format!("{:.0}%", (c - p) / p * 100.0),
-                                    _ => "-".into(),
-                                },
+                                cpu_overhead(r.cpu_ms_plain, r.cpu_ms_logged),
                                 r.bytes
                             );
                         }
@@ -871,4 +865,12 @@ fn evolve(scene: &str, a: EvolveArgs, format: Format) -> Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// CPU time added, percent of the plain CPU time ("-" where it was not measured).
+fn cpu_overhead(plain: Option<f64>, with: Option<f64>) -> String {
+    match (plain, with) {
+        (Some(p), Some(c)) => format!("{:.0}%", (c - p) / p * 100.0),
+        _ => "-".into(),
+    }
 }

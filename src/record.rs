@@ -635,11 +635,44 @@ pub struct Track {
 }
 
 impl Track {
+    /// No frames yet, of `particles` particles each.
+    pub fn new(particles: usize) -> Track {
+        Track { particles, ..Track::default() }
+    }
+
     /// Add a frame.
     pub fn push(&mut self, step: u64, time: f64, x: &[f64], y: &[f64]) {
         self.steps.push(step);
         self.times.push(time);
         self.positions.extend(x.iter().zip(y).map(|(&a, &b)| [a as f32, b as f32]));
+    }
+
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// Whether there are no frames.
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+
+    /// Frames `a..b`.
+    pub fn range(&self, a: usize, b: usize) -> Track {
+        let n = self.particles;
+        Track {
+            steps: self.steps[a..b].to_vec(),
+            times: self.times[a..b].to_vec(),
+            positions: self.positions[a * n..b * n].to_vec(),
+            particles: n,
+        }
+    }
+
+    /// Drop every frame.
+    pub fn clear(&mut self) {
+        self.steps.clear();
+        self.times.clear();
+        self.positions.clear();
     }
 }
 
@@ -687,7 +720,7 @@ impl Recording {
     pub fn track(&self, label: &str, particles: usize, every: u64) -> Option<Track> {
         let keep = |s: u64| s.is_multiple_of(every.max(1));
         let frames = self.frames.get(label)?;
-        let mut t = Track { particles, ..Track::default() };
+        let mut t = Track::new(particles);
         for f in frames.iter().filter(|f| keep(f.step)) {
             t.push(f.step, f.time, &f.x, &f.y);
         }

@@ -68,14 +68,8 @@ pub const BLOCK_FRAMES: usize = 512;
 /// Drawn frames of a case, with their samples of the time series.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Block {
-    /// Step of each frame.
-    pub steps: Vec<u64>,
-    /// Simulated time of each frame.
-    pub times: Vec<f64>,
-    /// `particles` positions per frame.
-    pub positions: Vec<[f32; 2]>,
-    /// Particles per frame.
-    pub particles: usize,
+    /// The frames.
+    pub frames: Track,
     /// Each input's displacement from its rest position, per frame.
     pub drive: Vec<Vec<f64>>,
     /// The output's displacement along the drive, per frame.
@@ -84,9 +78,7 @@ pub struct Block {
 
 impl Block {
     fn clear(&mut self) {
-        self.steps.clear();
-        self.times.clear();
-        self.positions.clear();
+        self.frames.clear();
         for d in &mut self.drive {
             d.clear();
         }
@@ -156,16 +148,12 @@ impl CaseView {
     /// The drawn frames in blocks of [`BLOCK_FRAMES`], as a live run logs them.
     pub fn blocks(&self) -> Vec<Block> {
         let f = &self.frames;
-        let n = f.particles;
-        (0..f.steps.len())
+        (0..f.len())
             .step_by(BLOCK_FRAMES)
             .map(|a| {
-                let b = (a + BLOCK_FRAMES).min(f.steps.len());
+                let b = (a + BLOCK_FRAMES).min(f.len());
                 Block {
-                    steps: f.steps[a..b].to_vec(),
-                    times: f.times[a..b].to_vec(),
-                    positions: f.positions[a * n..b * n].to_vec(),
-                    particles: n,
+                    frames: f.range(a, b),
                     drive: self.drive.iter().map(|d| d[a..b].to_vec()).collect(),
                     output: self.output[a..b].to_vec(),
                 }
@@ -288,7 +276,7 @@ impl<'a> LiveLogger<'a> {
 
     fn flush(&mut self, lane: usize) {
         let label = &self.info.as_ref().expect("started").labels[lane];
-        if self.blocks[lane].steps.is_empty() || self.error.is_some() {
+        if self.blocks[lane].frames.is_empty() || self.error.is_some() {
             return;
         }
         if let Err(e) = self.viewer.log_block(&self.view, label, &self.blocks[lane]) {
@@ -314,9 +302,8 @@ impl crate::dynamics::Observer for LiveLogger<'_> {
         self.view.labels = info.labels.clone();
         let n = info.x0.len();
         let block = Block {
-            particles: n,
+            frames: Track::new(n),
             drive: vec![Vec::with_capacity(BLOCK_FRAMES); info.inputs.len()],
-            positions: Vec::with_capacity(BLOCK_FRAMES * n),
             ..Block::default()
         };
         self.blocks = vec![block; info.labels.len()];
@@ -337,14 +324,12 @@ impl crate::dynamics::Observer for LiveLogger<'_> {
         let info = self.info.as_ref().expect("start() comes first");
         let (along, rest) = if info.direction == crate::scene::Direction::Y { (y, &info.y0) } else { (x, &info.x0) };
         let b = &mut self.blocks[lane];
-        b.steps.push(step as u64);
-        b.times.push(step as f64 * info.dt);
-        b.positions.extend(x.iter().zip(y).map(|(&a, &c)| [a as f32, c as f32]));
+        b.frames.push(step as u64, step as f64 * info.dt, x, y);
         for (d, &i) in b.drive.iter_mut().zip(&info.inputs) {
             d.push(along[i] - rest[i]);
         }
         b.output.push(along[info.output] - rest[info.output]);
-        if b.steps.len() == BLOCK_FRAMES {
+        if b.frames.len() == BLOCK_FRAMES {
             self.flush(lane);
         }
     }
@@ -494,27 +479,28 @@ mod imp {
         /// Log a block of drawn frames of case `label`: the disks' and ports'
         /// positions and the drive and output time series, column by column.
         pub fn log_block(&self, v: &EvaluationView, label: &str, b: &Block) -> Result<(), Error> {
-            let time = || TimeColumn::new_duration_secs("time", b.times.iter().copied());
-            let step = || TimeColumn::new_sequence("step", b.steps.iter().map(|&s| s as i64));
+            let f = &b.frames;
+            let time = || TimeColumn::new_duration_secs("time", f.times.iter().copied());
+            let step = || TimeColumn::new_sequence("step", f.steps.iter().map(|&s| s as i64));
             let base = format!("case/{label}");
-            let n = b.particles.max(1);
+            let n = f.particles.max(1);
             let cols = rerun::Points2D::update_fields()
-                .with_positions(b.positions.iter().copied())
-                .columns(std::iter::repeat_n(n, b.steps.len()))
+                .with_positions(f.positions.iter().copied())
+                .columns(std::iter::repeat_n(n, f.len()))
                 .map_err(rr_err)?;
             self.rec.send_columns(format!("{base}/disks"), [time(), step()], cols).map_err(rr_err)?;
             let ports = v.ports();
-            let ppos: Vec<[f32; 2]> = b.positions.chunks(n).flat_map(|frame| ports.iter().map(|&i| frame[i])).collect();
+            let ppos: Vec<[f32; 2]> = f.positions.chunks(n).flat_map(|frame| ports.iter().map(|&i| frame[i])).collect();
             let cols = rerun::Points2D::update_fields()
                 .with_positions(ppos)
-                .columns(std::iter::repeat_n(ports.len(), b.steps.len()))
+                .columns(std::iter::repeat_n(ports.len(), f.len()))
                 .map_err(rr_err)?;
             self.rec.send_columns(format!("{base}/ports"), [time(), step()], cols).map_err(rr_err)?;
             // The inputs' drives and the output, as the series of one plot.
             let k = b.drive.len() + 1;
             let values: Vec<f64> =
-                (0..b.steps.len()).flat_map(|j| b.drive.iter().map(move |d| d[j]).chain([b.output[j]])).collect();
-            let cols = rerun::Scalars::new(values).columns(std::iter::repeat_n(k, b.steps.len())).map_err(rr_err)?;
+                (0..f.len()).flat_map(|j| b.drive.iter().map(move |d| d[j]).chain([b.output[j]])).collect();
+            let cols = rerun::Scalars::new(values).columns(std::iter::repeat_n(k, f.len())).map_err(rr_err)?;
             self.rec.send_columns(format!("{base}/signals"), [time(), step()], cols).map_err(rr_err)
         }
 
