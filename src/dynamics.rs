@@ -9,6 +9,7 @@
 use crate::error::Error;
 use crate::kernel::{conservative_forces, particle_force, LaneConstants, Lanes, Neighbors};
 use crate::scene::{Direction, NeighborList, Scheme};
+use crate::simd::{Lane, Pack};
 use crate::system::System;
 
 /// What a run integrates.
@@ -117,18 +118,23 @@ pub fn run<const L: usize>(
     observer: Option<&mut dyn Observer>,
 ) -> Result<RunResult, Error> {
     #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx2") {
+    if std::is_x86_feature_detected!("avx2") {
+        if L == 4 {
+            let amps: [[f64; 2]; 4] = std::array::from_fn(|l| amps[l]);
+            let labels: [&str; 4] = std::array::from_fn(|l| labels[l]);
             // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { run_avx2::<L>(sys, x0, y0, cfg, amps, labels, observer) };
+            return unsafe { run_avx2::<4, crate::simd::Avx4>(sys, x0, y0, cfg, amps, labels, observer) };
         }
+        // SAFETY: as above.
+        return unsafe { run_avx2::<L, Pack<L>>(sys, x0, y0, cfg, amps, labels, observer) };
     }
-    run_impl::<L>(sys, x0, y0, cfg, amps, labels, observer)
+    run_impl::<L, Pack<L>>(sys, x0, y0, cfg, amps, labels, observer)
 }
 
+/// [`run_impl`] compiled with AVX2 enabled.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn run_avx2<const L: usize>(
+unsafe fn run_avx2<const L: usize, V: Lane<L>>(
     sys: &System,
     x0: &[f64],
     y0: &[f64],
@@ -137,11 +143,12 @@ unsafe fn run_avx2<const L: usize>(
     labels: [&str; L],
     observer: Option<&mut dyn Observer>,
 ) -> Result<RunResult, Error> {
-    run_impl::<L>(sys, x0, y0, cfg, amps, labels, observer)
+    run_impl::<L, V>(sys, x0, y0, cfg, amps, labels, observer)
 }
 
+/// The run, in the arithmetic `V`.
 #[inline(always)]
-fn run_impl<const L: usize>(
+fn run_impl<const L: usize, V: Lane<L>>(
     sys: &System,
     x0: &[f64],
     y0: &[f64],
@@ -152,45 +159,33 @@ fn run_impl<const L: usize>(
 ) -> Result<RunResult, Error> {
     let n = sys.n;
     let dt = cfg.dt;
-    let dt2h = dt * dt / 2.0;
-    let half_dt = dt / 2.0;
     let mut x: Lanes<L> = crate::kernel::to_lanes(x0);
     let mut y: Lanes<L> = crate::kernel::to_lanes(y0);
-    let (mut vx, mut vy): (Lanes<L>, Lanes<L>) = match &cfg.initial_velocity {
-        Some((u, w)) => (crate::kernel::to_lanes(u), crate::kernel::to_lanes(w)),
-        None => (vec![[0.0; L]; n], vec![[0.0; L]; n]),
-    };
-    let mut ax: Lanes<L> = vec![[0.0; L]; n];
-    let mut ay: Lanes<L> = vec![[0.0; L]; n];
+    let mut motion: Vec<Motion<L>> = (0..n)
+        .map(|i| {
+            let (vx, vy) = match &cfg.initial_velocity {
+                Some((u, w)) => ([u[i]; L], [w[i]; L]),
+                None => ([0.0; L], [0.0; L]),
+            };
+            Motion { vx, vy, ax: [0.0; L], ay: [0.0; L] }
+        })
+        .collect();
     let mut fx: Lanes<L> = vec![[0.0; L]; n];
     let mut fy: Lanes<L> = vec![[0.0; L]; n];
     let consts = LaneConstants::<L>::new(sys);
-    let inv_m = &consts.inv_mass;
-    let damping = sys.effects.damping;
-    // Second-order scheme: v_new = (v + dt/2 (a_old + a_c)) / (1 + B dt / 2m).
-    let implicit: Lanes<L> = match (cfg.scheme, damping) {
-        (Scheme::SecondOrder, Some(b)) => inv_m.iter().map(|im| im.map(|im| 1.0 / (1.0 + b * dt * 0.5 * im))).collect(),
-        _ => vec![[1.0; L]; n],
-    };
     let mut nb = Neighbors::<L>::new(sys, cfg.neighbor_list, &x, &y);
     // The first drift uses the forces of the starting configuration (zero, to the relaxation's tolerance, for a
     // relaxed packing, whose published integration starts from a = 0).
     conservative_forces::<L>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
-    for i in 0..n {
+    for ((m, c), (f, g)) in motion.iter_mut().zip(&consts.particles).zip(fx.iter().zip(&fy)) {
         for l in 0..L {
-            ax[i][l] = fx[i][l] * inv_m[i][l];
-            ay[i][l] = fy[i][l] * inv_m[i][l];
+            m.ax[l] = f[l] * c.inv_mass[l];
+            m.ay[l] = g[l] * c.inv_mass[l];
         }
     }
-    let [in1, in2] = cfg.inputs;
-    let (base1, base2) = match cfg.direction {
-        Direction::X => (x0[in1], x0[in2]),
-        Direction::Y => (y0[in1], y0[in2]),
-    };
-    let (fix1, fix2) = match cfg.direction {
-        Direction::X => (y0[in1], y0[in2]),
-        Direction::Y => (x0[in1], x0[in2]),
-    };
+    // The step loop adds the contacts into zeroed force arrays.
+    fx.fill([0.0; L]);
+    fy.fill([0.0; L]);
     let mut lanes: Vec<LaneResult> = (0..L)
         .map(|_| LaneResult {
             output: Vec::with_capacity(cfg.steps),
@@ -212,147 +207,225 @@ fn run_impl<const L: usize>(
             y0: y0.to_vec(),
         });
     }
-    let mut scratch_x = if observer.is_some() { vec![0.0; n] } else { Vec::new() };
-    let mut scratch_y = scratch_x.clone();
-    let out = cfg.output;
     // 1. positions (the first drift; each later one closes the previous step)
-    drift(x.as_flattened_mut(), vx.as_flattened(), ax.as_flattened(), dt, dt2h);
-    drift(y.as_flattened_mut(), vy.as_flattened(), ay.as_flattened(), dt, dt2h);
-    let scheme = match (cfg.scheme, damping) {
-        (_, None) => Kick::Undamped,
-        (Scheme::Paper, Some(b)) => Kick::Lagged(b),
-        (Scheme::SecondOrder, Some(b)) => Kick::Trapezoidal(b),
-    };
-    for step in 0..cfg.steps {
-        // 2. drive
-        let s = ((cfg.omega * dt) * step as f64).sin();
+    let dt2h = dt * dt / 2.0;
+    for ((px, py), m) in x.iter_mut().zip(y.iter_mut()).zip(&motion) {
         for l in 0..L {
-            let (d1, d2) = (amps[l][0] * s + base1, amps[l][1] * s + base2);
-            match cfg.direction {
-                Direction::X => {
-                    x[in1][l] = d1;
-                    y[in1][l] = fix1;
-                    x[in2][l] = d2;
-                    y[in2][l] = fix2;
-                }
-                Direction::Y => {
-                    y[in1][l] = d1;
-                    x[in1][l] = fix1;
-                    y[in2][l] = d2;
-                    x[in2][l] = fix2;
-                }
-            }
-            let o = match cfg.direction {
-                Direction::X => x[out][l],
-                Direction::Y => y[out][l],
-            };
-            lanes[l].output.push(o);
-        }
-        if let Some(obs) = observer.as_deref_mut().filter(|o| o.wants(step)) {
-            for l in 0..L {
-                for i in 0..n {
-                    scratch_x[i] = x[i][l];
-                    scratch_y[i] = y[i][l];
-                }
-                obs.frame(l, step, &scratch_x, &scratch_y);
-            }
-        }
-        if step % 256 == 255 || step + 1 == cfg.steps {
-            check_finite(&x, &y, step, &labels)?;
-            track_extremes(sys, &nb, &x, &y, step, &mut lanes);
-        }
-        // 3. forces at the new positions, 4. velocities, and the next step's
-        // 1. positions, in one pass over the particles.
-        nb.update(sys, &x, &y);
-        if sys.effects.contact {
-            nb.pair_pass(&x, &y, &sys.boundary);
-        }
-        let last = step + 1 == cfg.steps;
-        for i in 0..n {
-            // Work on register copies: the lane arrays live in separate
-            // vectors the compiler cannot prove apart.
-            let (fxi, fyi) = particle_force(sys, &consts, &nb, i, &x[i], &y[i]);
-            let (im, c) = (inv_m[i], implicit[i]);
-            let (mut v, mut a) = (vx[i], ax[i]);
-            scheme.apply(&mut v, &mut a, fxi, &im, &c, half_dt);
-            let (mut w, mut b) = (vy[i], ay[i]);
-            scheme.apply(&mut w, &mut b, fyi, &im, &c, half_dt);
-            (vx[i], ax[i], vy[i], ay[i]) = (v, a, w, b);
-            if !last {
-                let (mut px, mut py) = (x[i], y[i]);
-                for l in 0..L {
-                    px[l] = px[l] + v[l] * dt + a[l] * dt2h;
-                    py[l] = py[l] + w[l] * dt + b[l] * dt2h;
-                }
-                (x[i], y[i]) = (px, py);
-            }
+            px[l] = px[l] + m.vx[l] * dt + m.ax[l] * dt2h;
+            py[l] = py[l] + m.vy[l] * dt + m.ay[l] * dt2h;
         }
     }
+    let mut st = Steps {
+        sys,
+        cfg,
+        x0,
+        y0,
+        amps,
+        labels,
+        consts: &consts,
+        nb: &mut nb,
+        x: &mut x,
+        y: &mut y,
+        motion: &mut motion,
+        fx: &mut fx,
+        fy: &mut fy,
+        lanes: &mut lanes,
+        observer,
+    };
+    // The effects and the damping rule are compile-time parameters of the
+    // step loop, so that it carries no code for what the system lacks.
+    crate::kernel::with_effects!(sys, |WALLS, TETHER| match (cfg.scheme, sys.effects.damping) {
+        (_, None) => st.run::<V, WALLS, TETHER, _>(Undamped),
+        (Scheme::Paper, Some(b)) => st.run::<V, WALLS, TETHER, _>(Lagged(b)),
+        (Scheme::SecondOrder, Some(b)) => {
+            let im = consts.particles.iter().map(|c| c.inv_mass.map(|im| 1.0 / (1.0 + b * dt * 0.5 * im))).collect();
+            st.run::<V, WALLS, TETHER, _>(&Trapezoidal { b, implicit: im })
+        }
+    })?;
     let final_state = [
         crate::kernel::lane(&x, 0),
         crate::kernel::lane(&y, 0),
-        crate::kernel::lane(&vx, 0),
-        crate::kernel::lane(&vy, 0),
+        motion.iter().map(|m| m.vx[0]).collect(),
+        motion.iter().map(|m| m.vy[0]).collect(),
     ];
     Ok(RunResult { lanes, list_builds: nb.builds, final_state })
 }
 
-/// `p += v dt + a dt^2/2`.
-#[inline(always)]
-fn drift(p: &mut [f64], v: &[f64], a: &[f64], dt: f64, dt2h: f64) {
-    let (v, a) = (&v[..p.len()], &a[..p.len()]);
-    for k in 0..p.len() {
-        p[k] = p[k] + v[k] * dt + a[k] * dt2h;
+/// A particle's velocity and last acceleration in every lane.
+#[derive(Debug, Clone, Copy)]
+struct Motion<const L: usize> {
+    vx: [f64; L],
+    vy: [f64; L],
+    ax: [f64; L],
+    ay: [f64; L],
+}
+
+/// The state the step loop works on.
+struct Steps<'a, 'o, const L: usize> {
+    sys: &'a System,
+    cfg: &'a RunConfig,
+    x0: &'a [f64],
+    y0: &'a [f64],
+    amps: [[f64; 2]; L],
+    labels: [&'a str; L],
+    consts: &'a LaneConstants<L>,
+    nb: &'a mut Neighbors<L>,
+    x: &'a mut Lanes<L>,
+    y: &'a mut Lanes<L>,
+    motion: &'a mut Vec<Motion<L>>,
+    fx: &'a mut Lanes<L>,
+    fy: &'a mut Lanes<L>,
+    lanes: &'a mut Vec<LaneResult>,
+    observer: Option<&'a mut (dyn Observer + 'o)>,
+}
+
+impl<const L: usize> Steps<'_, '_, L> {
+    #[inline(always)]
+    fn run<V: Lane<L>, const WALLS: bool, const TETHER: bool, K: Kick<L>>(&mut self, kick: K) -> Result<(), Error> {
+        let (sys, cfg) = (self.sys, self.cfg);
+        let n = sys.n;
+        let b = &sys.boundary;
+        let dt = cfg.dt;
+        let (dt2h, half_dt) = (dt * dt / 2.0, dt / 2.0);
+        let [in1, in2] = cfg.inputs;
+        let (x0, y0) = (self.x0, self.y0);
+        let (base1, base2, fix1, fix2) = match cfg.direction {
+            Direction::X => (x0[in1], x0[in2], y0[in1], y0[in2]),
+            Direction::Y => (y0[in1], y0[in2], x0[in1], x0[in2]),
+        };
+        let mut scratch_x = if self.observer.is_some() { vec![0.0; n] } else { Vec::new() };
+        let mut scratch_y = scratch_x.clone();
+        let out = cfg.output;
+        let rebuild_at2 = V::splat(self.nb.rebuild_at2());
+        let (dt_v, dt2h_v, half_dt_v) = (V::splat(dt), V::splat(dt2h), V::splat(half_dt));
+        // Whether some particle may have moved past the list's trigger (the
+        // first drift is checked in full).
+        let mut moved = true;
+        for step in 0..cfg.steps {
+            let (x, y) = (&mut *self.x, &mut *self.y);
+            // 2. drive
+            let s = ((cfg.omega * dt) * step as f64).sin();
+            for l in 0..L {
+                let (d1, d2) = (self.amps[l][0] * s + base1, self.amps[l][1] * s + base2);
+                match cfg.direction {
+                    Direction::X => {
+                        (x[in1][l], y[in1][l], x[in2][l], y[in2][l]) = (d1, fix1, d2, fix2);
+                    }
+                    Direction::Y => {
+                        (y[in1][l], x[in1][l], y[in2][l], x[in2][l]) = (d1, fix1, d2, fix2);
+                    }
+                }
+                let o = match cfg.direction {
+                    Direction::X => x[out][l],
+                    Direction::Y => y[out][l],
+                };
+                self.lanes[l].output.push(o);
+            }
+            if let Some(obs) = self.observer.as_deref_mut().filter(|o| o.wants(step)) {
+                for l in 0..L {
+                    for i in 0..n {
+                        scratch_x[i] = x[i][l];
+                        scratch_y[i] = y[i][l];
+                    }
+                    obs.frame(l, step, &scratch_x, &scratch_y);
+                }
+            }
+            if step % 256 == 255 || step + 1 == cfg.steps {
+                check_finite(x, y, step, &self.labels)?;
+                track_extremes(sys, self.nb, x, y, step, self.lanes);
+            }
+            // 3. forces at the new positions: the contacts first (into `fx`,
+            // `fy`, zeroed by the previous pass), then, in one pass over the
+            // particles, their own forces, 4. velocities and the next step's
+            // 1. positions, noting whether a list has to be rebuilt. The drive
+            // moves the inputs after that pass; they are checked here.
+            if moved {
+                self.nb.update(sys, x, y);
+            } else {
+                self.nb.update_checking(sys, x, y, cfg.inputs);
+            }
+            if sys.effects.contact {
+                self.nb.add_contact_forces_in::<V>(x, y, self.fx, self.fy, b);
+            }
+            let drift = step + 1 < cfg.steps;
+            let nb = &*self.nb;
+            let mut past = 0;
+            let forces = self.fx.iter_mut().zip(self.fy.iter_mut());
+            let state = x.iter_mut().zip(y.iter_mut()).zip(self.motion.iter_mut());
+            for (i, (((px, py), m), (f, g))) in state.zip(forces).enumerate().take(n) {
+                let c = &self.consts.particles[i];
+                let (mut qx, mut qy) = (V::load(px), V::load(py));
+                let (fxi, fyi) = particle_force::<L, V, WALLS, TETHER>(b, c, qx, qy, (V::load(f), V::load(g)));
+                V::splat(0.0).store(f);
+                V::splat(0.0).store(g);
+                let inv_m = V::load(&c.inv_mass);
+                let (vx, ax) = kick.apply(i, V::load(&m.vx), V::load(&m.ax), fxi, inv_m, half_dt_v);
+                let (vy, ay) = kick.apply(i, V::load(&m.vy), V::load(&m.ay), fyi, inv_m, half_dt_v);
+                vx.store(&mut m.vx);
+                ax.store(&mut m.ax);
+                vy.store(&mut m.vy);
+                ay.store(&mut m.ay);
+                if drift {
+                    qx = qx + vx * dt_v + ax * dt2h_v;
+                    qy = qy + vy * dt_v + ay * dt2h_v;
+                    qx.store(px);
+                    qy.store(py);
+                    past |= nb.moved(b, i, qx, qy, rebuild_at2);
+                }
+            }
+            moved = past != 0;
+        }
+        Ok(())
     }
 }
 
 /// How the velocity half-steps treat damping.
-#[derive(Clone, Copy)]
-enum Kick {
-    /// No damping: `a_new = F/m; v += (a_old + a_new) dt/2; a_old = a_new`.
-    Undamped,
-    /// The paper's scheme: damping `-B v` from the velocity before the step
-    /// is added to the force, then as `Undamped`.
-    Lagged(f64),
-    /// Trapezoidal damping: `v_new = (v + (a_old + a_c) dt/2) / (1 + B dt/2m)`,
-    /// `a_old = a_c - B v_new / m` (second order).
-    Trapezoidal(f64),
+trait Kick<const L: usize>: Copy {
+    /// Close particle `i`'s velocity step `v` with the force `f`; returns
+    /// the new velocity and the acceleration kept for the next drift.
+    fn apply<V: Lane<L>>(&self, i: usize, v: V, a: V, f: V, inv_m: V, half_dt: V) -> (V, V);
 }
 
-impl Kick {
+/// No damping: `a_new = F/m; v += (a_old + a_new) dt/2; a_old = a_new`.
+#[derive(Clone, Copy)]
+struct Undamped;
+
+/// The paper's scheme: damping `-B v` from the velocity before the step is
+/// added to the force, then as [`Undamped`].
+#[derive(Clone, Copy)]
+struct Lagged(f64);
+
+/// Trapezoidal damping: `v_new = (v + (a_old + a_c) dt/2) / (1 + B dt/2m)`,
+/// `a_old = a_c - B v_new / m` (second order); `implicit[i]` holds particle
+/// i's `1 / (1 + B dt/2m)`.
+#[derive(Clone)]
+struct Trapezoidal<const L: usize> {
+    b: f64,
+    implicit: Lanes<L>,
+}
+
+impl<const L: usize> Kick<L> for Undamped {
     #[inline(always)]
-    fn apply<const L: usize>(
-        self,
-        v: &mut [f64; L],
-        a: &mut [f64; L],
-        f: [f64; L],
-        inv_m: &[f64; L],
-        implicit: &[f64; L],
-        half_dt: f64,
-    ) {
-        match self {
-            Kick::Undamped => {
-                for l in 0..L {
-                    let na = f[l] * inv_m[l];
-                    v[l] += (a[l] + na) * half_dt;
-                    a[l] = na;
-                }
-            }
-            Kick::Lagged(b) => {
-                for l in 0..L {
-                    let na = (f[l] - b * v[l]) * inv_m[l];
-                    v[l] += (a[l] + na) * half_dt;
-                    a[l] = na;
-                }
-            }
-            Kick::Trapezoidal(b) => {
-                for l in 0..L {
-                    let ac = f[l] * inv_m[l];
-                    v[l] = (v[l] + (a[l] + ac) * half_dt) * implicit[l];
-                    a[l] = ac - b * v[l] * inv_m[l];
-                }
-            }
-        }
+    fn apply<V: Lane<L>>(&self, _: usize, v: V, a: V, f: V, inv_m: V, half_dt: V) -> (V, V) {
+        let na = f * inv_m;
+        (v + (a + na) * half_dt, na)
+    }
+}
+
+impl<const L: usize> Kick<L> for Lagged {
+    #[inline(always)]
+    fn apply<V: Lane<L>>(&self, _: usize, v: V, a: V, f: V, inv_m: V, half_dt: V) -> (V, V) {
+        let na = (f - V::splat(self.0) * v) * inv_m;
+        (v + (a + na) * half_dt, na)
+    }
+}
+
+impl<const L: usize> Kick<L> for &Trapezoidal<L> {
+    #[inline(always)]
+    fn apply<V: Lane<L>>(&self, i: usize, v: V, a: V, f: V, inv_m: V, half_dt: V) -> (V, V) {
+        let ac = f * inv_m;
+        let v = (v + (a + ac) * half_dt) * V::load(&self.implicit[i]);
+        (v, ac - V::splat(self.b) * v * inv_m)
     }
 }
 

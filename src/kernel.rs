@@ -3,13 +3,16 @@
 //!
 //! The lanes of one evaluation are its input cases: they share particles,
 //! masses and stiffnesses and differ only in their drive, so one pass over the
-//! pairs serves all of them and the compiler can vectorise across lanes. The
-//! force loop is assembled from the scene's effects only: a system without a
-//! tether runs no tether code, one without walls no wall code. The forces
-//! come from [`crate::system::effects`], the single definition of each effect.
+//! pairs serves all of them. The loops are written once in the arithmetic of
+//! [`crate::simd`], and run in four-lane AVX2 registers when the CPU has them
+//! (with the same results, bit for bit, as the portable arithmetic). They
+//! are assembled from the scene's effects only: a system without a tether
+//! runs no tether code, one without walls no wall code. The forces come from
+//! [`crate::system::effects`], the single definition of each effect.
 
 use crate::scene::NeighborList;
-use crate::system::{effects, System};
+use crate::simd::{Lane, Pack, Real};
+use crate::system::{effects, Boundary, System};
 
 /// Positions or velocities of `L` lanes: `v[i][l]` is particle i in lane l.
 pub type Lanes<const L: usize> = Vec<[f64; L]>;
@@ -21,23 +24,18 @@ pub struct Pair<const L: usize> {
     pub i: u32,
     /// Second particle.
     pub j: u32,
-    /// Contact stiffness.
-    pub k: f64,
+    /// Contact stiffness over contact distance, `k / d` (as `k * (1/d)`).
+    pub k_over_d: f64,
     /// Inverse contact distance.
     pub inv_d: f64,
-    /// Squared contact distance.
-    pub d2: f64,
     /// 1 where the pair is in that lane's list, 0 where it is not.
     pub mask: [f64; L],
 }
 
 /// Per-lane Verlet neighbour lists, merged into one pair list with masks.
 ///
-/// Forces are computed in two passes: one over the pairs, writing each
-/// pair's force to its own slot (independent iterations, so the square roots
-/// and divisions overlap), and one over the particles, summing their pairs'
-/// slots in registers. This avoids the chain of read-modify-writes on the
-/// same particle that a scatter loop has.
+/// The merged list holds each pair once (`i < j`); the force loop walks it
+/// once per step.
 #[derive(Debug, Clone)]
 pub struct Neighbors<const L: usize> {
     mode: NeighborList,
@@ -49,21 +47,8 @@ pub struct Neighbors<const L: usize> {
     /// Every pair i < j of the system with its constants; `mask` holds which
     /// lanes list it.
     all: Vec<Pair<L>>,
-    /// The merged list: the pairs some lane lists.
+    /// The merged list: the pairs some lane lists, in the order of `all`.
     pub pairs: Vec<Pair<L>>,
-    /// For particle i, `plus[i*plus_width..(i+1)*plus_width]` are the
-    /// indices into `pairs` where i is the first particle, padded with the
-    /// index of a zero slot so that every particle has the same count (a
-    /// fixed trip count the branch predictor learns).
-    plus: Vec<u32>,
-    plus_width: usize,
-    /// Likewise where i is the second particle.
-    minus: Vec<u32>,
-    minus_width: usize,
-    count_i: Vec<usize>,
-    count_j: Vec<usize>,
-    gx: Lanes<L>,
-    gy: Lanes<L>,
     /// Number of list builds over all lanes, the first ones included.
     pub builds: usize,
 }
@@ -87,13 +72,12 @@ impl<const L: usize> Neighbors<L> {
         if sys.effects.contact {
             for i in 0..n {
                 for j in i + 1..n {
-                    let d = sys.pair_d(i, j);
+                    let inv_d = 1.0 / sys.pair_d(i, j);
                     all.push(Pair {
                         i: i as u32,
                         j: j as u32,
-                        k: sys.pair_k(i, j),
-                        inv_d: 1.0 / d,
-                        d2: d * d,
+                        k_over_d: sys.pair_k(i, j) * inv_d,
+                        inv_d,
                         mask: [0.0; L],
                     });
                 }
@@ -108,14 +92,6 @@ impl<const L: usize> Neighbors<L> {
             saved_y: y.clone(),
             all,
             pairs: Vec::new(),
-            plus: Vec::new(),
-            plus_width: 0,
-            minus: Vec::new(),
-            minus_width: 0,
-            count_i: vec![0; n],
-            count_j: vec![0; n],
-            gx: Vec::new(),
-            gy: Vec::new(),
             builds: 0,
         };
         if sys.effects.contact {
@@ -152,173 +128,224 @@ impl<const L: usize> Neighbors<L> {
     fn merge(&mut self) {
         self.pairs.clear();
         self.pairs.extend(self.all.iter().filter(|p| p.mask.iter().any(|&m| m != 0.0)));
-        let n = self.n;
-        let zero_slot = self.pairs.len() as u32;
-        let (ci, cj) = (&mut self.count_i, &mut self.count_j);
-        ci.fill(0);
-        cj.fill(0);
-        for p in &self.pairs {
-            ci[p.i as usize] += 1;
-            cj[p.j as usize] += 1;
+    }
+
+    /// The squared move since the last build at which a lane's list is
+    /// rebuilt: `Published` rebuilds at a move of the trigger itself, `Exact`
+    /// past it.
+    #[inline(always)]
+    pub fn rebuild_at2(&self) -> f64 {
+        match self.mode {
+            NeighborList::Published => self.trigger2,
+            NeighborList::Exact => self.trigger2.next_up(),
         }
-        self.plus_width = ci.iter().copied().max().unwrap_or(0);
-        self.minus_width = cj.iter().copied().max().unwrap_or(0);
-        self.plus.clear();
-        self.plus.resize(n * self.plus_width, zero_slot);
-        self.minus.clear();
-        self.minus.resize(n * self.minus_width, zero_slot);
-        ci.fill(0);
-        cj.fill(0);
-        for (q, p) in self.pairs.iter().enumerate() {
-            let (i, j) = (p.i as usize, p.j as usize);
-            self.plus[i * self.plus_width + ci[i]] = q as u32;
-            ci[i] += 1;
-            self.minus[j * self.minus_width + cj[j]] = q as u32;
-            cj[j] += 1;
-        }
-        // One slot more than pairs: the zero slot the padding points to.
-        self.gx.clear();
-        self.gx.resize(self.pairs.len() + 1, [0.0; L]);
-        self.gy.clear();
-        self.gy.resize(self.pairs.len() + 1, [0.0; L]);
+    }
+
+    /// The lanes (bit l for lane l) in which particle `i` at `(x, y)` has
+    /// moved far enough since the last build to rebuild the lane's list;
+    /// `rebuild_at2` is [`Neighbors::rebuild_at2`].
+    #[inline(always)]
+    pub fn moved<V: Lane<L>>(&self, b: &Boundary, i: usize, x: V, y: V, rebuild_at2: V) -> u32 {
+        let dx = b.wrap(x - V::load(&self.saved_x[i]));
+        let dy = y - V::load(&self.saved_y[i]);
+        (dx * dx + dy * dy).at_least(rebuild_at2)
     }
 
     /// Rebuild the lanes whose particles have moved far enough; returns
     /// whether any list changed.
     #[inline(always)]
     pub fn update(&mut self, sys: &System, x: &Lanes<L>, y: &Lanes<L>) -> bool {
+        self.update_checking(sys, x, y, 0..self.n)
+    }
+
+    /// [`Neighbors::update`] when only `particles` can have moved past the
+    /// trigger (the caller has checked the others with [`Neighbors::moved`]).
+    #[inline(always)]
+    pub fn update_checking(
+        &mut self,
+        sys: &System,
+        x: &Lanes<L>,
+        y: &Lanes<L>,
+        particles: impl IntoIterator<Item = usize>,
+    ) -> bool {
         if !sys.effects.contact {
             return false;
         }
-        let b = &sys.boundary;
-        // `Published` rebuilds at a move of the trigger itself, `Exact` past it.
-        let trigger2 = match self.mode {
-            NeighborList::Published => self.trigger2,
-            NeighborList::Exact => self.trigger2.next_up(),
-        };
-        let n = self.n;
-        let (x, y, sx, sy) = (&x[..n], &y[..n], &self.saved_x[..n], &self.saved_y[..n]);
-        // Fast path: a vectorisable test of every particle in every lane.
-        let mut past = [false; L];
-        for i in 0..n {
-            for l in 0..L {
-                let dx = b.wrap(x[i][l] - sx[i][l]);
-                let dy = y[i][l] - sy[i][l];
-                past[l] |= dx * dx + dy * dy >= trigger2;
-            }
+        let at2 = Pack::splat(self.rebuild_at2());
+        let mut past = 0;
+        for i in particles {
+            past |= self.moved(&sys.boundary, i, Pack(x[i]), Pack(y[i]), at2);
         }
-        if !past.contains(&true) {
+        if past == 0 {
             return false;
         }
-        for (l, &r) in past.iter().enumerate() {
-            if r {
+        for l in 0..L {
+            if past & (1 << l) != 0 {
                 self.build_lane(sys, l, x, y);
             }
         }
         self.merge();
         true
     }
-    /// The first pass: every listed pair's force into its own slot.
-    #[inline(always)]
-    pub fn pair_pass(&mut self, x: &Lanes<L>, y: &Lanes<L>, b: &crate::system::Boundary) {
-        pair_forces(&self.pairs, x, y, &mut self.gx, &mut self.gy, b);
+
+    /// Add every listed contact's force to `fx`, `fy` (both particles of
+    /// each pair), for every lane, in the fastest arithmetic the CPU has.
+    pub fn add_contact_forces(&self, x: &Lanes<L>, y: &Lanes<L>, fx: &mut Lanes<L>, fy: &mut Lanes<L>, b: &Boundary) {
+        #[cfg(target_arch = "x86_64")]
+        if L == 4 && std::is_x86_feature_detected!("avx2") {
+            // SAFETY: L == 4, so `Neighbors<L>` is `Neighbors<4>` and
+            // `[f64; L]` is `[f64; 4]`; the CPU supports AVX2, checked just
+            // above.
+            unsafe {
+                let nb = &*(self as *const Neighbors<L> as *const Neighbors<4>);
+                let four = |v: &Lanes<L>| std::slice::from_raw_parts(v.as_ptr() as *const [f64; 4], v.len());
+                let four_mut =
+                    |v: &mut Lanes<L>| std::slice::from_raw_parts_mut(v.as_mut_ptr() as *mut [f64; 4], v.len());
+                contact_forces_avx2(nb, four(x), four(y), four_mut(fx), four_mut(fy), b);
+            }
+            return;
+        }
+        self.add_contact_forces_in::<Pack<L>>(x, y, fx, fy, b);
     }
 
-    /// The second pass, for one particle: the sum of its pairs' forces
-    /// (after [`Neighbors::pair_pass`]).
+    /// [`Neighbors::add_contact_forces`] in the arithmetic `V`: one loop
+    /// over the pairs, adding each pair's force to both its particles in
+    /// memory (a single loop has one predictable exit per pass, where a loop
+    /// per particle would exit unpredictably after its few pairs).
     #[inline(always)]
-    pub fn contact_force_on(&self, i: usize) -> ([f64; L], [f64; L]) {
-        let (gx, gy) = (&self.gx, &self.gy);
-        let (wp, wm) = (self.plus_width, self.minus_width);
-        let mut sx = [0.0; L];
-        let mut sy = [0.0; L];
-        for &q in &self.plus[i * wp..(i + 1) * wp] {
-            let (a, c) = (gx[q as usize], gy[q as usize]);
-            for l in 0..L {
-                sx[l] += a[l];
-                sy[l] += c[l];
-            }
+    pub fn add_contact_forces_in<V: Lane<L>>(
+        &self,
+        x: &[[f64; L]],
+        y: &[[f64; L]],
+        fx: &mut [[f64; L]],
+        fy: &mut [[f64; L]],
+        b: &Boundary,
+    ) {
+        let n = self.n;
+        let (x, y, fx, fy) = (&x[..n], &y[..n], &mut fx[..n], &mut fy[..n]);
+        for p in &self.pairs {
+            let (i, j) = (p.i as usize, p.j as usize);
+            // Every listed pair indexes particles of this system (`new`
+            // builds them so); the check lets the compiler drop the bounds
+            // checks below.
+            assert!(i < n && j < n);
+            let dx = b.wrap(V::load(&x[i]) - V::load(&x[j]));
+            let dy = V::load(&y[i]) - V::load(&y[j]);
+            let f = effects::contact_force_factor(V::splat(p.k_over_d), V::splat(p.inv_d), dx * dx + dy * dy);
+            let f = f * V::load(&p.mask);
+            let (gx, gy) = (f * dx, f * dy);
+            (V::load(&fx[i]) + gx).store(&mut fx[i]);
+            (V::load(&fy[i]) + gy).store(&mut fy[i]);
+            (V::load(&fx[j]) - gx).store(&mut fx[j]);
+            (V::load(&fy[j]) - gy).store(&mut fy[j]);
         }
-        for &q in &self.minus[i * wm..(i + 1) * wm] {
-            let (a, c) = (gx[q as usize], gy[q as usize]);
-            for l in 0..L {
-                sx[l] -= a[l];
-                sy[l] -= c[l];
-            }
-        }
-        (sx, sy)
     }
 }
 
-/// Per-lane copies of the per-particle constants the force loop reads, so
-/// that each particle's constants load as one register per quantity.
+/// One particle's constants as the force loop reads them, copied to `L`
+/// lanes, in one record so that a pass over the particles reads one stream.
+#[derive(Debug, Clone, Copy)]
+pub struct ParticleConstants<const L: usize> {
+    /// Disk stiffness.
+    pub stiffness: [f64; L],
+    /// Inverse disk radius.
+    pub inv_radius: [f64; L],
+    /// Tether stiffness `kt/R^2` (zero without a tether, and then not read).
+    pub tether: [f64; L],
+    /// Tether anchor x.
+    pub anchor_x: [f64; L],
+    /// Tether anchor y.
+    pub anchor_y: [f64; L],
+    /// Inverse mass.
+    pub inv_mass: [f64; L],
+}
+
+/// Every particle's [`ParticleConstants`].
 #[derive(Debug, Clone)]
 pub struct LaneConstants<const L: usize> {
-    /// Disk stiffness.
-    pub stiffness: Lanes<L>,
-    /// Inverse disk radius.
-    pub inv_radius: Lanes<L>,
-    /// Tether stiffness `kt/R^2` (empty without a tether).
-    pub tether: Lanes<L>,
-    /// Tether anchors x.
-    pub anchor_x: Lanes<L>,
-    /// Tether anchors y.
-    pub anchor_y: Lanes<L>,
-    /// Inverse masses.
-    pub inv_mass: Lanes<L>,
+    /// One record per particle.
+    pub particles: Vec<ParticleConstants<L>>,
 }
 
 impl<const L: usize> LaneConstants<L> {
     /// Expand a system's constants to `L` lanes.
     pub fn new(sys: &System) -> LaneConstants<L> {
-        let (tether, anchor_x, anchor_y) = match sys.effects.tether {
-            Some(kt) => (
-                sys.radius.iter().map(|&r| [effects::tether_stiffness(kt, r); L]).collect(),
-                to_lanes(&sys.anchor_x),
-                to_lanes(&sys.anchor_y),
-            ),
-            None => (Vec::new(), Vec::new(), Vec::new()),
-        };
-        LaneConstants {
-            stiffness: to_lanes(&sys.stiffness),
-            inv_radius: sys.radius.iter().map(|r| [1.0 / r; L]).collect(),
-            tether,
-            anchor_x,
-            anchor_y,
-            inv_mass: sys.mass.iter().map(|m| [1.0 / m; L]).collect(),
-        }
+        let particles = (0..sys.n)
+            .map(|i| {
+                let r = sys.radius[i];
+                let (tether, ax, ay) = match sys.effects.tether {
+                    Some(kt) => (effects::tether_stiffness(kt, r), sys.anchor_x[i], sys.anchor_y[i]),
+                    None => (0.0, 0.0, 0.0),
+                };
+                ParticleConstants {
+                    stiffness: [sys.stiffness[i]; L],
+                    inv_radius: [1.0 / r; L],
+                    tether: [tether; L],
+                    anchor_x: [ax; L],
+                    anchor_y: [ay; L],
+                    inv_mass: [1.0 / sys.mass[i]; L],
+                }
+            })
+            .collect();
+        LaneConstants { particles }
     }
 }
 
-/// The conservative force on particle `i` in every lane: its contacts
-/// (after [`Neighbors::pair_pass`]), its walls and its tether, each from
-/// the effect's single definition and only if the system uses the effect.
+/// The force of a particle's own effects in every lane (its walls if
+/// `WALLS`, its tether if `TETHER`, each from the effect's single
+/// definition), added to `f` (its contact forces), in the arithmetic `V`.
+/// The effects are compile-time flags so that a loop over the particles
+/// carries no code, and no branch, for an effect the system does not use.
 #[inline(always)]
-pub fn particle_force<const L: usize>(
-    sys: &System,
-    c: &LaneConstants<L>,
-    nb: &Neighbors<L>,
-    i: usize,
-    x: &[f64; L],
-    y: &[f64; L],
-) -> ([f64; L], [f64; L]) {
-    let b = &sys.boundary;
-    let (mut fx, mut fy) = if sys.effects.contact { nb.contact_force_on(i) } else { ([0.0; L], [0.0; L]) };
-    if sys.effects.walls {
-        let (ks, rs) = (c.stiffness[i], c.inv_radius[i]);
-        for l in 0..L {
-            fy[l] += effects::wall_force(ks[l], rs[l], y[l]) - effects::wall_force(ks[l], rs[l], b.ly - y[l]);
-        }
+pub fn particle_force<const L: usize, V: Lane<L>, const WALLS: bool, const TETHER: bool>(
+    b: &Boundary,
+    c: &ParticleConstants<L>,
+    x: V,
+    y: V,
+    f: (V, V),
+) -> (V, V) {
+    let (mut fx, mut fy) = f;
+    if WALLS {
+        let (ks, rs) = (V::load(&c.stiffness), V::load(&c.inv_radius));
+        fy = fy + (effects::wall_force(ks, rs, y) - effects::wall_force(ks, rs, V::splat(b.ly) - y));
     }
-    if sys.effects.tether.is_some() {
-        let (s, ax, ay) = (c.tether[i], c.anchor_x[i], c.anchor_y[i]);
-        for l in 0..L {
-            fx[l] -= s[l] * b.wrap(x[l] - ax[l]);
-            fy[l] -= s[l] * (y[l] - ay[l]);
-        }
+    if TETHER {
+        let s = V::load(&c.tether);
+        fx = fx - s * b.wrap(x - V::load(&c.anchor_x));
+        fy = fy - s * (y - V::load(&c.anchor_y));
     }
     (fx, fy)
 }
+
+/// Call `$body` with `$walls` and `$tether` bound as constants to the
+/// system's effects.
+macro_rules! with_effects {
+    ($sys:expr, |$walls:ident, $tether:ident| $body:expr) => {
+        match ($sys.effects.walls, $sys.effects.tether.is_some()) {
+            (true, true) => {
+                const $walls: bool = true;
+                const $tether: bool = true;
+                $body
+            }
+            (true, false) => {
+                const $walls: bool = true;
+                const $tether: bool = false;
+                $body
+            }
+            (false, true) => {
+                const $walls: bool = false;
+                const $tether: bool = true;
+                $body
+            }
+            (false, false) => {
+                const $walls: bool = false;
+                const $tether: bool = false;
+                $body
+            }
+        }
+    };
+}
+pub(crate) use with_effects;
 
 /// Conservative forces of the system's effects on every particle, for every
 /// lane, into `fx`, `fy` (overwritten).
@@ -332,12 +359,18 @@ pub fn conservative_forces<const L: usize>(
     fx: &mut Lanes<L>,
     fy: &mut Lanes<L>,
 ) {
+    fx[..sys.n].fill([0.0; L]);
+    fy[..sys.n].fill([0.0; L]);
     if sys.effects.contact {
-        nb.pair_pass(x, y, &sys.boundary);
+        nb.add_contact_forces(x, y, fx, fy, &sys.boundary);
     }
-    for i in 0..sys.n {
-        (fx[i], fy[i]) = particle_force(sys, c, nb, i, &x[i], &y[i]);
-    }
+    let b = &sys.boundary;
+    with_effects!(sys, |WALLS, TETHER| {
+        for (((c, f), g), (x, y)) in c.particles.iter().zip(fx.iter_mut()).zip(fy.iter_mut()).zip(x.iter().zip(y)) {
+            let (u, v) = particle_force::<L, Pack<L>, WALLS, TETHER>(b, c, Pack(*x), Pack(*y), (Pack(*f), Pack(*g)));
+            (*f, *g) = (u.0, v.0);
+        }
+    })
 }
 
 /// Spread one configuration into `L` identical lanes.
@@ -350,89 +383,16 @@ pub fn lane<const L: usize>(v: &Lanes<L>, l: usize) -> Vec<f64> {
     v.iter().map(|a| a[l]).collect()
 }
 
-/// Each listed pair's force on its first particle, for every lane, into its
-/// own slot of `gx`, `gy`.
-#[inline(always)]
-fn pair_forces<const L: usize>(
-    pairs: &[Pair<L>],
-    x: &[[f64; L]],
-    y: &[[f64; L]],
-    gx: &mut [[f64; L]],
-    gy: &mut [[f64; L]],
-    b: &crate::system::Boundary,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if L == 4 && std::is_x86_feature_detected!("avx2") {
-        // SAFETY: L == 4, so `[f64; L]` is `[f64; 4]` and `Pair<L>` is
-        // `Pair<4>`; the CPU supports AVX2, checked just above.
-        unsafe {
-            pair_forces_avx2(
-                std::slice::from_raw_parts(pairs.as_ptr() as *const Pair<4>, pairs.len()),
-                std::slice::from_raw_parts(x.as_ptr() as *const [f64; 4], x.len()),
-                std::slice::from_raw_parts(y.as_ptr() as *const [f64; 4], y.len()),
-                std::slice::from_raw_parts_mut(gx.as_mut_ptr() as *mut [f64; 4], gx.len()),
-                std::slice::from_raw_parts_mut(gy.as_mut_ptr() as *mut [f64; 4], gy.len()),
-                b,
-            );
-        }
-        return;
-    }
-    let (gx, gy) = (&mut gx[..pairs.len()], &mut gy[..pairs.len()]);
-    for (q, p) in pairs.iter().enumerate() {
-        let (i, j) = (p.i as usize, p.j as usize);
-        let (xi, xj, yi, yj) = (x[i], x[j], y[i], y[j]);
-        for l in 0..L {
-            let dx = b.wrap(xi[l] - xj[l]);
-            let dy = yi[l] - yj[l];
-            let f = effects::contact_force_factor(p.k, p.inv_d, dx * dx + dy * dy) * p.mask[l];
-            gx[q][l] = f * dx;
-            gy[q][l] = f * dy;
-        }
-    }
-}
-
-/// [`pair_forces`] for four lanes with AVX2: the same operations as the
-/// portable loop (and [`effects::contact_force_factor`]), in the same order,
-/// so the results are identical bit for bit.
+/// [`Neighbors::add_contact_forces_in`] with AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn pair_forces_avx2(
-    pairs: &[Pair<4>],
+unsafe fn contact_forces_avx2(
+    nb: &Neighbors<4>,
     x: &[[f64; 4]],
     y: &[[f64; 4]],
-    gx: &mut [[f64; 4]],
-    gy: &mut [[f64; 4]],
-    b: &crate::system::Boundary,
+    fx: &mut [[f64; 4]],
+    fy: &mut [[f64; 4]],
+    b: &Boundary,
 ) {
-    use std::arch::x86_64::*;
-    let lx = _mm256_set1_pd(if b.periodic_x { b.lx } else { 0.0 });
-    let half = _mm256_set1_pd(0.5 * b.lx);
-    let neg_half = _mm256_set1_pd(-0.5 * b.lx);
-    let one = _mm256_set1_pd(1.0);
-    let zero = _mm256_setzero_pd();
-    let (gx, gy) = (&mut gx[..pairs.len()], &mut gy[..pairs.len()]);
-    let n = x.len().min(y.len());
-    for (q, p) in pairs.iter().enumerate() {
-        let (i, j) = (p.i as usize, p.j as usize);
-        // Every listed pair indexes particles of this system (checked at
-        // merge time); the check here is a cheap guard, not a lookup.
-        assert!(i < n && j < n);
-        let xi = _mm256_loadu_pd(x.as_ptr().add(i) as *const f64);
-        let xj = _mm256_loadu_pd(x.as_ptr().add(j) as *const f64);
-        let yi = _mm256_loadu_pd(y.as_ptr().add(i) as *const f64);
-        let yj = _mm256_loadu_pd(y.as_ptr().add(j) as *const f64);
-        let dx = _mm256_sub_pd(xi, xj);
-        let up = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(dx, half), lx);
-        let down = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(dx, neg_half), lx);
-        let dx = _mm256_add_pd(_mm256_sub_pd(dx, up), down);
-        let dy = _mm256_sub_pd(yi, yj);
-        let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
-        let inv_r = _mm256_div_pd(one, _mm256_sqrt_pd(r2));
-        let inv_d = _mm256_set1_pd(p.inv_d);
-        let kd = _mm256_mul_pd(_mm256_set1_pd(p.k), inv_d);
-        let f = _mm256_mul_pd(kd, _mm256_max_pd(_mm256_sub_pd(inv_r, inv_d), zero));
-        let f = _mm256_mul_pd(f, _mm256_loadu_pd(p.mask.as_ptr()));
-        _mm256_storeu_pd(gx[q].as_mut_ptr(), _mm256_mul_pd(f, dx));
-        _mm256_storeu_pd(gy[q].as_mut_ptr(), _mm256_mul_pd(f, dy));
-    }
+    nb.add_contact_forces_in::<crate::simd::Avx4>(x, y, fx, fy, b);
 }

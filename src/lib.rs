@@ -26,6 +26,7 @@ pub mod relax;
 pub mod report;
 pub mod scene;
 pub mod search;
+pub mod simd;
 pub mod system;
 pub mod viz;
 

@@ -8,6 +8,7 @@
 
 use crate::genome::Genome;
 use crate::scene::{Contrast, EffectName, PairRule, Scene};
+use crate::simd::Real;
 
 /// The box: width `lx` (periodic or not) and height `ly` (walls at 0 and ly).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,13 +24,14 @@ pub struct Boundary {
 impl Boundary {
     /// The minimum image of an x separation (identity if not periodic).
     /// Equal, bit for bit, to `dx - round(dx/lx)*lx` for `|dx| < 1.5 lx`.
-    /// Written without branches so that loops over it vectorise.
+    /// Written without branches so that loops over it vectorise; `T` is a
+    /// number or a vector of them ([`Real`]).
     #[inline(always)]
-    pub fn wrap(&self, dx: f64) -> f64 {
-        let lx = if self.periodic_x { self.lx } else { 0.0 };
+    pub fn wrap<T: Real>(&self, dx: T) -> T {
+        let lx = T::splat(if self.periodic_x { self.lx } else { 0.0 });
         let half = 0.5 * self.lx;
-        let up = if dx > half { lx } else { 0.0 };
-        let down = if dx < -half { lx } else { 0.0 };
+        let up = dx.above(T::splat(half), lx);
+        let down = dx.below(T::splat(-half), lx);
         dx - up + down
     }
 }
@@ -41,6 +43,8 @@ impl Boundary {
 /// `[xx, xy, yy]`, entering `K[i][i]` and `K[j][j]` with `+H` and `K[i][j]`,
 /// `K[j][i]` with `-H`.
 pub mod effects {
+    use crate::simd::Real;
+
     /// Contact energy `V = k/2 (1 - r/d)^2` for `r < d`, else 0.
     #[inline(always)]
     pub fn contact_energy(k: f64, d: f64, r: f64) -> f64 {
@@ -53,24 +57,15 @@ pub mod effects {
     }
 
     /// Contact force factor `f = -V'(r)/r = k (1 - r/d) / (d r)`, written with
-    /// `inv_d = 1/d`: `f = k inv_d (1/r - inv_d)`; zero when not touching.
-    /// Computed without branches (`1/r - 1/d` is negative exactly when the
-    /// disks do not touch, and is clamped at 0) so that force loops
-    /// vectorise.
+    /// `inv_d = 1/d` and `k_over_d = k * inv_d`: `f = k_over_d (1/r - inv_d)`;
+    /// zero when not touching. Computed without branches (`1/r - 1/d` is
+    /// negative exactly when the disks do not touch, and is clamped at 0) so
+    /// that force loops vectorise; `T` is a number or a vector of them
+    /// ([`Real`]).
     #[inline(always)]
-    pub fn contact_force_factor(k: f64, inv_d: f64, r2: f64) -> f64 {
-        let inv_r = 1.0 / r2.sqrt();
-        k * inv_d * positive_part(inv_r - inv_d)
-    }
-
-    /// `max(v, 0)` as a compare and select (one instruction per vector).
-    #[inline(always)]
-    pub fn positive_part(v: f64) -> f64 {
-        if v > 0.0 {
-            v
-        } else {
-            0.0
-        }
+    pub fn contact_force_factor<T: Real>(k_over_d: T, inv_d: T, r2: T) -> T {
+        let inv_r = T::splat(1.0) / r2.sqrt();
+        k_over_d * (inv_r - inv_d).positive_part()
     }
 
     /// Contact Hessian block `H = (k/d^2) n n^T - k (1 - r/d)/(d r) (I - n n^T)`.
@@ -100,10 +95,10 @@ pub mod effects {
 
     /// Wall force magnitude `-dV/dg = k (1 - g/R)/R` (pushing away from the
     /// wall), zero when not touching; written with `inv_r = 1/R` and without
-    /// branches so that it vectorises.
+    /// branches so that it vectorises; `T` is a number or a vector of them.
     #[inline(always)]
-    pub fn wall_force(k: f64, inv_r: f64, gap: f64) -> f64 {
-        k * positive_part(1.0 - gap * inv_r) * inv_r
+    pub fn wall_force<T: Real>(k: T, inv_r: T, gap: T) -> T {
+        k * (T::splat(1.0) - gap * inv_r).positive_part() * inv_r
     }
 
     /// Wall Hessian: `d2V/dg2 = k/R^2` along the wall normal when touching.
@@ -299,7 +294,8 @@ impl System {
                     let dx = b.wrap(x[i] - x[j]);
                     let dy = y[i] - y[j];
                     let d = self.pair_d(i, j);
-                    let f = effects::contact_force_factor(self.pair_k(i, j), 1.0 / d, dx * dx + dy * dy);
+                    let inv_d = 1.0 / d;
+                    let f = effects::contact_force_factor(self.pair_k(i, j) * inv_d, inv_d, dx * dx + dy * dy);
                     fx[i] += f * dx;
                     fy[i] += f * dy;
                     fx[j] -= f * dx;
