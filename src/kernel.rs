@@ -47,8 +47,13 @@ pub struct Neighbors<const L: usize> {
     /// Every pair i < j of the system with its constants; `mask` holds which
     /// lanes list it.
     all: Vec<Pair<L>>,
-    /// The merged list: the pairs some lane lists, in the order of `all`.
+    /// The merged list: the pairs some lane lists; the first `image_free`
+    /// of them need no minimum image (see [`Neighbors::merge`]).
     pub pairs: Vec<Pair<L>>,
+    image_free: usize,
+    /// The x separation below which a pair's minimum image is the pair
+    /// itself until the next merge (infinite without a periodic x).
+    image_free_below: f64,
     /// Number of list builds over all lanes, the first ones included.
     pub builds: usize,
 }
@@ -92,13 +97,22 @@ impl<const L: usize> Neighbors<L> {
             saved_y: y.clone(),
             all,
             pairs: Vec::new(),
+            image_free: 0,
+            // Between two merges a particle moves less than the trigger from
+            // its last build, and was within it at the merge: a separation
+            // changes by less than four triggers.
+            image_free_below: if sys.boundary.periodic_x {
+                0.5 * sys.boundary.lx - 4.0 * trigger
+            } else {
+                f64::INFINITY
+            },
             builds: 0,
         };
         if sys.effects.contact {
             for l in 0..L {
                 nb.build_lane(sys, l, x, y);
             }
-            nb.merge();
+            nb.merge(x);
         }
         nb
     }
@@ -125,9 +139,19 @@ impl<const L: usize> Neighbors<L> {
         self.builds += 1;
     }
 
-    fn merge(&mut self) {
+    /// Collect the pairs some lane lists: first those whose x separation is
+    /// so far below half the box in every lane that it cannot reach it
+    /// before the next merge (their minimum image is the pair itself, and
+    /// the force loop skips [`Boundary::wrap`] for them, which would return
+    /// the separation unchanged), then the others.
+    fn merge(&mut self, x: &Lanes<L>) {
         self.pairs.clear();
-        self.pairs.extend(self.all.iter().filter(|p| p.mask.iter().any(|&m| m != 0.0)));
+        let below = self.image_free_below;
+        let image_free = |p: &&Pair<L>| (0..L).all(|l| (x[p.i as usize][l] - x[p.j as usize][l]).abs() < below);
+        let listed = || self.all.iter().filter(|p| p.mask.iter().any(|&m| m != 0.0));
+        self.pairs.extend(listed().filter(image_free));
+        self.image_free = self.pairs.len();
+        self.pairs.extend(listed().filter(|p| !image_free(p)));
     }
 
     /// The squared move since the last build at which a lane's list is
@@ -184,7 +208,7 @@ impl<const L: usize> Neighbors<L> {
                 self.build_lane(sys, l, x, y);
             }
         }
-        self.merge();
+        self.merge(x);
         true
     }
 
@@ -208,10 +232,11 @@ impl<const L: usize> Neighbors<L> {
         self.add_contact_forces_in::<Pack<L>>(x, y, fx, fy, b);
     }
 
-    /// [`Neighbors::add_contact_forces`] in the arithmetic `V`: one loop
-    /// over the pairs, adding each pair's force to both its particles in
-    /// memory (a single loop has one predictable exit per pass, where a loop
-    /// per particle would exit unpredictably after its few pairs).
+    /// [`Neighbors::add_contact_forces`] in the arithmetic `V`: a loop over
+    /// the pairs that need no minimum image, then one over those that do,
+    /// each adding a pair's force to both its particles in memory (a loop
+    /// over all pairs has one predictable exit per pass, where a loop per
+    /// particle would exit unpredictably after its few pairs).
     #[inline(always)]
     pub fn add_contact_forces_in<V: Lane<L>>(
         &self,
@@ -223,23 +248,43 @@ impl<const L: usize> Neighbors<L> {
     ) {
         let n = self.n;
         let (x, y, fx, fy) = (&x[..n], &y[..n], &mut fx[..n], &mut fy[..n]);
-        for p in &self.pairs {
-            let (i, j) = (p.i as usize, p.j as usize);
-            // Every listed pair indexes particles of this system (`new`
-            // builds them so); the check lets the compiler drop the bounds
-            // checks below.
-            assert!(i < n && j < n);
-            let dx = b.wrap(V::load(&x[i]) - V::load(&x[j]));
-            let dy = V::load(&y[i]) - V::load(&y[j]);
-            let f = effects::contact_force_factor(V::splat(p.k_over_d), V::splat(p.inv_d), dx * dx + dy * dy);
-            let f = f * V::load(&p.mask);
-            let (gx, gy) = (f * dx, f * dy);
-            (V::load(&fx[i]) + gx).store(&mut fx[i]);
-            (V::load(&fy[i]) + gy).store(&mut fy[i]);
-            (V::load(&fx[j]) - gx).store(&mut fx[j]);
-            (V::load(&fy[j]) - gy).store(&mut fy[j]);
+        let (near, across) = self.pairs.split_at(self.image_free);
+        for p in near {
+            add_contact_force::<L, V, false>(p, x, y, fx, fy, b);
+        }
+        for p in across {
+            add_contact_force::<L, V, true>(p, x, y, fx, fy, b);
         }
     }
+}
+
+/// One pair's force added to both its particles; `WRAP` takes the minimum
+/// image of the x separation.
+#[inline(always)]
+fn add_contact_force<const L: usize, V: Lane<L>, const WRAP: bool>(
+    p: &Pair<L>,
+    x: &[[f64; L]],
+    y: &[[f64; L]],
+    fx: &mut [[f64; L]],
+    fy: &mut [[f64; L]],
+    b: &Boundary,
+) {
+    let (i, j) = (p.i as usize, p.j as usize);
+    let n = x.len();
+    // Every listed pair indexes particles of this system (`new` builds them
+    // so) and the four slices have its length; the check lets the compiler
+    // drop the bounds checks below.
+    assert!(i < n && j < n && y.len() == n && fx.len() == n && fy.len() == n);
+    let dx = V::load(&x[i]) - V::load(&x[j]);
+    let dx = if WRAP { b.wrap(dx) } else { dx };
+    let dy = V::load(&y[i]) - V::load(&y[j]);
+    let f = effects::contact_force_factor(V::splat(p.k_over_d), V::splat(p.inv_d), dx * dx + dy * dy);
+    let f = f * V::load(&p.mask);
+    let (gx, gy) = (f * dx, f * dy);
+    (V::load(&fx[i]) + gx).store(&mut fx[i]);
+    (V::load(&fy[i]) + gy).store(&mut fy[i]);
+    (V::load(&fx[j]) - gx).store(&mut fx[j]);
+    (V::load(&fy[j]) - gy).store(&mut fy[j]);
 }
 
 /// One particle's constants as the force loop reads them, copied to `L`
