@@ -33,6 +33,15 @@ pub struct RunConfig {
     pub direction: Direction,
     /// Initial velocities (x, y) of every particle; `None` starts at rest.
     pub initial_velocity: Option<(Vec<f64>, Vec<f64>)>,
+    /// The drive's `sin((omega dt) n)` for every step n, when precomputed
+    /// ([`drive_table`]; an evaluator makes it once per scene); `None`
+    /// computes it at each step. Must hold at least `steps` values.
+    pub drive: Option<std::sync::Arc<[f64]>>,
+}
+
+/// `sin((omega dt) n)` for `n < steps`, as the run computes it.
+pub fn drive_table(omega: f64, dt: f64, steps: usize) -> std::sync::Arc<[f64]> {
+    (0..steps).map(|n| ((omega * dt) * n as f64).sin()).collect()
 }
 
 /// What a run is about to integrate, for observers.
@@ -297,6 +306,7 @@ impl<const L: usize> Steps<'_, '_, L> {
         let mut scratch_y = scratch_x.clone();
         let out = cfg.output;
         let rebuild_at2 = V::splat(self.nb.rebuild_at2());
+        let drive = cfg.drive.as_deref().filter(|t| t.len() >= cfg.steps);
         let (dt_v, dt2h_v, half_dt_v) = (V::splat(dt), V::splat(dt2h), V::splat(half_dt));
         // Whether some particle may have moved past the list's trigger (the
         // first drift is checked in full).
@@ -304,7 +314,10 @@ impl<const L: usize> Steps<'_, '_, L> {
         for step in 0..cfg.steps {
             let (x, y) = (&mut *self.x, &mut *self.y);
             // 2. drive
-            let s = ((cfg.omega * dt) * step as f64).sin();
+            let s = match &drive {
+                Some(t) => t[step],
+                None => ((cfg.omega * dt) * step as f64).sin(),
+            };
             for l in 0..L {
                 let (d1, d2) = (self.amps[l][0] * s + base1, self.amps[l][1] * s + base2);
                 match cfg.direction {

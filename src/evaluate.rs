@@ -184,6 +184,9 @@ pub struct Evaluator {
     /// The scene and its origin.
     pub loaded: LoadedScene,
     shared: OnceLock<Arc<Relaxed>>,
+    /// The drive table of the scene's fixed time step and length, with the
+    /// time step it was made for.
+    drive: OnceLock<(f64, Arc<[f64]>)>,
     relaxations: AtomicUsize,
     eigensolves: AtomicUsize,
 }
@@ -194,6 +197,7 @@ impl Evaluator {
         Evaluator {
             loaded,
             shared: OnceLock::new(),
+            drive: OnceLock::new(),
             relaxations: AtomicUsize::new(0),
             eigensolves: AtomicUsize::new(0),
         }
@@ -302,7 +306,15 @@ impl Evaluator {
             output: scene.ports.output,
             direction: scene.ports.direction,
             initial_velocity: None,
+            drive: None,
         };
+        // A fixed time step and length make the same drive for every genome.
+        let fixed = matches!(scene.integration.dt, TimeStep::Fraction(_)) && scene.integration.tolerance.is_none();
+        if fixed && !cases.is_empty() {
+            let (made_for, table) =
+                self.drive.get_or_init(|| (dt, crate::dynamics::drive_table(cfg.omega, dt, cfg.steps)));
+            cfg.drive = (made_for.to_bits() == dt.to_bits() && table.len() == cfg.steps).then(|| table.clone());
+        }
         if !cases.is_empty()
             && matches!(scene.integration.dt, TimeStep::Fraction(_))
             && scene.integration.tolerance.is_none()

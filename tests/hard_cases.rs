@@ -121,6 +121,7 @@ fn without_drive_or_damping_energy_stays_in_a_band_without_drift() {
             output: s.ports.output,
             direction: Direction::X,
             initial_velocity: Some((vx.clone(), vy.clone())),
+            drive: None,
         };
         let r = dynamics::run::<1>(&sys, &relaxed.x, &relaxed.y, &cfg, [[0.0, 0.0]], ["none"], None).unwrap();
         let [x, y, u, w] = &r.final_state;

@@ -122,6 +122,7 @@ fn run_config(dt: f64, steps: usize, scheme: Scheme) -> RunConfig {
         output: 2,
         direction: Direction::X,
         initial_velocity: None,
+        drive: None,
     }
 }
 
