@@ -1,10 +1,13 @@
 //! Driven dynamics: velocity Verlet with prescribed input displacements.
 //!
 //! Up to four input cases are advanced together as lanes of one run (see
-//! [`crate::kernel`]). The time loop is compiled twice, once for the
-//! portable baseline and once with AVX2 enabled, and the faster one is chosen
-//! at run time; both perform the same IEEE operations in the same order, so
-//! they give identical results.
+//! [`crate::kernel`]). The time loop is written once over the arithmetic of
+//! [`crate::simd`] and compiled for the portable baseline and with AVX2 (four
+//! lanes in one register), and the faster one is chosen at run time; all
+//! perform the same IEEE operations in the same order, so they give
+//! identical results. The loop is also compiled once per combination of the
+//! effects it can carry (walls, tether) and damping rule, so that a run
+//! executes no code for an effect its system lacks.
 
 use crate::error::Error;
 use crate::kernel::{conservative_forces, particle_force, LaneConstants, Lanes, Neighbors};

@@ -782,7 +782,7 @@ impl Recording {
         // Records are read one at a time into buffers that are reused, so
         // that a recording's size in memory is one chunk, not the file.
         let mut reading = Reading::new(path, keep_frames);
-        let (mut body, mut inflated) = (Vec::new(), Vec::new());
+        let (mut buffer, mut inflated) = (Vec::new(), Vec::new());
         let mut unzstd = zstd::bulk::Decompressor::new().map_err(io)?;
         let (mut offset, mut complete, mut damage) = (8u64, false, None);
         loop {
@@ -801,20 +801,27 @@ impl Recording {
                 damage = Some(format!("a record at byte {} runs past the end of the file", offset - 9));
                 break;
             }
-            body.resize(len as usize, 0);
-            if input.read_exact(&mut body).is_err() {
+            // The buffer only grows: zero-filling it anew for every chunk
+            // (after a small record shrank it) cost as much as the CRC.
+            let len_usize = len as usize;
+            if buffer.len() < len_usize {
+                buffer.resize(len_usize, 0);
+            }
+            let body = &mut buffer[..len_usize];
+            if input.read_exact(body).is_err() {
                 damage = Some("the file ends inside a record".to_string());
                 break;
             }
+            let body = &*body;
             offset += len;
             use mcap::records::op;
             let step = match op {
-                op::CHUNK => match chunk_records(&body, &mut unzstd, &mut inflated) {
+                op::CHUNK => match chunk_records(body, &mut unzstd, &mut inflated) {
                     Ok(()) => reading.chunk(&inflated),
                     Err(e) => Err(ReadStop::Damage(e)),
                 },
                 op::MESSAGE if body.len() >= 22 => reading.message(u16::from_le_bytes([body[0], body[1]]), &body[22..]),
-                op::SCHEMA | op::CHANNEL => match mcap::read::parse_record(op, &body) {
+                op::SCHEMA | op::CHANNEL => match mcap::read::parse_record(op, body) {
                     Ok(r) => reading.record(&r),
                     Err(e) => Err(ReadStop::Damage(e.to_string())),
                 },
