@@ -38,7 +38,7 @@ pub struct RunConfig {
     pub initial_velocity: Option<(Vec<f64>, Vec<f64>)>,
     /// The drive's `sin((omega dt) n)` for every step n, when precomputed
     /// ([`drive_table`]; an evaluator makes it once per scene); `None`
-    /// computes it at each step. Must hold at least `steps` values.
+    /// computes it at each step (as does a table shorter than `steps`).
     pub drive: Option<std::sync::Arc<[f64]>>,
 }
 

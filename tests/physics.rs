@@ -270,6 +270,33 @@ fn small_drive_gains_match_the_linear_response_of_the_hessian() {
 }
 
 #[test]
+fn a_precomputed_drive_table_changes_nothing() {
+    // The evaluator hands runs a table of the drive; the run computes the
+    // same sines itself without one. Both must integrate the same bits.
+    let ev = Evaluator::new(Scene::load("and-stiffness").unwrap());
+    let g = Genome::example(ev.scene());
+    let e = ev.evaluate(&g, Options::default()).unwrap();
+    let mut sys = System::new(ev.scene(), &g);
+    sys.set_anchors(&e.relaxed.x, &e.relaxed.y);
+    let mut cfg = run_config(e.dt, 2000, Scheme::Paper);
+    (cfg.inputs, cfg.output) = (ev.scene().ports.inputs, ev.scene().ports.output);
+    let amps = [[0.01, 0.01], [0.01, 0.0], [0.0, 0.01], [0.01, 0.01]];
+    let labels = ["11", "10", "01", "11"];
+    let plain = dynamics::run::<4>(&sys, &e.relaxed.x, &e.relaxed.y, &cfg, amps, labels, None).unwrap();
+    cfg.drive = Some(dynamics::drive_table(cfg.omega, cfg.dt, cfg.steps));
+    let tabled = dynamics::run::<4>(&sys, &e.relaxed.x, &e.relaxed.y, &cfg, amps, labels, None).unwrap();
+    for (a, b) in plain.lanes.iter().zip(&tabled.lanes) {
+        assert!(a.output.iter().zip(&b.output).all(|(u, v)| u.to_bits() == v.to_bits()));
+    }
+    assert_eq!(plain.final_state, tabled.final_state);
+    // And the run reads the table: a table of another drive moves the disks
+    // differently.
+    cfg.drive = Some(dynamics::drive_table(cfg.omega * 1.5, cfg.dt, cfg.steps));
+    let other = dynamics::run::<4>(&sys, &e.relaxed.x, &e.relaxed.y, &cfg, amps, labels, None).unwrap();
+    assert_ne!(other.lanes[0].output, plain.lanes[0].output);
+}
+
+#[test]
 fn four_lanes_and_one_lane_integrate_identically() {
     let ev = Evaluator::new(Scene::load("and-mass").unwrap());
     let g = Genome::example(ev.scene());
