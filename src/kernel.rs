@@ -48,7 +48,7 @@ pub struct Neighbors<const L: usize> {
     /// lanes list it.
     all: Vec<Pair<L>>,
     /// The merged list: the pairs some lane lists; the first `image_free`
-    /// of them need no minimum image (see [`Neighbors::merge`]).
+    /// of them need no minimum image (see `merge`).
     pub pairs: Vec<Pair<L>>,
     image_free: usize,
     /// The x separation below which a pair's minimum image is the pair
@@ -98,9 +98,9 @@ impl<const L: usize> Neighbors<L> {
             all,
             pairs: Vec::new(),
             image_free: 0,
-            // Between two merges a particle moves less than the trigger from
-            // its last build, and was within it at the merge: a separation
-            // changes by less than four triggers.
+            // While a list is in use each particle is at most the trigger
+            // from its lane's last build, as it was at the merge: from the
+            // merge on, a separation changes by at most four triggers.
             image_free_below: if sys.boundary.periodic_x {
                 0.5 * sys.boundary.lx - 4.0 * trigger
             } else {
