@@ -16,6 +16,9 @@ pub struct Throughput {
     pub scene: String,
     /// Evaluations timed per measurement.
     pub evaluations: usize,
+    /// Timed passes over those evaluations; each figure is the fastest
+    /// pass (other load on the machine only ever slows a pass down).
+    pub repeats: usize,
     /// Milliseconds per evaluation on one thread.
     pub ms_per_eval_1_thread: f64,
     /// Evaluations per second on one thread.
@@ -34,23 +37,27 @@ pub fn genomes(scene: &Scene, count: usize, seed: u64) -> Vec<Genome> {
     (0..count).map(|_| Genome::random(scene, &mut rng)).collect()
 }
 
-/// Time evaluations of `count` random genomes in a loaded scene.
-pub fn throughput(ev: &Evaluator, count: usize, seed: u64) -> Result<Throughput, Error> {
+/// Time evaluations of `count` random genomes in a loaded scene, the
+/// fastest of `repeats` passes (at least one).
+pub fn throughput(ev: &Evaluator, count: usize, seed: u64, repeats: usize) -> Result<Throughput, Error> {
     let gs = genomes(ev.scene(), count, seed);
     // Warm up: the shared relaxation, FFT plans, page faults.
-    ev.evaluate(&gs[0], Options::default())?;
-    let t = Instant::now();
-    let mut steps = 0;
-    for g in &gs {
-        steps = ev.evaluate(g, Options::default())?.work.steps;
+    ev.evaluate(first(&gs)?, Options::default())?;
+    let (mut single, mut parallel, mut steps) = (f64::INFINITY, f64::INFINITY, 0);
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        for g in &gs {
+            steps = ev.evaluate(g, Options::default())?.work.steps;
+        }
+        single = single.min(t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        gs.par_iter().map(|g| ev.evaluate(g, Options::default()).map(|_| ())).collect::<Result<Vec<()>, Error>>()?;
+        parallel = parallel.min(t.elapsed().as_secs_f64());
     }
-    let single = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    gs.par_iter().map(|g| ev.evaluate(g, Options::default()).map(|_| ())).collect::<Result<Vec<()>, Error>>()?;
-    let parallel = t.elapsed().as_secs_f64();
     Ok(Throughput {
         scene: ev.loaded.scene.name.clone(),
         evaluations: count,
+        repeats: repeats.max(1),
         ms_per_eval_1_thread: single / count as f64 * 1e3,
         evals_per_s_1_thread: count as f64 / single,
         evals_per_s_all_threads: count as f64 / parallel,
@@ -60,14 +67,14 @@ pub fn throughput(ev: &Evaluator, count: usize, seed: u64) -> Result<Throughput,
 }
 
 /// Throughput of every preset, then of the default preset with each
-/// effect switched off in turn (what each effect costs).
-pub fn throughput_presets(count: usize, seed: u64) -> Result<Vec<Throughput>, Error> {
+/// effect switched off in turn (what each effect costs); see [`throughput`].
+pub fn throughput_presets(count: usize, seed: u64, repeats: usize) -> Result<Vec<Throughput>, Error> {
     let mut rows: Vec<Throughput> = PRESETS
         .iter()
         .map(|(name, _)| {
             let ev = Evaluator::new(Scene::load(name)?);
             let n = if ev.scene().needs_dynamics() { count } else { count * 20 };
-            throughput(&ev, n, seed)
+            throughput(&ev, n, seed, repeats)
         })
         .collect::<Result<_, _>>()?;
     let base = Scene::load(crate::scene::DEFAULT_PRESET)?;
@@ -87,7 +94,7 @@ pub fn throughput_presets(count: usize, seed: u64) -> Result<Vec<Throughput>, Er
         change(&mut l.scene);
         l.scene.effects.modes_from.retain(|e| *e == crate::scene::EffectName::Contact);
         l.scene.name = format!("{} {label}", base.scene.name);
-        rows.push(throughput(&Evaluator::new(l), count, seed)?);
+        rows.push(throughput(&Evaluator::new(l), count, seed, repeats)?);
     }
     Ok(rows)
 }
@@ -175,9 +182,14 @@ fn scratch_dir(name: &str) -> Result<std::path::PathBuf, Error> {
     Ok(dir)
 }
 
+/// The first genome of a benchmark's set, which must not be empty.
+fn first(gs: &[Genome]) -> Result<&Genome, Error> {
+    gs.first().ok_or_else(|| Error::Invalid("a benchmark needs at least one evaluation".into()))
+}
+
 /// Seconds and CPU milliseconds per plain evaluation of `gs` (after one to warm up).
 fn plain_cost(ev: &Evaluator, gs: &[Genome]) -> Result<(f64, Option<f64>), Error> {
-    ev.evaluate(&gs[0], Options::default())?;
+    ev.evaluate(first(gs)?, Options::default())?;
     let (t, c) = (Instant::now(), cpu_seconds());
     for g in gs {
         ev.evaluate(g, Options::default())?;

@@ -207,8 +207,8 @@ struct CostArgs {
     #[arg(long, default_value = "and-stiffness")]
     scene: String,
     /// Evaluations per measurement.
-    #[arg(long, default_value_t = 20)]
-    evaluations: usize,
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
+    evaluations: u64,
     /// Seed of the random genomes.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -224,9 +224,9 @@ enum BenchWhich {
         /// A preset name or a scene TOML file.
         #[arg(long, default_value = grainlogic::scene::DEFAULT_PRESET)]
         scene: String,
-        /// Random genomes to compare.
-        #[arg(long, default_value_t = 12)]
-        genomes: usize,
+        /// Random genomes to compare (at least two, for the rank correlation).
+        #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u64).range(2..))]
+        genomes: u64,
         /// Seed of the genomes.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -245,11 +245,15 @@ enum BenchWhich {
     /// Evaluations per second for each preset, on one thread and on all threads.
     Throughput {
         /// Evaluations per measurement (band-gap scenes use 20 times as many).
-        #[arg(long, default_value_t = 200)]
-        evaluations: usize,
+        #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..))]
+        evaluations: u64,
         /// Seed of the random genomes.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Timed passes; each figure is the fastest (others only add the
+        /// machine's other load).
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..))]
+        repeat: u64,
         /// Output format.
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
@@ -368,7 +372,7 @@ fn run() -> Result<ExitCode> {
                     );
                 }
                 let mut progress = |s: &str| eprintln!("  {s}");
-                let r = grainlogic::accuracy::accuracy(&loaded, genomes.max(2), seed, &mut progress)?;
+                let r = grainlogic::accuracy::accuracy(&loaded, genomes as usize, seed, &mut progress)?;
                 let table = grainlogic::accuracy::table(&r);
                 match format {
                     TableFormat::Table => print!("{table}"),
@@ -389,7 +393,7 @@ fn run() -> Result<ExitCode> {
                 let mut rows = Vec::new();
                 let fast = Some(grainlogic::record::DEFAULT_ZSTD_LEVEL);
                 for (every, level) in [(1, fast), (1, Some(-1)), (1, Some(1)), (1, None), (10, fast), (100, fast)] {
-                    rows.push(grainlogic::bench::recording(&ev, evaluations, every, level, seed)?);
+                    rows.push(grainlogic::bench::recording(&ev, evaluations as usize, every, level, seed)?);
                 }
                 match format {
                     Format::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
@@ -430,7 +434,7 @@ fn run() -> Result<ExitCode> {
                 let ev = Evaluator::new(Scene::load(&scene)?);
                 let mut rows = Vec::new();
                 for every in [None, Some(1)] {
-                    rows.push(grainlogic::bench::viewer(&ev, evaluations, every, seed)?);
+                    rows.push(grainlogic::bench::viewer(&ev, evaluations as usize, every, seed)?);
                 }
                 match format {
                     Format::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
@@ -455,8 +459,8 @@ fn run() -> Result<ExitCode> {
                 }
                 Ok(ExitCode::SUCCESS)
             }
-            BenchWhich::Throughput { evaluations, seed, format } => {
-                let rows = grainlogic::bench::throughput_presets(evaluations, seed)?;
+            BenchWhich::Throughput { evaluations, seed, repeat, format } => {
+                let rows = grainlogic::bench::throughput_presets(evaluations as usize, seed, repeat as usize)?;
                 match format {
                     Format::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
                     Format::Text => {
