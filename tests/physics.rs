@@ -269,22 +269,29 @@ fn small_drive_gains_match_the_linear_response_of_the_hessian() {
     }
 }
 
-#[test]
-fn a_precomputed_drive_table_changes_nothing() {
-    // The evaluator hands runs a table of the drive; the run computes the
-    // same sines itself without one. Both must integrate the same bits.
-    let ev = Evaluator::new(Scene::load("and-stiffness").unwrap());
+/// A preset's example genome at its relaxed packing, and a paper-scheme run
+/// of `steps` from there that drives the preset's ports.
+fn example_run(preset: &str, steps: usize) -> (System, Vec<f64>, Vec<f64>, RunConfig) {
+    let ev = Evaluator::new(Scene::load(preset).unwrap());
     let g = Genome::example(ev.scene());
     let e = ev.evaluate(&g, Options::default()).unwrap();
     let mut sys = System::new(ev.scene(), &g);
     sys.set_anchors(&e.relaxed.x, &e.relaxed.y);
-    let mut cfg = run_config(e.dt, 2000, Scheme::Paper);
+    let mut cfg = run_config(e.dt, steps, Scheme::Paper);
     (cfg.inputs, cfg.output) = (ev.scene().ports.inputs, ev.scene().ports.output);
+    (sys, e.relaxed.x, e.relaxed.y, cfg)
+}
+
+#[test]
+fn a_precomputed_drive_table_changes_nothing() {
+    // The evaluator hands runs a table of the drive; the run computes the
+    // same sines itself without one. Both must integrate the same bits.
+    let (sys, x0, y0, mut cfg) = example_run("and-stiffness", 2000);
     let amps = [[0.01, 0.01], [0.01, 0.0], [0.0, 0.01], [0.01, 0.01]];
     let labels = ["11", "10", "01", "11"];
-    let plain = dynamics::run::<4>(&sys, &e.relaxed.x, &e.relaxed.y, &cfg, amps, labels, None).unwrap();
+    let plain = dynamics::run::<4>(&sys, &x0, &y0, &cfg, amps, labels, None).unwrap();
     cfg.drive = Some(dynamics::drive_table(cfg.omega, cfg.dt, cfg.steps));
-    let tabled = dynamics::run::<4>(&sys, &e.relaxed.x, &e.relaxed.y, &cfg, amps, labels, None).unwrap();
+    let tabled = dynamics::run::<4>(&sys, &x0, &y0, &cfg, amps, labels, None).unwrap();
     for (a, b) in plain.lanes.iter().zip(&tabled.lanes) {
         assert!(a.output.iter().zip(&b.output).all(|(u, v)| u.to_bits() == v.to_bits()));
     }
@@ -292,25 +299,17 @@ fn a_precomputed_drive_table_changes_nothing() {
     // And the run reads the table: a table of another drive moves the disks
     // differently.
     cfg.drive = Some(dynamics::drive_table(cfg.omega * 1.5, cfg.dt, cfg.steps));
-    let other = dynamics::run::<4>(&sys, &e.relaxed.x, &e.relaxed.y, &cfg, amps, labels, None).unwrap();
+    let other = dynamics::run::<4>(&sys, &x0, &y0, &cfg, amps, labels, None).unwrap();
     assert_ne!(other.lanes[0].output, plain.lanes[0].output);
 }
 
 #[test]
 fn four_lanes_and_one_lane_integrate_identically() {
-    let ev = Evaluator::new(Scene::load("and-mass").unwrap());
-    let g = Genome::example(ev.scene());
-    let e = ev.evaluate(&g, Options::default()).unwrap();
-    let mut sys = System::new(ev.scene(), &g);
-    sys.set_anchors(&e.relaxed.x, &e.relaxed.y);
-    let mut cfg = run_config(e.dt, 3000, Scheme::Paper);
-    cfg.inputs = [2, 4];
-    cfg.output = 27;
+    let (sys, x0, y0, cfg) = example_run("and-mass", 3000);
     let amps = [[0.01, 0.01], [0.01, 0.0], [0.0, 0.01], [0.01, 0.01]];
-    let four =
-        dynamics::run::<4>(&sys, &e.relaxed.x, &e.relaxed.y, &cfg, amps, ["11", "10", "01", "11"], None).unwrap();
+    let four = dynamics::run::<4>(&sys, &x0, &y0, &cfg, amps, ["11", "10", "01", "11"], None).unwrap();
     for (l, amp) in amps.iter().enumerate().take(3) {
-        let one = dynamics::run::<1>(&sys, &e.relaxed.x, &e.relaxed.y, &cfg, [*amp], ["x"], None).unwrap();
+        let one = dynamics::run::<1>(&sys, &x0, &y0, &cfg, [*amp], ["x"], None).unwrap();
         assert!(
             one.lanes[0].output.iter().zip(&four.lanes[l].output).all(|(a, b)| a.to_bits() == b.to_bits()),
             "lane {l}"
