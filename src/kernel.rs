@@ -367,28 +367,17 @@ pub fn particle_force<const L: usize, V: Lane<L>, const WALLS: bool, const TETHE
 macro_rules! with_effects {
     ($sys:expr, |$walls:ident, $tether:ident| $body:expr) => {
         match ($sys.effects.walls, $sys.effects.tether.is_some()) {
-            (true, true) => {
-                const $walls: bool = true;
-                const $tether: bool = true;
-                $body
-            }
-            (true, false) => {
-                const $walls: bool = true;
-                const $tether: bool = false;
-                $body
-            }
-            (false, true) => {
-                const $walls: bool = false;
-                const $tether: bool = true;
-                $body
-            }
-            (false, false) => {
-                const $walls: bool = false;
-                const $tether: bool = false;
-                $body
-            }
+            (true, true) => $crate::kernel::with_effects!(@with true, true, $walls, $tether, $body),
+            (true, false) => $crate::kernel::with_effects!(@with true, false, $walls, $tether, $body),
+            (false, true) => $crate::kernel::with_effects!(@with false, true, $walls, $tether, $body),
+            (false, false) => $crate::kernel::with_effects!(@with false, false, $walls, $tether, $body),
         }
     };
+    (@with $w:literal, $t:literal, $walls:ident, $tether:ident, $body:expr) => {{
+        const $walls: bool = $w;
+        const $tether: bool = $t;
+        $body
+    }};
 }
 pub(crate) use with_effects;
 
