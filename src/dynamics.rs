@@ -386,7 +386,7 @@ impl<const L: usize> Steps<'_, '_, L> {
                     qy = qy + vy * dt_v + ay * dt2h_v;
                     qx.store(px);
                     qy.store(py);
-                    past |= nb.moved(b, i, qx, qy, rebuild_at2);
+                    past |= nb.moved(i, qx, qy, rebuild_at2);
                 }
             }
             moved = past != 0;

@@ -167,10 +167,13 @@ impl<const L: usize> Neighbors<L> {
 
     /// The lanes (bit l for lane l) in which particle `i` at `(x, y)` has
     /// moved far enough since the last build to rebuild the lane's list;
-    /// `rebuild_at2` is [`Neighbors::rebuild_at2`].
+    /// `rebuild_at2` is [`Neighbors::rebuild_at2`]. The move is the
+    /// particle's travel (positions are never wrapped into the box), so no
+    /// minimum image is taken: for any move shorter than half the box it is
+    /// the same, and a longer one is not mistaken for a short one.
     #[inline(always)]
-    pub fn moved<V: Lane<L>>(&self, b: &Boundary, i: usize, x: V, y: V, rebuild_at2: V) -> u32 {
-        let dx = b.wrap(x - V::load(&self.saved_x[i]));
+    pub fn moved<V: Lane<L>>(&self, i: usize, x: V, y: V, rebuild_at2: V) -> u32 {
+        let dx = x - V::load(&self.saved_x[i]);
         let dy = y - V::load(&self.saved_y[i]);
         (dx * dx + dy * dy).at_least(rebuild_at2)
     }
@@ -198,7 +201,7 @@ impl<const L: usize> Neighbors<L> {
         let at2 = Pack::splat(self.rebuild_at2());
         let mut past = 0;
         for i in particles {
-            past |= self.moved(&sys.boundary, i, Pack(x[i]), Pack(y[i]), at2);
+            past |= self.moved(i, Pack(x[i]), Pack(y[i]), at2);
         }
         if past == 0 {
             return false;
