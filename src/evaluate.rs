@@ -505,7 +505,13 @@ fn input_amplitudes(relaxed: &Relaxed, cfg: &RunConfig, a: f64, est: &EstimatorS
             Direction::X => relaxed.x[i],
             Direction::Y => relaxed.y[i],
         };
-        out[k] = est.amplitude(&drive_signal(base, a, cfg.omega, cfg.dt, cfg.steps))?;
+        // From the run's drive table when it has one: the same bits as
+        // `drive_signal`, without a sine per step.
+        let signal = match cfg.drive.as_deref().filter(|t| t.len() >= cfg.steps) {
+            Some(t) => t[..cfg.steps].iter().map(|s| a * s + base).collect(),
+            None => drive_signal(base, a, cfg.omega, cfg.dt, cfg.steps),
+        };
+        out[k] = est.amplitude(&signal)?;
     }
     Ok(out)
 }
