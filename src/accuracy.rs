@@ -218,7 +218,10 @@ fn decimated_gains(
                     crate::scene::Direction::Y => e.relaxed.y[i],
                 };
                 let d: Vec<f64> =
-                    drive_signal(base, scene.drive.amplitude, e.omega, e.dt, e.steps).into_iter().step_by(k).collect();
+                    drive_signal(base, scene.drive.amplitude, &crate::dynamics::drive_table(e.omega, e.dt, e.steps))
+                        .into_iter()
+                        .step_by(k)
+                        .collect();
                 denom += est.amplitude(&d)?;
             }
         }

@@ -12,7 +12,7 @@
 use crate::error::Error;
 use crate::kernel::{conservative_forces, particle_force, LaneConstants, Lanes, Neighbors};
 use crate::scene::{Direction, NeighborList, Scheme};
-use crate::simd::{Lane, Pack};
+use crate::simd::{Lane, Pack, Real};
 use crate::system::System;
 
 /// What a run integrates.
@@ -36,13 +36,15 @@ pub struct RunConfig {
     pub direction: Direction,
     /// Initial velocities (x, y) of every particle; `None` starts at rest.
     pub initial_velocity: Option<(Vec<f64>, Vec<f64>)>,
-    /// The drive's `sin((omega dt) n)` for every step n, when precomputed
-    /// ([`drive_table`]; an evaluator makes it once per scene); `None`
-    /// computes it at each step (as does a table shorter than `steps`).
+    /// The drive's [`drive_table`] when precomputed (an evaluator makes it
+    /// once per scene); without one, or with one shorter than `steps`, the
+    /// run makes its own.
     pub drive: Option<std::sync::Arc<[f64]>>,
 }
 
-/// `sin((omega dt) n)` for `n < steps`, as the run computes it.
+/// The drive's phase factor at each step `n < steps`, exactly as the
+/// published code computes it: `sin((omega*dt)*n)`. An input of amplitude
+/// `a` is displaced by `a` times it.
 pub fn drive_table(omega: f64, dt: f64, steps: usize) -> std::sync::Arc<[f64]> {
     (0..steps).map(|n| ((omega * dt) * n as f64).sin()).collect()
 }
@@ -109,13 +111,6 @@ pub struct RunResult {
     pub list_builds: usize,
     /// Final positions and velocities, lane 0 (for tests and diagnostics).
     pub final_state: [Vec<f64>; 4],
-}
-
-/// The drive displacement of an input with amplitude `a` at step `n`, exactly
-/// as the published code computes it: `a * sin((omega*dt)*n)`.
-#[inline(always)]
-pub fn drive_offset(a: f64, omega: f64, dt: f64, n: usize) -> f64 {
-    a * ((omega * dt) * n as f64).sin()
 }
 
 /// Integrate `L` lanes from positions `(x0, y0)` at rest; `amps[l]` holds
@@ -220,12 +215,10 @@ fn run_impl<const L: usize, V: Lane<L>>(
         });
     }
     // 1. positions (the first drift; each later one closes the previous step)
-    let dt2h = dt * dt / 2.0;
+    let (dt_p, dt2h_p) = (Pack::splat(dt), Pack::splat(dt * dt / 2.0));
     for ((px, py), m) in x.iter_mut().zip(y.iter_mut()).zip(&motion) {
-        for l in 0..L {
-            px[l] = px[l] + m.vx[l] * dt + m.ax[l] * dt2h;
-            py[l] = py[l] + m.vy[l] * dt + m.ay[l] * dt2h;
-        }
+        *px = drift(Pack(*px), Pack(m.vx), Pack(m.ax), dt_p, dt2h_p).0;
+        *py = drift(Pack(*py), Pack(m.vy), Pack(m.ay), dt_p, dt2h_p).0;
     }
     let mut st = Steps {
         sys,
@@ -261,6 +254,12 @@ fn run_impl<const L: usize, V: Lane<L>>(
         motion.iter().map(|m| m.vy[0]).collect(),
     ];
     Ok(RunResult { lanes, list_builds: nb.builds, final_state })
+}
+
+/// Velocity Verlet's position step `p + v dt + a dt^2/2`.
+#[inline(always)]
+fn drift<V: Real>(p: V, v: V, a: V, dt: V, dt2h: V) -> V {
+    p + v * dt + a * dt2h
 }
 
 /// A particle's velocity and last acceleration in every lane.
@@ -309,18 +308,21 @@ impl<const L: usize> Steps<'_, '_, L> {
         let mut scratch_y = scratch_x.clone();
         let out = cfg.output;
         let rebuild_at2 = V::splat(self.nb.rebuild_at2());
-        let drive = cfg.drive.as_deref().filter(|t| t.len() >= cfg.steps);
+        let own;
+        let drive: &[f64] = match cfg.drive.as_deref().filter(|t| t.len() >= cfg.steps) {
+            Some(t) => t,
+            None => {
+                own = drive_table(cfg.omega, dt, cfg.steps);
+                &own
+            }
+        };
         let (dt_v, dt2h_v, half_dt_v) = (V::splat(dt), V::splat(dt2h), V::splat(half_dt));
         // Whether some particle may have moved past the list's trigger (the
         // first drift is checked in full).
         let mut moved = true;
-        for step in 0..cfg.steps {
+        for (step, &s) in drive[..cfg.steps].iter().enumerate() {
             let (x, y) = (&mut *self.x, &mut *self.y);
             // 2. drive
-            let s = match &drive {
-                Some(t) => t[step],
-                None => ((cfg.omega * dt) * step as f64).sin(),
-            };
             for l in 0..L {
                 let (d1, d2) = (self.amps[l][0] * s + base1, self.amps[l][1] * s + base2);
                 match cfg.direction {
@@ -363,7 +365,7 @@ impl<const L: usize> Steps<'_, '_, L> {
             if sys.effects.contact {
                 self.nb.add_contact_forces_in::<V>(x, y, self.fx, self.fy, b);
             }
-            let drift = step + 1 < cfg.steps;
+            let drifts = step + 1 < cfg.steps;
             let nb = &*self.nb;
             let mut past = 0;
             let forces = self.fx.iter_mut().zip(self.fy.iter_mut());
@@ -381,9 +383,9 @@ impl<const L: usize> Steps<'_, '_, L> {
                 ax.store(&mut m.ax);
                 vy.store(&mut m.vy);
                 ay.store(&mut m.ay);
-                if drift {
-                    qx = qx + vx * dt_v + ax * dt2h_v;
-                    qy = qy + vy * dt_v + ay * dt2h_v;
+                if drifts {
+                    qx = drift(qx, vx, ax, dt_v, dt2h_v);
+                    qy = drift(qy, vy, ay, dt_v, dt2h_v);
                     qx.store(px);
                     qy.store(py);
                     past |= nb.moved(i, qx, qy, rebuild_at2);

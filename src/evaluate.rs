@@ -308,18 +308,15 @@ impl Evaluator {
             initial_velocity: None,
             drive: None,
         };
-        // A fixed time step and length make the same drive for every genome.
+        // A time step set by the scene (not from the modes) and a fixed length:
+        // check that the step is stable, and use the scene's one drive table,
+        // the same for every genome.
         let fixed = matches!(scene.integration.dt, TimeStep::Fraction(_)) && scene.integration.tolerance.is_none();
         if fixed && !cases.is_empty() {
+            modes::check_stability(&sys, &relaxed.x, &relaxed.y, dt)?;
             let (made_for, table) =
                 self.drive.get_or_init(|| (dt, crate::dynamics::drive_table(cfg.omega, dt, cfg.steps)));
             cfg.drive = (made_for.to_bits() == dt.to_bits() && table.len() == cfg.steps).then(|| table.clone());
-        }
-        if !cases.is_empty()
-            && matches!(scene.integration.dt, TimeStep::Fraction(_))
-            && scene.integration.tolerance.is_none()
-        {
-            modes::check_stability(&sys, &relaxed.x, &relaxed.y, dt)?;
         }
         let mut gains = BTreeMap::new();
         let mut extremes = BTreeMap::new();
@@ -492,26 +489,30 @@ pub fn fitness_value(kind: FitnessKind, gains: &BTreeMap<String, f64>, gap: Opti
     }
 }
 
-/// The drive signal of input `k` at amplitude `a`: its coordinate at each step.
-pub fn drive_signal(base: f64, a: f64, omega: f64, dt: f64, steps: usize) -> Vec<f64> {
-    (0..steps).map(|n| dynamics::drive_offset(a, omega, dt, n) + base).collect()
+/// The drive signal of an input at `base` driven with amplitude `a`: its
+/// coordinate at each step of the drive's table
+/// ([`dynamics::drive_table`]), as the run sets it.
+pub fn drive_signal(base: f64, a: f64, table: &[f64]) -> Vec<f64> {
+    table.iter().map(|s| a * s + base).collect()
 }
 
 /// The estimated amplitude of each input when driven.
 fn input_amplitudes(relaxed: &Relaxed, cfg: &RunConfig, a: f64, est: &EstimatorSettings) -> Result<[f64; 2], Error> {
+    let own;
+    let table: &[f64] = match cfg.drive.as_deref().filter(|t| t.len() >= cfg.steps) {
+        Some(t) => t,
+        None => {
+            own = dynamics::drive_table(cfg.omega, cfg.dt, cfg.steps);
+            &own
+        }
+    };
     let mut out = [0.0; 2];
     for (k, &i) in cfg.inputs.iter().enumerate() {
         let base = match cfg.direction {
             Direction::X => relaxed.x[i],
             Direction::Y => relaxed.y[i],
         };
-        // From the run's drive table when it has one: the same bits as
-        // `drive_signal`, without a sine per step.
-        let signal = match cfg.drive.as_deref().filter(|t| t.len() >= cfg.steps) {
-            Some(t) => t[..cfg.steps].iter().map(|s| a * s + base).collect(),
-            None => drive_signal(base, a, cfg.omega, cfg.dt, cfg.steps),
-        };
-        out[k] = est.amplitude(&signal)?;
+        out[k] = est.amplitude(&drive_signal(base, a, &table[..cfg.steps]))?;
     }
     Ok(out)
 }

@@ -592,6 +592,7 @@ pub fn in_memory(
     if let Some(info) = &c.info {
         // What the frames would hold: the output as the run sampled it, and
         // the inputs where the drive put them (the same expression).
+        let table = crate::dynamics::drive_table(info.omega, info.dt, info.steps);
         for (k, label) in info.labels.iter().enumerate() {
             let output = traces.output.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone());
             rec.outputs.insert(label.clone(), output.unwrap_or_default());
@@ -601,7 +602,7 @@ pub fn in_memory(
                 .zip(info.amplitudes[k])
                 .map(|(&i, a)| {
                     let base = if info.direction == Direction::Y { info.y0[i] } else { info.x0[i] };
-                    crate::evaluate::drive_signal(base, a, info.omega, info.dt, info.steps)
+                    crate::evaluate::drive_signal(base, a, &table)
                 })
                 .collect();
             rec.inputs.insert(label.clone(), inputs);
