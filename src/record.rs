@@ -14,7 +14,7 @@ use crate::scene::{Contrast, Direction, EffectName, LoadedScene, PairRule};
 use crate::system::System;
 use prost::Message as _;
 use std::collections::BTreeMap;
-use std::io::{BufWriter, Read};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 /// The generated protobuf types of schema version 1.
@@ -728,22 +728,6 @@ impl Recording {
         Some(t)
     }
 
-    /// Add a drive message of case `label` to [`Recording::inputs`] and
-    /// [`Recording::amplitudes`] (and to [`Recording::drives`] if `keep`).
-    pub fn push_drive(&mut self, label: &str, d: &proto::Drive, keep: bool) {
-        if !self.inputs.contains_key(label) {
-            self.inputs.insert(label.to_string(), vec![Vec::new(); d.position.len()]);
-            self.amplitudes.insert(label.to_string(), d.amplitude.clone());
-        }
-        let series = self.inputs.get_mut(label).expect("inserted");
-        for (k, s) in series.iter_mut().enumerate() {
-            s.push(d.position.get(k).copied().unwrap_or(f64::NAN));
-        }
-        if keep {
-            self.drives.entry(label.to_string()).or_default().push(d.clone());
-        }
-    }
-
     /// Read a recording, failing with a message that names the file and
     /// what is broken if it is truncated, corrupt or not a grainlogic file.
     pub fn read(path: &Path) -> Result<Recording, Error> {
@@ -773,48 +757,31 @@ impl Recording {
 
     fn read_lenient_as(path: &Path, keep_frames: bool) -> Result<(Recording, Option<String>), Error> {
         let io = |e| Error::Io { path: path.display().to_string(), source: e };
-        let file = std::fs::File::open(path).map_err(io)?;
-        let size = file.metadata().map_err(io)?.len();
-        let mut input = std::io::BufReader::with_capacity(1 << 16, file);
-        let mut magic = [0u8; 8];
-        if size < 8 || input.read_exact(&mut magic).is_err() || magic != mcap::MAGIC {
+        let file = crate::io::FileBytes::open(path).map_err(io)?;
+        let data = file.bytes();
+        if data.get(..8) != Some(mcap::MAGIC) {
             return Err(Error::Invalid(format!("{}: not an MCAP file (no MCAP magic at the start)", path.display())));
         }
-        // Records are read one at a time into buffers that are reused, so
-        // that a recording's size in memory is one chunk, not the file.
+        // Records are decoded in place; only a chunk's records are inflated,
+        // into one buffer that is reused.
         let mut reading = Reading::new(path, keep_frames);
-        let (mut buffer, mut inflated) = (Vec::new(), Vec::new());
+        let mut inflated = Vec::new();
         let mut unzstd = zstd::bulk::Decompressor::new().map_err(io)?;
-        let (mut offset, mut complete, mut damage) = (8u64, false, None);
+        let (mut offset, mut complete, mut damage) = (8usize, false, None);
         loop {
-            let mut head = [0u8; 9];
-            match input.read_exact(&mut head) {
-                Ok(()) => {}
-                Err(_) => {
-                    damage = Some("the file ends before its footer".to_string());
-                    break;
-                }
-            }
+            let Some(head) = data.get(offset..offset + 9) else {
+                damage = Some("the file ends before its footer".to_string());
+                break;
+            };
             let op = head[0];
             let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
             offset += 9;
-            if len > size.saturating_sub(offset) {
+            let Some(body) = usize::try_from(len).ok().and_then(|len| data.get(offset..offset.checked_add(len)?))
+            else {
                 damage = Some(format!("a record at byte {} runs past the end of the file", offset - 9));
                 break;
-            }
-            // The buffer only grows: zero-filling it anew for every chunk
-            // (after a small record shrank it) cost as much as the CRC.
-            let len_usize = len as usize;
-            if buffer.len() < len_usize {
-                buffer.resize(len_usize, 0);
-            }
-            let body = &mut buffer[..len_usize];
-            if input.read_exact(body).is_err() {
-                damage = Some("the file ends inside a record".to_string());
-                break;
-            }
-            let body = &*body;
-            offset += len;
+            };
+            offset += body.len();
             use mcap::records::op;
             let step = match op {
                 op::CHUNK => match chunk_records(body, &mut unzstd, &mut inflated) {
@@ -827,7 +794,7 @@ impl Recording {
                     Err(e) => Err(ReadStop::Damage(e.to_string())),
                 },
                 op::FOOTER => {
-                    complete = input.read_exact(&mut magic).is_ok() && magic == mcap::MAGIC;
+                    complete = data.get(offset..) == Some(mcap::MAGIC);
                     break;
                 }
                 // Indexes, statistics and the rest: what they say is in the records read.
@@ -953,8 +920,11 @@ struct Reading<'p> {
     keep_frames: bool,
     rec: Recording,
     schemas: BTreeMap<u16, String>,
-    roles: BTreeMap<u16, Role>,
+    /// Each channel's role, by channel id.
+    roles: Vec<Option<Role>>,
     labels: Vec<String>,
+    /// The signals of the case `labels[i]`, by label index.
+    cases: Vec<CaseSignals>,
     drive: proto::Drive,
     /// Frames that arrive before the packing (which names the output) are decoded whole.
     pending: BTreeMap<String, Vec<proto::Frame>>,
@@ -967,8 +937,9 @@ impl<'p> Reading<'p> {
             keep_frames,
             rec: Recording { path: path.to_path_buf(), ..Recording::default() },
             schemas: BTreeMap::new(),
-            roles: BTreeMap::new(),
+            roles: Vec::new(),
             labels: Vec::new(),
+            cases: Vec::new(),
             drive: proto::Drive::default(),
             pending: BTreeMap::new(),
         }
@@ -979,6 +950,7 @@ impl<'p> Reading<'p> {
             Some(i) => i,
             None => {
                 self.labels.push(label.to_string());
+                self.cases.push(CaseSignals::default());
                 self.labels.len() - 1
             }
         }
@@ -1001,7 +973,11 @@ impl<'p> Reading<'p> {
                         _ => Role::Other,
                     },
                 };
-                self.roles.insert(c.id, role);
+                let id = usize::from(c.id);
+                if self.roles.len() <= id {
+                    self.roles.resize(id + 1, None);
+                }
+                self.roles[id] = Some(role);
                 if let Some(name) = self.schemas.get(&c.schema_id) {
                     if !name.starts_with(PACKAGE) && self.rec.scene.is_none() {
                         return Err(ReadStop::Fatal(Error::Invalid(format!(
@@ -1046,7 +1022,7 @@ impl<'p> Reading<'p> {
     }
 
     fn message(&mut self, channel: u16, data: &[u8]) -> Result<(), ReadStop> {
-        let Some(&role) = self.roles.get(&channel) else {
+        let Some(&Some(role)) = self.roles.get(usize::from(channel)) else {
             return Err(format!("message {} names an unknown channel {channel}", self.rec.messages + 1).into());
         };
         self.rec.messages += 1;
@@ -1072,7 +1048,7 @@ impl<'p> Reading<'p> {
                                 s.get(out).copied().unwrap_or(f64::NAN)
                             }
                         };
-                        outputs_of(&mut rec.outputs, label).push(v);
+                        self.cases[i].outputs.push(v);
                     }
                     (true, _) => {
                         let f = decoded()?;
@@ -1085,12 +1061,31 @@ impl<'p> Reading<'p> {
                 }
             }
             Role::Drive(i) => {
-                let label = &self.labels[i];
+                let case = &mut self.cases[i];
+                // After a case's first drive message, the positions are read
+                // without decoding the message (unless drives are kept whole).
+                if !self.keep_frames && case.amplitudes.is_some() {
+                    if let Some(p) = packed_field(data, 4).filter(|p| p.len() == 8 * case.inputs.len()) {
+                        for (s, b) in case.inputs.iter_mut().zip(p.chunks_exact(8)) {
+                            s.push(f64::from_le_bytes(b.try_into().expect("8 bytes")));
+                        }
+                        return Ok(());
+                    }
+                }
                 // Decoded into one reused message: no allocation per step.
                 let d = &mut self.drive;
                 d.clear();
-                d.merge(data).map_err(|e| fatal(undecodable(path, &topics::drive(label), n, e)))?;
-                rec.push_drive(label, d, self.keep_frames);
+                d.merge(data).map_err(|e| fatal(undecodable(path, &topics::drive(&self.labels[i]), n, e)))?;
+                if case.amplitudes.is_none() {
+                    case.inputs = vec![Vec::new(); d.position.len()];
+                    case.amplitudes = Some(d.amplitude.clone());
+                }
+                for (k, s) in case.inputs.iter_mut().enumerate() {
+                    s.push(d.position.get(k).copied().unwrap_or(f64::NAN));
+                }
+                if self.keep_frames {
+                    rec.drives.entry(self.labels[i].clone()).or_default().push(d.clone());
+                }
             }
             Role::Other => {}
         }
@@ -1100,6 +1095,15 @@ impl<'p> Reading<'p> {
     /// The recording read, with each case's output coordinate.
     fn finish(mut self) -> Recording {
         let mut rec = self.rec;
+        for (label, case) in self.labels.iter().zip(std::mem::take(&mut self.cases)) {
+            if let Some(a) = case.amplitudes {
+                rec.inputs.insert(label.clone(), case.inputs);
+                rec.amplitudes.insert(label.clone(), a);
+            }
+            if !case.outputs.is_empty() {
+                rec.outputs.insert(label.clone(), case.outputs);
+            }
+        }
         if let Some(p) = &rec.packing {
             let (out, along_y) = (p.output as usize, p.direction == "y");
             let coordinate =
@@ -1114,18 +1118,30 @@ impl<'p> Reading<'p> {
     }
 }
 
-/// The output series of a case, created on its first frame.
-fn outputs_of<'a>(outputs: &'a mut BTreeMap<String, Vec<f64>>, label: &str) -> &'a mut Vec<f64> {
-    if !outputs.contains_key(label) {
-        outputs.insert(label.to_string(), Vec::new());
-    }
-    outputs.get_mut(label).expect("inserted")
+/// What is read of a case's frames and drive messages, in file order.
+#[derive(Default)]
+struct CaseSignals {
+    /// The output coordinate, one per frame.
+    outputs: Vec<f64>,
+    /// Each input's prescribed coordinate, one per drive message.
+    inputs: Vec<Vec<f64>>,
+    /// The input amplitudes, from the first drive message (`None` before it).
+    amplitudes: Option<Vec<f64>>,
 }
 
 /// The coordinate of particle `i` in an encoded `Frame` (packed `x` is field
 /// 3, packed `y` field 4), read without decoding the message; `None` when the
 /// encoding is not the packed one (then the message is decoded whole).
-fn frame_coordinate(mut b: &[u8], i: usize, along_y: bool) -> Option<f64> {
+fn frame_coordinate(b: &[u8], i: usize, along_y: bool) -> Option<f64> {
+    let bytes = packed_field(b, if along_y { 4 } else { 3 })?.get(8 * i..8 * i + 8)?;
+    Some(f64::from_le_bytes(bytes.try_into().ok()?))
+}
+
+/// The bytes of the first length-delimited field `want` of an encoded
+/// protobuf message (a packed repeated field's values), found by skipping
+/// the other fields; `None` if it is absent or the encoding is not
+/// understood.
+fn packed_field(mut b: &[u8], want: u64) -> Option<&[u8]> {
     fn varint(b: &mut &[u8]) -> Option<u64> {
         let mut v = 0u64;
         for shift in (0..64).step_by(7) {
@@ -1138,7 +1154,6 @@ fn frame_coordinate(mut b: &[u8], i: usize, along_y: bool) -> Option<f64> {
         }
         None
     }
-    let want = if along_y { 4 } else { 3 };
     while !b.is_empty() {
         let key = varint(&mut b)?;
         let (field, wire) = (key >> 3, key & 7);
@@ -1148,11 +1163,10 @@ fn frame_coordinate(mut b: &[u8], i: usize, along_y: bool) -> Option<f64> {
             }
             1 => b = b.get(8..)?,
             2 => {
-                let len = varint(&mut b)? as usize;
+                let len = usize::try_from(varint(&mut b)?).ok()?;
                 let body = b.get(..len)?;
                 if field == want {
-                    let bytes = body.get(8 * i..8 * i + 8)?;
-                    return Some(f64::from_le_bytes(bytes.try_into().ok()?));
+                    return Some(body);
                 }
                 b = &b[len..];
             }

@@ -55,8 +55,16 @@ fn a_full_rate_recording_round_trips_exactly() {
     }
     let modes = rec.modes.as_ref().unwrap();
     assert_eq!(Some(modes.frequencies.clone()), live.eigenfrequencies);
+    // Reading only the signals (drive positions and the output picked out of
+    // the encoded messages) gives what decoding every message gives.
+    let signals = Recording::read_signals(&path).unwrap();
+    assert_eq!(signals.inputs, rec.inputs);
+    assert_eq!(signals.amplitudes, rec.amplitudes);
+    assert_eq!(signals.outputs, rec.outputs);
+    assert_eq!(signals.inputs["11"].len(), 2);
+    assert_eq!(signals.inputs["11"][0].len(), 10_000);
     // The analyser, from the file alone, gives the live result.
-    let a = analyse(&Recording::read_signals(&path).unwrap(), AnalyseOptions::default()).unwrap();
+    let a = analyse(&signals, AnalyseOptions::default()).unwrap();
     for (k, g) in &live.gains {
         assert!((a.gains[k] - g).abs() <= 1e-12 * g.abs(), "{k}: {} vs live {g}", a.gains[k]);
     }
