@@ -108,6 +108,8 @@ pub struct RecordingBench {
     pub record_every: usize,
     /// zstd level (null: no compression; negative: zstd's fast levels).
     pub zstd_level: Option<i32>,
+    /// Timed passes; each time is the fastest pass's.
+    pub repeats: usize,
     /// Milliseconds per evaluation without recording.
     pub ms_plain: f64,
     /// Milliseconds per evaluation with recording (wall time: the writer
@@ -128,42 +130,56 @@ pub struct RecordingBench {
     pub analyse_speedup: f64,
 }
 
-/// Time `count` evaluations with and without a recording, and their analysis.
+/// Time `count` evaluations with and without a recording, and their
+/// analysis; each figure is the fastest of `repeats` passes (at least one).
 pub fn recording(
     ev: &Evaluator,
     count: usize,
     every: usize,
     zstd_level: Option<i32>,
     seed: u64,
+    repeats: usize,
 ) -> Result<RecordingBench, Error> {
     let gs = genomes(ev.scene(), count, seed);
     let dir = scratch_dir("recording")?;
-    let (plain, cpu_plain) = plain_cost(ev, &gs)?;
+    let (plain, cpu_plain) = fastest(repeats, || plain_cost(ev, &gs))?;
     let mut bytes = 0;
-    let mut files = Vec::new();
-    let (t, c) = (Instant::now(), cpu_seconds());
-    for (k, g) in gs.iter().enumerate() {
-        let path = dir.join(format!("{k}.mcap"));
-        let mut rec = crate::record::Recorder::create_with_level(&path, every, &ev.loaded, g, zstd_level)?;
-        let mut e = ev.evaluate(g, Options { keep_traces: true, observer: Some(&mut rec), ..Options::default() })?;
-        let modes = e.traces.take().and_then(|t| t.modes);
-        rec.finish(ev, &e, modes.as_ref())?;
-        bytes += std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-        files.push(path);
-    }
-    let recorded = t.elapsed().as_secs_f64() / count as f64;
-    let cpu_recorded = per_evaluation(c, cpu_seconds(), count);
-    let t = Instant::now();
+    let files: Vec<_> = (0..gs.len()).map(|k| dir.join(format!("{k}.mcap"))).collect();
+    let (recorded, cpu_recorded) = fastest(repeats, || {
+        bytes = 0;
+        let (t, c) = (Instant::now(), cpu_seconds());
+        for (g, path) in gs.iter().zip(&files) {
+            let mut rec = crate::record::Recorder::create_with_level(path, every, &ev.loaded, g, zstd_level)?;
+            let mut e =
+                ev.evaluate(g, Options { keep_traces: true, observer: Some(&mut rec), ..Options::default() })?;
+            let modes = e.traces.take().and_then(|t| t.modes);
+            rec.finish(ev, &e, modes.as_ref())?;
+            bytes += std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        }
+        Ok((t.elapsed().as_secs_f64() / count as f64, per_evaluation(c, cpu_seconds(), count)))
+    })?;
+    // The recordings are analysed as archived files: written back to disk
+    // first (not timed), so that the kernel's writeback of the fresh files
+    // does not compete with the reader (the files stay in the page cache).
     for f in &files {
-        let r = crate::record::Recording::read_signals(f)?;
-        crate::analyse::analyse(&r, crate::analyse::AnalyseOptions::default())?;
+        std::fs::File::open(f)
+            .and_then(|f| f.sync_all())
+            .map_err(|e| Error::Io { path: f.display().to_string(), source: e })?;
     }
-    let analyse = t.elapsed().as_secs_f64() / count as f64;
+    let (analyse, _) = fastest(repeats, || {
+        let t = Instant::now();
+        for f in &files {
+            let r = crate::record::Recording::read_signals(f)?;
+            crate::analyse::analyse(&r, crate::analyse::AnalyseOptions::default())?;
+        }
+        Ok((t.elapsed().as_secs_f64() / count as f64, None))
+    })?;
     let _ = std::fs::remove_dir_all(&dir);
     Ok(RecordingBench {
         scene: ev.scene().name.clone(),
         record_every: every,
         zstd_level,
+        repeats: repeats.max(1),
         ms_plain: plain * 1e3,
         ms_recorded: recorded * 1e3,
         cpu_ms_plain: cpu_plain,
@@ -173,6 +189,23 @@ pub fn recording(
         ms_analyse: analyse * 1e3,
         analyse_speedup: plain / analyse,
     })
+}
+
+/// The fastest of `repeats` timed passes (at least one), each giving its
+/// seconds and CPU milliseconds per evaluation; the machine's other load
+/// only ever slows a pass down.
+fn fastest(
+    repeats: usize,
+    mut pass: impl FnMut() -> Result<(f64, Option<f64>), Error>,
+) -> Result<(f64, Option<f64>), Error> {
+    let mut best = (f64::INFINITY, None);
+    for _ in 0..repeats.max(1) {
+        let p = pass()?;
+        if p.0 < best.0 {
+            best = p;
+        }
+    }
+    Ok(best)
 }
 
 /// A fresh folder for a benchmark's files.
@@ -223,6 +256,8 @@ pub struct ViewerBench {
     pub scene: String,
     /// Steps between logged samples (null: the default, about 30 per drive period).
     pub rerun_every: Option<u64>,
+    /// Timed passes; each time is the fastest pass's.
+    pub repeats: usize,
     /// Milliseconds per evaluation without the viewer.
     pub ms_plain: f64,
     /// Milliseconds per evaluation gathered and logged to a `.rrd` file.
@@ -238,24 +273,34 @@ pub struct ViewerBench {
 }
 
 /// Time `count` evaluations with and without logging them to `.rrd` files,
-/// drawn every `every` steps (`None`: the default).
-pub fn viewer(ev: &Evaluator, count: usize, every: Option<u64>, seed: u64) -> Result<ViewerBench, Error> {
+/// drawn every `every` steps (`None`: the default); each figure is the
+/// fastest of `repeats` passes (at least one).
+pub fn viewer(
+    ev: &Evaluator,
+    count: usize,
+    every: Option<u64>,
+    seed: u64,
+    repeats: usize,
+) -> Result<ViewerBench, Error> {
     let gs = genomes(ev.scene(), count, seed);
     let dir = scratch_dir("viewer")?;
-    let (plain, cpu_plain) = plain_cost(ev, &gs)?;
+    let (plain, cpu_plain) = fastest(repeats, || plain_cost(ev, &gs))?;
     let mut bytes = 0;
-    let (t, c) = (Instant::now(), cpu_seconds());
-    for (k, g) in gs.iter().enumerate() {
-        let path = dir.join(format!("{k}.rrd"));
-        crate::viz::show_live(&crate::viz::Target::Save(path.clone()), ev, g, false, every)?;
-        bytes += std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-    }
-    let logged = t.elapsed().as_secs_f64() / count as f64;
-    let cpu_logged = per_evaluation(c, cpu_seconds(), count);
+    let (logged, cpu_logged) = fastest(repeats, || {
+        bytes = 0;
+        let (t, c) = (Instant::now(), cpu_seconds());
+        for (k, g) in gs.iter().enumerate() {
+            let path = dir.join(format!("{k}.rrd"));
+            crate::viz::show_live(&crate::viz::Target::Save(path.clone()), ev, g, false, every)?;
+            bytes += std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        }
+        Ok((t.elapsed().as_secs_f64() / count as f64, per_evaluation(c, cpu_seconds(), count)))
+    })?;
     let _ = std::fs::remove_dir_all(&dir);
     Ok(ViewerBench {
         scene: ev.scene().name.clone(),
         rerun_every: every,
+        repeats: repeats.max(1),
         ms_plain: plain * 1e3,
         ms_logged: logged * 1e3,
         overhead_percent: (logged - plain) / plain * 100.0,

@@ -212,6 +212,10 @@ struct CostArgs {
     /// Seed of the random genomes.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Timed passes; each time is the fastest (others only add the
+    /// machine's other load).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..))]
+    repeat: u64,
     /// Output format.
     #[arg(long, value_enum, default_value = "text")]
     format: Format,
@@ -397,12 +401,19 @@ fn run() -> Result<ExitCode> {
                 }
                 Ok(ExitCode::SUCCESS)
             }
-            BenchWhich::Recording(CostArgs { scene, evaluations, seed, format }) => {
+            BenchWhich::Recording(CostArgs { scene, evaluations, seed, repeat, format }) => {
                 let ev = Evaluator::new(Scene::load(&scene)?);
                 let mut rows = Vec::new();
                 let fast = Some(grainlogic::record::DEFAULT_ZSTD_LEVEL);
                 for (every, level) in [(1, fast), (1, Some(-1)), (1, Some(1)), (1, None), (10, fast), (100, fast)] {
-                    rows.push(grainlogic::bench::recording(&ev, evaluations as usize, every, level, seed)?);
+                    rows.push(grainlogic::bench::recording(
+                        &ev,
+                        evaluations as usize,
+                        every,
+                        level,
+                        seed,
+                        repeat as usize,
+                    )?);
                 }
                 match format {
                     Format::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
@@ -439,11 +450,11 @@ fn run() -> Result<ExitCode> {
                 }
                 Ok(ExitCode::SUCCESS)
             }
-            BenchWhich::Viewer(CostArgs { scene, evaluations, seed, format }) => {
+            BenchWhich::Viewer(CostArgs { scene, evaluations, seed, repeat, format }) => {
                 let ev = Evaluator::new(Scene::load(&scene)?);
                 let mut rows = Vec::new();
                 for every in [None, Some(1)] {
-                    rows.push(grainlogic::bench::viewer(&ev, evaluations as usize, every, seed)?);
+                    rows.push(grainlogic::bench::viewer(&ev, evaluations as usize, every, seed, repeat as usize)?);
                 }
                 match format {
                     Format::Json => println!("{}", serde_json::to_string_pretty(&rows)?),

@@ -124,6 +124,7 @@ fn benchmark_counts_below_their_minimum_fail_clearly() {
     fails_with(&["bench", "throughput", "--evaluations", "0"], &["--evaluations", "'0'"]);
     fails_with(&["bench", "throughput", "--repeat", "0"], &["--repeat", "'0'"]);
     fails_with(&["bench", "recording", "--evaluations", "0"], &["--evaluations", "'0'"]);
+    fails_with(&["bench", "recording", "--repeat", "0"], &["--repeat", "'0'"]);
     fails_with(&["bench", "viewer", "--evaluations", "0"], &["--evaluations", "'0'"]);
     fails_with(&["bench", "accuracy", "--genomes", "1"], &["--genomes", "'1'"]);
 }
