@@ -76,7 +76,7 @@ enum Command {
     },
     /// Recompute gains, fitness and band gap from recordings alone (no simulation).
     Analyse {
-        /// Recordings.
+        /// Recordings, or folders searched (recursively) for `.mcap` files.
         #[arg(required = true)]
         files: Vec<PathBuf>,
         /// Measure the output at this angular frequency instead of the drive's.
@@ -600,8 +600,9 @@ fn analyse(files: &[PathBuf], omega: Option<f64>, estimator: Option<&str>, forma
         None => None,
     };
     let opts = grainlogic::analyse::AnalyseOptions { omega, estimator };
+    let files = recordings(files)?;
     let mut out = Vec::new();
-    for f in files {
+    for f in &files {
         let rec = grainlogic::record::Recording::read_signals(f)?;
         let e = grainlogic::analyse::analyse(&rec, opts).with_context(|| format!("analysing {}", f.display()))?;
         match format {
@@ -622,8 +623,8 @@ fn analyse(files: &[PathBuf], omega: Option<f64>, estimator: Option<&str>, forma
     Ok(ExitCode::SUCCESS)
 }
 
-fn rescore(paths: &[PathBuf], fitness: &str, top: Option<usize>, format: TableFormat) -> Result<ExitCode> {
-    let expr = grainlogic::analyse::FitnessExpr::parse(fitness)?;
+/// The recordings named, and those found in the folders named; at least one.
+fn recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let files = grainlogic::analyse::recording_files(paths)?;
     if files.is_empty() {
         anyhow::bail!(
@@ -631,6 +632,12 @@ fn rescore(paths: &[PathBuf], fitness: &str, top: Option<usize>, format: TableFo
             paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
         );
     }
+    Ok(files)
+}
+
+fn rescore(paths: &[PathBuf], fitness: &str, top: Option<usize>, format: TableFormat) -> Result<ExitCode> {
+    let expr = grainlogic::analyse::FitnessExpr::parse(fitness)?;
+    let files = recordings(paths)?;
     let (mut rows, bad) = grainlogic::analyse::rescore(&files, &expr);
     for b in &bad {
         eprintln!("skipped: {b}");

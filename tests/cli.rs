@@ -128,3 +128,21 @@ fn benchmark_counts_below_their_minimum_fail_clearly() {
     fails_with(&["bench", "viewer", "--evaluations", "0"], &["--evaluations", "'0'"]);
     fails_with(&["bench", "accuracy", "--genomes", "1"], &["--genomes", "'1'"]);
 }
+
+#[test]
+fn analyse_reads_a_folder_as_the_recordings_in_it() {
+    let golden = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/golden");
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/golden/golden-v1.mcap");
+    let (a, b) =
+        (grainlogic(&["analyse", golden, "--format", "json"]), grainlogic(&["analyse", file, "--format", "json"]));
+    let (mut a, mut b) = (json(&a), json(&b));
+    // Everything but the wall time is the same.
+    for v in [&mut a, &mut b] {
+        v.as_object_mut().unwrap().remove("seconds");
+    }
+    assert_eq!(a, b);
+    assert!(a["gains"]["G11"].as_f64().unwrap() > 0.0);
+    let empty = std::env::temp_dir().join(format!("grainlogic-cli-empty-{}", std::process::id()));
+    std::fs::create_dir_all(&empty).unwrap();
+    fails_with(&["analyse", empty.to_str().unwrap()], &["no .mcap recordings found in", empty.to_str().unwrap()]);
+}
