@@ -115,14 +115,14 @@ impl FileBytes {
         #[cfg(unix)]
         if len > 0 {
             use std::os::fd::AsRawFd;
-            #[cfg(target_os = "linux")]
-            let flags = libc::MAP_PRIVATE | libc::MAP_POPULATE;
-            #[cfg(not(target_os = "linux"))]
-            let flags = libc::MAP_PRIVATE;
+            // Pages are mapped as they are read: a reader of the signals
+            // touches only the chunks it needs.
             // SAFETY: a read-only private mapping of an open file of `len`
             // bytes; the result is checked before use, and the mapping lives
             // until `drop` unmaps it.
-            let p = unsafe { libc::mmap(std::ptr::null_mut(), len, libc::PROT_READ, flags, file.as_raw_fd(), 0) };
+            let p = unsafe {
+                libc::mmap(std::ptr::null_mut(), len, libc::PROT_READ, libc::MAP_PRIVATE, file.as_raw_fd(), 0)
+            };
             if p != libc::MAP_FAILED {
                 return Ok(FileBytes { map: Some((p, len)), owned: Vec::new() });
             }

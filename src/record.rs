@@ -97,6 +97,13 @@ impl Block {
     }
 }
 
+/// The two per-step topics of a case.
+#[derive(Clone, Copy)]
+enum Topic {
+    Drive,
+    Frames,
+}
+
 /// What the writer thread is asked to do, in file order.
 enum Job {
     /// An encoded message on a topic of a schema.
@@ -205,41 +212,56 @@ impl Sink {
         }
     }
 
+    /// Write a block of frames: first every frame's drive message (which
+    /// carries the output's coordinate), then the frames, each group in
+    /// chunks of its own, so that a reader of the signals can skip the
+    /// chunks of trajectories unread.
     fn frames(&mut self, block: &Block) -> Result<(), Error> {
         let info = self.info.take().expect("Start comes before frames");
         let n = info.x0.len();
         let r = (|| {
-            for k in 0..block.len() {
-                let (lane, step) = (block.lane[k] as usize, block.step[k]);
-                let Some(&(drive_ch, frame_ch)) = self.lanes.get(lane) else { continue };
-                let (x, y) = block.xy[2 * n * k..2 * n * (k + 1)].split_at(n);
-                let time = step as f64 * info.dt;
-                let t = log_time(time);
-                let mut drive = std::mem::take(&mut self.drive);
-                drive.step = step;
-                drive.time = time;
-                drive.particle.clear();
-                drive.particle.extend(info.inputs.iter().map(|&i| i as u32));
-                drive.position.clear();
-                drive.position.extend(info.inputs.iter().map(|&i| match info.direction {
-                    Direction::X => x[i],
-                    Direction::Y => y[i],
-                }));
-                drive.amplitude.clear();
-                drive.amplitude.extend_from_slice(&info.amplitudes[lane]);
-                let r = self.write(drive_ch, t, &drive);
-                self.drive = drive;
-                r?;
-                let mut frame = std::mem::take(&mut self.frame);
-                frame.step = step;
-                frame.time = time;
-                frame.x.clear();
-                frame.x.extend_from_slice(x);
-                frame.y.clear();
-                frame.y.extend_from_slice(y);
-                let r = self.write(frame_ch, t, &frame);
-                self.frame = frame;
-                r?;
+            for pass in [Topic::Drive, Topic::Frames] {
+                for k in 0..block.len() {
+                    let (lane, step) = (block.lane[k] as usize, block.step[k]);
+                    let Some(&(drive_ch, frame_ch)) = self.lanes.get(lane) else { continue };
+                    let (x, y) = block.xy[2 * n * k..2 * n * (k + 1)].split_at(n);
+                    let along = |v: usize| match info.direction {
+                        Direction::X => x[v],
+                        Direction::Y => y[v],
+                    };
+                    let time = step as f64 * info.dt;
+                    let t = log_time(time);
+                    match pass {
+                        Topic::Drive => {
+                            let mut drive = std::mem::take(&mut self.drive);
+                            drive.step = step;
+                            drive.time = time;
+                            drive.particle.clear();
+                            drive.particle.extend(info.inputs.iter().map(|&i| i as u32));
+                            drive.position.clear();
+                            drive.position.extend(info.inputs.iter().map(|&i| along(i)));
+                            drive.amplitude.clear();
+                            drive.amplitude.extend_from_slice(&info.amplitudes[lane]);
+                            drive.output = Some(along(info.output));
+                            let r = self.write(drive_ch, t, &drive);
+                            self.drive = drive;
+                            r?;
+                        }
+                        Topic::Frames => {
+                            let mut frame = std::mem::take(&mut self.frame);
+                            frame.step = step;
+                            frame.time = time;
+                            frame.x.clear();
+                            frame.x.extend_from_slice(x);
+                            frame.y.clear();
+                            frame.y.extend_from_slice(y);
+                            let r = self.write(frame_ch, t, &frame);
+                            self.frame = frame;
+                            r?;
+                        }
+                    }
+                }
+                self.writer.flush().map_err(mcap_err(&self.tmp, "chunk"))?;
             }
             Ok(())
         })();
@@ -784,6 +806,11 @@ impl Recording {
             offset += body.len();
             use mcap::records::op;
             let step = match op {
+                // A chunk of trajectories alone is not needed for the
+                // signals when the drive messages carry the output: its
+                // message indexes, which follow it, say which channels it
+                // holds. It is then not decompressed (nor its CRC checked).
+                op::CHUNK if reading.skips(&indexed_channels(&data[offset..])) => Ok(()),
                 op::CHUNK => match chunk_records(body, &mut unzstd, &mut inflated) {
                     Ok(()) => reading.chunk(&inflated),
                     Err(e) => Err(ReadStop::Damage(e)),
@@ -886,6 +913,22 @@ fn chunk_records(body: &[u8], unzstd: &mut zstd::bulk::Decompressor, out: &mut V
     Ok(())
 }
 
+/// The channels of the Message Index records at the start of `b` (those
+/// that follow a chunk and list its messages by channel).
+fn indexed_channels(mut b: &[u8]) -> Vec<u16> {
+    let mut channels = Vec::new();
+    while let (Some(&op), Some(len)) = (b.first(), b.get(1..9)) {
+        let len = u64::from_le_bytes(len.try_into().expect("8 bytes"));
+        let Some(body) = usize::try_from(len).ok().and_then(|len| b.get(9..9usize.checked_add(len)?)) else { break };
+        if op != mcap::records::op::MESSAGE_INDEX || body.len() < 2 {
+            break;
+        }
+        channels.push(u16::from_le_bytes([body[0], body[1]]));
+        b = &b[9 + body.len()..];
+    }
+    channels
+}
+
 /// Why reading stopped early.
 enum ReadStop {
     /// The file is damaged here; what came before stays.
@@ -943,6 +986,18 @@ impl<'p> Reading<'p> {
             drive: proto::Drive::default(),
             pending: BTreeMap::new(),
         }
+    }
+
+    /// Whether a chunk holding messages of `channels` can be left unread:
+    /// only the signals are read, and the chunk holds nothing but frames of
+    /// cases whose drive messages carry the output.
+    fn skips(&self, channels: &[u16]) -> bool {
+        !self.keep_frames
+            && !channels.is_empty()
+            && channels.iter().all(|&c| match self.roles.get(usize::from(c)) {
+                Some(Some(Role::Frames(i))) => self.cases[*i].output_from_drive,
+                _ => false,
+            })
     }
 
     fn label(&mut self, label: &str) -> usize {
@@ -1033,6 +1088,7 @@ impl<'p> Reading<'p> {
             Role::Packing => rec.packing = Some(decode(path, topics::PACKING, n, data).map_err(fatal)?),
             Role::Modes => rec.modes = Some(decode(path, topics::MODES, n, data).map_err(fatal)?),
             Role::Evaluation => rec.evaluation = Some(decode(path, topics::EVALUATION, n, data).map_err(fatal)?),
+            Role::Frames(i) if !self.keep_frames && self.cases[i].output_from_drive => {}
             Role::Frames(i) => {
                 let label = &self.labels[i];
                 let port = rec.packing.as_ref().map(|p| (p.output as usize, p.direction == "y"));
@@ -1062,12 +1118,15 @@ impl<'p> Reading<'p> {
             }
             Role::Drive(i) => {
                 let case = &mut self.cases[i];
-                // After a case's first drive message, the positions are read
+                // After a case's first drive message, the signals are read
                 // without decoding the message (unless drives are kept whole).
                 if !self.keep_frames && case.amplitudes.is_some() {
-                    if let Some(p) = packed_field(data, 4).filter(|p| p.len() == 8 * case.inputs.len()) {
+                    if let Some((p, out)) = drive_signals(data).filter(|(p, _)| p.len() == 8 * case.inputs.len()) {
                         for (s, b) in case.inputs.iter_mut().zip(p.chunks_exact(8)) {
                             s.push(f64::from_le_bytes(b.try_into().expect("8 bytes")));
+                        }
+                        if case.output_from_drive {
+                            case.outputs.push(out.unwrap_or(f64::NAN));
                         }
                         return Ok(());
                     }
@@ -1079,9 +1138,18 @@ impl<'p> Reading<'p> {
                 if case.amplitudes.is_none() {
                     case.inputs = vec![Vec::new(); d.position.len()];
                     case.amplitudes = Some(d.amplitude.clone());
+                    // Files that carry the output in the drive messages give
+                    // it there; the frames are then not needed for it.
+                    if d.output.is_some() && !case.output_from_drive {
+                        case.output_from_drive = true;
+                        case.outputs.clear();
+                    }
                 }
                 for (k, s) in case.inputs.iter_mut().enumerate() {
                     s.push(d.position.get(k).copied().unwrap_or(f64::NAN));
+                }
+                if case.output_from_drive {
+                    case.outputs.push(d.output.unwrap_or(f64::NAN));
                 }
                 if self.keep_frames {
                     rec.drives.entry(self.labels[i].clone()).or_default().push(d.clone());
@@ -1127,6 +1195,9 @@ struct CaseSignals {
     inputs: Vec<Vec<f64>>,
     /// The input amplitudes, from the first drive message (`None` before it).
     amplitudes: Option<Vec<f64>>,
+    /// Whether the drive messages carry the output (then `outputs` comes
+    /// from them and the frames are not read for it).
+    output_from_drive: bool,
 }
 
 /// The coordinate of particle `i` in an encoded `Frame` (packed `x` is field
@@ -1141,7 +1212,35 @@ fn frame_coordinate(b: &[u8], i: usize, along_y: bool) -> Option<f64> {
 /// protobuf message (a packed repeated field's values), found by skipping
 /// the other fields; `None` if it is absent or the encoding is not
 /// understood.
-fn packed_field(mut b: &[u8], want: u64) -> Option<&[u8]> {
+fn packed_field(b: &[u8], want: u64) -> Option<&[u8]> {
+    for f in fields(b) {
+        let (field, wire, payload) = f?;
+        if field == want && wire == 2 {
+            return Some(payload);
+        }
+    }
+    None
+}
+
+/// A `Drive` message's packed `position` (field 4) and its `output`
+/// (field 6, a double), read without decoding the message; `None` when
+/// the encoding is not understood.
+fn drive_signals(b: &[u8]) -> Option<(&[u8], Option<f64>)> {
+    let (mut position, mut output) = (None, None);
+    for f in fields(b) {
+        match f? {
+            (4, 2, p) if position.is_none() => position = Some(p),
+            (6, 1, v) => output = Some(f64::from_le_bytes(v.try_into().ok()?)),
+            _ => {}
+        }
+    }
+    Some((position.unwrap_or_default(), output))
+}
+
+/// The fields of an encoded protobuf message in order, as (field number,
+/// wire type, payload); an item is `None` where the encoding is not
+/// understood (and iteration then ends).
+fn fields(mut b: &[u8]) -> impl Iterator<Item = Option<(u64, u64, &[u8])>> {
     fn varint(b: &mut &[u8]) -> Option<u64> {
         let mut v = 0u64;
         for shift in (0..64).step_by(7) {
@@ -1154,27 +1253,32 @@ fn packed_field(mut b: &[u8], want: u64) -> Option<&[u8]> {
         }
         None
     }
-    while !b.is_empty() {
-        let key = varint(&mut b)?;
-        let (field, wire) = (key >> 3, key & 7);
-        match wire {
-            0 => {
-                varint(&mut b)?;
-            }
-            1 => b = b.get(8..)?,
-            2 => {
-                let len = usize::try_from(varint(&mut b)?).ok()?;
-                let body = b.get(..len)?;
-                if field == want {
-                    return Some(body);
-                }
-                b = &b[len..];
-            }
-            5 => b = b.get(4..)?,
-            _ => return None,
+    let mut broken = false;
+    std::iter::from_fn(move || {
+        if b.is_empty() || broken {
+            return None;
         }
-    }
-    None
+        let item = (|| {
+            let key = varint(&mut b)?;
+            let (field, wire) = (key >> 3, key & 7);
+            let len = match wire {
+                0 => {
+                    let start = b;
+                    varint(&mut b)?;
+                    return Some((field, wire, &start[..start.len() - b.len()]));
+                }
+                1 => 8,
+                2 => usize::try_from(varint(&mut b)?).ok()?,
+                5 => 4,
+                _ => return None,
+            };
+            let payload = b.get(..len)?;
+            b = &b[len..];
+            Some((field, wire, payload))
+        })();
+        broken = item.is_none();
+        Some(item)
+    })
 }
 
 /// Evaluate `genome` once more, with modes, and record it in full at `path`.

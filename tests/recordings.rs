@@ -245,3 +245,35 @@ fn rescore_ranks_recordings_by_a_new_expression() {
     assert!(out.status.success());
     assert_eq!(String::from_utf8(out.stdout).unwrap().lines().count(), 3, "header and two rows");
 }
+
+#[test]
+fn the_signals_are_read_without_the_trajectory_chunks() {
+    let d = tmpdir("signals");
+    let path = d.join("r.mcap");
+    record("and-mass", None, &path, 1);
+    let pristine = Recording::read_signals(&path).unwrap();
+    // Damage the middle of every chunk that holds only frames (found from the
+    // file's own chunk index, with the mcap crate).
+    let mut bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    let frames = |c: &u16| summary.channels[c].topic.ends_with("/frames");
+    let mut damaged = 0;
+    for c in &summary.chunk_indexes {
+        if !c.message_index_offsets.is_empty() && c.message_index_offsets.keys().all(frames) {
+            let at = (c.chunk_start_offset + c.chunk_length / 2) as usize;
+            bytes[at] ^= 0xff;
+            damaged += 1;
+        }
+    }
+    assert!(damaged >= 3, "frames are written in chunks of their own ({damaged} found)");
+    let broken = d.join("broken.mcap");
+    std::fs::write(&broken, &bytes).unwrap();
+    // The signals, from the drive messages, are unaffected...
+    let signals = Recording::read_signals(&broken).unwrap();
+    assert_eq!(signals.outputs, pristine.outputs);
+    assert_eq!(signals.inputs, pristine.inputs);
+    assert_eq!(signals.outputs["11"].len(), 10_000);
+    // ... while reading the frames finds the damage.
+    let err = Recording::read(&broken).unwrap_err().to_string();
+    assert!(err.contains("broken.mcap") && err.contains("chunk"), "{err}");
+}
