@@ -121,6 +121,11 @@ fn the_golden_recording_reads_to_its_values() {
     assert_eq!(a.fitness.value, want["fitness"]["value"].as_f64().unwrap());
     assert_eq!(a.band_gap.unwrap().width, want["band_gap"]["width"].as_f64().unwrap());
     assert_eq!(a.genome, want["genome"].as_str().unwrap());
+    // Written before the drive messages carried the output: reading only the
+    // signals takes it from the frames, to the same values.
+    let s = analyse(&Recording::read_signals(&dir.join("golden-v1.mcap")).unwrap(), AnalyseOptions::default()).unwrap();
+    assert_eq!(s.gains, a.gains);
+    assert_eq!(s.fitness.value, a.fitness.value);
 }
 
 #[test]
