@@ -131,17 +131,18 @@ fn benchmark_counts_below_their_minimum_fail_clearly() {
 
 #[test]
 fn analyse_reads_a_folder_as_the_recordings_in_it() {
-    let golden = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/golden");
-    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/golden/golden-v1.mcap");
-    let (a, b) =
-        (grainlogic(&["analyse", golden, "--format", "json"]), grainlogic(&["analyse", file, "--format", "json"]));
-    let (mut a, mut b) = (json(&a), json(&b));
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/golden");
+    let files = [format!("{dir}/golden-v1.mcap"), format!("{dir}/golden-v1-drive-output.mcap")];
+    let folder = grainlogic(&["analyse", dir, "--format", "json"]);
+    let named = grainlogic(&["analyse", &files[0], &files[1], "--format", "json"]);
+    let (mut a, mut b) = (json(&folder), json(&named));
     // Everything but the wall time is the same.
-    for v in [&mut a, &mut b] {
+    for v in a.as_array_mut().unwrap().iter_mut().chain(b.as_array_mut().unwrap()) {
         v.as_object_mut().unwrap().remove("seconds");
     }
+    assert_eq!(a.as_array().unwrap().len(), 2);
     assert_eq!(a, b);
-    assert!(a["gains"]["G11"].as_f64().unwrap() > 0.0);
+    assert!(a[0]["gains"]["G11"].as_f64().unwrap() > 0.0);
     let empty = std::env::temp_dir().join(format!("grainlogic-cli-empty-{}", std::process::id()));
     std::fs::create_dir_all(&empty).unwrap();
     fails_with(&["analyse", empty.to_str().unwrap()], &["no .mcap recordings found in", empty.to_str().unwrap()]);

@@ -108,24 +108,29 @@ fn decimated_recordings_keep_every_kth_step() {
 }
 
 #[test]
-fn the_golden_recording_reads_to_its_values() {
+fn the_golden_recordings_read_to_their_values() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/golden");
-    let rec = Recording::read(&dir.join("golden-v1.mcap")).unwrap();
-    assert_eq!(rec.scene.as_ref().unwrap().schema_version, 1);
-    let a = analyse(&rec, AnalyseOptions::default()).unwrap();
-    let want: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("golden-v1.expected.json")).unwrap()).unwrap();
-    for k in ["G11", "G10", "G01"] {
-        assert_eq!(a.gains[k], want["gains"][k].as_f64().unwrap(), "{k}");
+    // golden-v1: written before the drive messages carried the output (its
+    // signals are read from the frames); golden-v1-drive-output: with it.
+    for (name, output_in_drive) in [("golden-v1", false), ("golden-v1-drive-output", true)] {
+        let file = dir.join(format!("{name}.mcap"));
+        let rec = Recording::read(&file).unwrap();
+        assert_eq!(rec.scene.as_ref().unwrap().schema_version, 1);
+        assert_eq!(rec.drives["11"][0].output.is_some(), output_in_drive, "{name}");
+        let a = analyse(&rec, AnalyseOptions::default()).unwrap();
+        let want: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{name}.expected.json"))).unwrap()).unwrap();
+        for k in ["G11", "G10", "G01"] {
+            assert_eq!(a.gains[k], want["gains"][k].as_f64().unwrap(), "{name} {k}");
+        }
+        assert_eq!(a.fitness.value, want["fitness"]["value"].as_f64().unwrap(), "{name}");
+        assert_eq!(a.band_gap.unwrap().width, want["band_gap"]["width"].as_f64().unwrap(), "{name}");
+        assert_eq!(a.genome, want["genome"].as_str().unwrap());
+        // Reading only the signals gives the same values.
+        let s = analyse(&Recording::read_signals(&file).unwrap(), AnalyseOptions::default()).unwrap();
+        assert_eq!(s.gains, a.gains, "{name}");
+        assert_eq!(s.fitness.value, a.fitness.value, "{name}");
     }
-    assert_eq!(a.fitness.value, want["fitness"]["value"].as_f64().unwrap());
-    assert_eq!(a.band_gap.unwrap().width, want["band_gap"]["width"].as_f64().unwrap());
-    assert_eq!(a.genome, want["genome"].as_str().unwrap());
-    // Written before the drive messages carried the output: reading only the
-    // signals takes it from the frames, to the same values.
-    let s = analyse(&Recording::read_signals(&dir.join("golden-v1.mcap")).unwrap(), AnalyseOptions::default()).unwrap();
-    assert_eq!(s.gains, a.gains);
-    assert_eq!(s.fitness.value, a.fitness.value);
 }
 
 #[test]
