@@ -71,8 +71,10 @@ pub fn log_time(t: f64) -> u64 {
     (t * 1e9).round().max(0.0) as u64
 }
 
-/// Frames handed from the simulation to the writer thread in one go.
-const BLOCK_FRAMES: usize = 256;
+/// Frames handed from the simulation to the writer thread in one go; each
+/// block's drive messages and frames make a chunk each (about 0.5 MB of
+/// frames at 30 disks).
+const BLOCK_FRAMES: usize = 1024;
 
 /// Blocks in flight between the simulation and the writer thread.
 const BLOCKS_IN_FLIGHT: usize = 4;
