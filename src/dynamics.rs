@@ -42,6 +42,17 @@ pub struct RunConfig {
     pub drive: Option<std::sync::Arc<[f64]>>,
 }
 
+impl RunConfig {
+    /// The drive table of the run's `steps` steps: the precomputed one when
+    /// it is long enough, else a new one ([`drive_table`]).
+    pub fn drive_table(&self) -> std::borrow::Cow<'_, [f64]> {
+        match self.drive.as_deref().filter(|t| t.len() >= self.steps) {
+            Some(t) => std::borrow::Cow::Borrowed(&t[..self.steps]),
+            None => std::borrow::Cow::Owned(drive_table(self.omega, self.dt, self.steps).to_vec()),
+        }
+    }
+}
+
 /// The drive's phase factor at each step `n < steps`, exactly as the
 /// published code computes it: `sin((omega*dt)*n)`. An input of amplitude
 /// `a` is displaced by `a` times it.
@@ -308,14 +319,7 @@ impl<const L: usize> Steps<'_, '_, L> {
         let mut scratch_y = scratch_x.clone();
         let out = cfg.output;
         let rebuild_at2 = V::splat(self.nb.rebuild_at2());
-        let own;
-        let drive: &[f64] = match cfg.drive.as_deref().filter(|t| t.len() >= cfg.steps) {
-            Some(t) => t,
-            None => {
-                own = drive_table(cfg.omega, dt, cfg.steps);
-                &own
-            }
-        };
+        let drive = cfg.drive_table();
         let (dt_v, dt2h_v, half_dt_v) = (V::splat(dt), V::splat(dt2h), V::splat(half_dt));
         // Whether some particle may have moved past the list's trigger (the
         // first drift is checked in full).

@@ -498,21 +498,14 @@ pub fn drive_signal(base: f64, a: f64, table: &[f64]) -> Vec<f64> {
 
 /// The estimated amplitude of each input when driven.
 fn input_amplitudes(relaxed: &Relaxed, cfg: &RunConfig, a: f64, est: &EstimatorSettings) -> Result<[f64; 2], Error> {
-    let own;
-    let table: &[f64] = match cfg.drive.as_deref().filter(|t| t.len() >= cfg.steps) {
-        Some(t) => t,
-        None => {
-            own = dynamics::drive_table(cfg.omega, cfg.dt, cfg.steps);
-            &own
-        }
-    };
+    let table = cfg.drive_table();
     let mut out = [0.0; 2];
     for (k, &i) in cfg.inputs.iter().enumerate() {
         let base = match cfg.direction {
             Direction::X => relaxed.x[i],
             Direction::Y => relaxed.y[i],
         };
-        out[k] = est.amplitude(&drive_signal(base, a, &table[..cfg.steps]))?;
+        out[k] = est.amplitude(&drive_signal(base, a, &table))?;
     }
     Ok(out)
 }

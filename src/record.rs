@@ -1124,12 +1124,10 @@ impl<'p> Reading<'p> {
                 // without decoding the message (unless drives are kept whole).
                 if !self.keep_frames && case.amplitudes.is_some() {
                     if let Some((p, out)) = drive_signals(data).filter(|(p, _)| p.len() == 8 * case.inputs.len()) {
-                        for (s, b) in case.inputs.iter_mut().zip(p.chunks_exact(8)) {
-                            s.push(f64::from_le_bytes(b.try_into().expect("8 bytes")));
-                        }
-                        if case.output_from_drive {
-                            case.outputs.push(out.unwrap_or(f64::NAN));
-                        }
+                        case.push_drive(
+                            p.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))),
+                            out,
+                        );
                         return Ok(());
                     }
                 }
@@ -1147,12 +1145,7 @@ impl<'p> Reading<'p> {
                         case.outputs.clear();
                     }
                 }
-                for (k, s) in case.inputs.iter_mut().enumerate() {
-                    s.push(d.position.get(k).copied().unwrap_or(f64::NAN));
-                }
-                if case.output_from_drive {
-                    case.outputs.push(d.output.unwrap_or(f64::NAN));
-                }
+                case.push_drive(d.position.iter().copied(), d.output);
                 if self.keep_frames {
                     rec.drives.entry(self.labels[i].clone()).or_default().push(d.clone());
                 }
@@ -1200,6 +1193,19 @@ struct CaseSignals {
     /// Whether the drive messages carry the output (then `outputs` comes
     /// from them and the frames are not read for it).
     output_from_drive: bool,
+}
+
+impl CaseSignals {
+    /// Add one drive message: each input's position (NaN for one the
+    /// message lacks) and, if the drive messages carry it, the output.
+    fn push_drive(&mut self, mut positions: impl Iterator<Item = f64>, output: Option<f64>) {
+        for s in &mut self.inputs {
+            s.push(positions.next().unwrap_or(f64::NAN));
+        }
+        if self.output_from_drive {
+            self.outputs.push(output.unwrap_or(f64::NAN));
+        }
+    }
 }
 
 /// The coordinate of particle `i` in an encoded `Frame` (packed `x` is field
