@@ -19,12 +19,22 @@ pub struct Throughput {
     /// Timed passes over those evaluations; each figure is the fastest
     /// pass (other load on the machine only ever slows a pass down).
     pub repeats: usize,
-    /// Milliseconds per evaluation on one thread.
+    /// Milliseconds per evaluation on one thread, one genome at a time
+    /// ([`Evaluator::evaluate`], as `grainlogic evaluate` runs it).
     pub ms_per_eval_1_thread: f64,
-    /// Evaluations per second on one thread.
+    /// Evaluations per second on one thread, one genome at a time.
     pub evals_per_s_1_thread: f64,
-    /// Evaluations per second on all threads.
+    /// Evaluations per second on all threads, one genome at a time.
     pub evals_per_s_all_threads: f64,
+    /// Milliseconds per evaluation on one thread, genomes evaluated
+    /// [`crate::search::BATCH`] at a time ([`Evaluator::evaluate_many`],
+    /// as searches run them).
+    pub ms_per_eval_batched_1_thread: f64,
+    /// Evaluations per second on one thread, batched.
+    pub evals_per_s_batched_1_thread: f64,
+    /// Evaluations per second on all threads, batched
+    /// ([`crate::search::evaluate_all`]).
+    pub evals_per_s_batched_all_threads: f64,
     /// Threads used for the parallel figure.
     pub threads: usize,
     /// Time steps per evaluation.
@@ -43,17 +53,37 @@ pub fn throughput(ev: &Evaluator, count: usize, seed: u64, repeats: usize) -> Re
     let gs = genomes(ev.scene(), count, seed);
     // Warm up: the shared relaxation, FFT plans, page faults.
     ev.evaluate(first(&gs)?, Options::default())?;
-    let (mut single, mut parallel, mut steps) = (f64::INFINITY, f64::INFINITY, 0);
+    let mut steps = 0;
+    let mut best = [f64::INFINITY; 4];
+    let mut time = |k: usize, f: &mut dyn FnMut() -> Result<(), Error>| -> Result<(), Error> {
+        let t = Instant::now();
+        f()?;
+        best[k] = best[k].min(t.elapsed().as_secs_f64());
+        Ok(())
+    };
+    let batch = crate::search::BATCH;
     for _ in 0..repeats.max(1) {
-        let t = Instant::now();
-        for g in &gs {
-            steps = ev.evaluate(g, Options::default())?.work.steps;
-        }
-        single = single.min(t.elapsed().as_secs_f64());
-        let t = Instant::now();
-        gs.par_iter().map(|g| ev.evaluate(g, Options::default()).map(|_| ())).collect::<Result<Vec<()>, Error>>()?;
-        parallel = parallel.min(t.elapsed().as_secs_f64());
+        time(0, &mut || {
+            for g in &gs {
+                steps = ev.evaluate(g, Options::default())?.work.steps;
+            }
+            Ok(())
+        })?;
+        time(1, &mut || gs.par_iter().try_for_each(|g| ev.evaluate(g, Options::default()).map(|_| ())))?;
+        time(2, &mut || {
+            for c in gs.chunks(batch) {
+                for r in ev.evaluate_many(c) {
+                    r?;
+                }
+            }
+            Ok(())
+        })?;
+        time(3, &mut || match crate::search::evaluate_all(ev, &gs).into_iter().find_map(|r| r.failed) {
+            Some(e) => Err(Error::Invalid(format!("an evaluation failed: {e}"))),
+            None => Ok(()),
+        })?;
     }
+    let [single, parallel, batched, batched_parallel] = best;
     Ok(Throughput {
         scene: ev.loaded.scene.name.clone(),
         evaluations: count,
@@ -61,6 +91,9 @@ pub fn throughput(ev: &Evaluator, count: usize, seed: u64, repeats: usize) -> Re
         ms_per_eval_1_thread: single / count as f64 * 1e3,
         evals_per_s_1_thread: count as f64 / single,
         evals_per_s_all_threads: count as f64 / parallel,
+        ms_per_eval_batched_1_thread: batched / count as f64 * 1e3,
+        evals_per_s_batched_1_thread: count as f64 / batched,
+        evals_per_s_batched_all_threads: count as f64 / batched_parallel,
         threads: rayon::current_num_threads(),
         steps_per_eval: steps,
     })

@@ -1,7 +1,8 @@
 //! Driven dynamics: velocity Verlet with prescribed input displacements.
 //!
 //! Up to four input cases are advanced together as lanes of one run (see
-//! [`crate::kernel`]). The time loop is written once over the arithmetic of
+//! [`crate::kernel`]), of one genome or of several genomes of a scene
+//! ([`run_lanes`]; each lane's result is the one it has in a run alone). The time loop is written once over the arithmetic of
 //! [`crate::simd`] and compiled for the portable baseline and with AVX2 (four
 //! lanes in one register), and the faster one is chosen at run time; all
 //! perform the same IEEE operations in the same order, so they give
@@ -124,8 +125,25 @@ pub struct RunResult {
     pub final_state: [Vec<f64>; 4],
 }
 
-/// Integrate `L` lanes from positions `(x0, y0)` at rest; `amps[l]` holds
-/// lane l's amplitudes of the two inputs.
+/// One lane of a run: which system it integrates, from which packing, with
+/// which input amplitudes.
+#[derive(Debug, Clone, Copy)]
+pub struct LaneSpec<'a> {
+    /// The system (every lane of a run has the same particles, see
+    /// [`crate::kernel::same_particles`]).
+    pub sys: &'a System,
+    /// Starting positions x (at rest).
+    pub x0: &'a [f64],
+    /// Starting positions y.
+    pub y0: &'a [f64],
+    /// The two inputs' amplitudes.
+    pub amps: [f64; 2],
+    /// The lane's label (its case), for messages and observers.
+    pub label: &'a str,
+}
+
+/// Integrate `L` lanes of one system from positions `(x0, y0)` at rest;
+/// `amps[l]` holds lane l's amplitudes of the two inputs.
 pub fn run<const L: usize>(
     sys: &System,
     x0: &[f64],
@@ -135,50 +153,65 @@ pub fn run<const L: usize>(
     labels: [&str; L],
     observer: Option<&mut dyn Observer>,
 ) -> Result<RunResult, Error> {
+    let lanes: [LaneSpec<'_>; L] = std::array::from_fn(|l| LaneSpec { sys, x0, y0, amps: amps[l], label: labels[l] });
+    run_lanes(lanes, cfg, observer)
+}
+
+/// Integrate `L` lanes, each of its own system and packing (for example the
+/// cases of several genomes of one scene). Every lane's arithmetic is the
+/// same as in a run of its system alone: a lane's result does not depend on
+/// the other lanes. The observer, if any, is told lane 0's packing.
+pub fn run_lanes<const L: usize>(
+    lanes: [LaneSpec<'_>; L],
+    cfg: &RunConfig,
+    observer: Option<&mut dyn Observer>,
+) -> Result<RunResult, Error> {
+    let sys = lanes[0].sys;
+    for (l, spec) in lanes.iter().enumerate() {
+        if !crate::kernel::same_particles(sys, spec.sys) || spec.x0.len() != sys.n || spec.y0.len() != sys.n {
+            return Err(Error::Invalid(format!(
+                "lane {l} ({}) of a run has other particles, box or effects than lane 0 ({})",
+                spec.label, lanes[0].label
+            )));
+        }
+    }
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
         if L == 4 {
-            let amps: [[f64; 2]; 4] = std::array::from_fn(|l| amps[l]);
-            let labels: [&str; 4] = std::array::from_fn(|l| labels[l]);
+            let lanes: [LaneSpec<'_>; 4] = std::array::from_fn(|l| lanes[l]);
             // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { run_avx2::<4, crate::simd::Avx4>(sys, x0, y0, cfg, amps, labels, observer) };
+            return unsafe { run_avx2::<4, crate::simd::Avx4>(lanes, cfg, observer) };
         }
         // SAFETY: as above.
-        return unsafe { run_avx2::<L, Pack<L>>(sys, x0, y0, cfg, amps, labels, observer) };
+        return unsafe { run_avx2::<L, Pack<L>>(lanes, cfg, observer) };
     }
-    run_impl::<L, Pack<L>>(sys, x0, y0, cfg, amps, labels, observer)
+    run_impl::<L, Pack<L>>(lanes, cfg, observer)
 }
 
 /// [`run_impl`] compiled with AVX2 enabled.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn run_avx2<const L: usize, V: Lane<L>>(
-    sys: &System,
-    x0: &[f64],
-    y0: &[f64],
+    lanes: [LaneSpec<'_>; L],
     cfg: &RunConfig,
-    amps: [[f64; 2]; L],
-    labels: [&str; L],
     observer: Option<&mut dyn Observer>,
 ) -> Result<RunResult, Error> {
-    run_impl::<L, V>(sys, x0, y0, cfg, amps, labels, observer)
+    run_impl::<L, V>(lanes, cfg, observer)
 }
 
 /// The run, in the arithmetic `V`.
 #[inline(always)]
 fn run_impl<const L: usize, V: Lane<L>>(
-    sys: &System,
-    x0: &[f64],
-    y0: &[f64],
+    specs: [LaneSpec<'_>; L],
     cfg: &RunConfig,
-    amps: [[f64; 2]; L],
-    labels: [&str; L],
     mut observer: Option<&mut dyn Observer>,
 ) -> Result<RunResult, Error> {
+    let sys = specs[0].sys;
+    let systems = specs.map(|s| s.sys);
     let n = sys.n;
     let dt = cfg.dt;
-    let mut x: Lanes<L> = crate::kernel::to_lanes(x0);
-    let mut y: Lanes<L> = crate::kernel::to_lanes(y0);
+    let mut x: Lanes<L> = (0..n).map(|i| specs.map(|s| s.x0[i])).collect();
+    let mut y: Lanes<L> = (0..n).map(|i| specs.map(|s| s.y0[i])).collect();
     let mut motion: Vec<Motion<L>> = (0..n)
         .map(|i| {
             let (vx, vy) = match &cfg.initial_velocity {
@@ -190,8 +223,8 @@ fn run_impl<const L: usize, V: Lane<L>>(
         .collect();
     let mut fx: Lanes<L> = vec![[0.0; L]; n];
     let mut fy: Lanes<L> = vec![[0.0; L]; n];
-    let consts = LaneConstants::<L>::new(sys);
-    let mut nb = Neighbors::<L>::new(sys, cfg.neighbor_list, &x, &y);
+    let consts = LaneConstants::<L>::for_lanes(systems);
+    let mut nb = Neighbors::<L>::for_lanes(systems, cfg.neighbor_list, &x, &y);
     // The first drift uses the forces of the starting configuration (zero, to the relaxation's tolerance, for a
     // relaxed packing, whose published integration starts from a = 0).
     conservative_forces::<L>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
@@ -211,6 +244,8 @@ fn run_impl<const L: usize, V: Lane<L>>(
             min_wall_gap: (f64::INFINITY, 0, 0),
         })
         .collect();
+    let labels = specs.map(|s| s.label);
+    let amps = specs.map(|s| s.amps);
     if let Some(obs) = observer.as_deref_mut() {
         obs.start(&RunInfo {
             dt,
@@ -221,8 +256,8 @@ fn run_impl<const L: usize, V: Lane<L>>(
             direction: cfg.direction,
             labels: labels.iter().map(|s| s.to_string()).collect(),
             amplitudes: amps.to_vec(),
-            x0: x0.to_vec(),
-            y0: y0.to_vec(),
+            x0: specs[0].x0.to_vec(),
+            y0: specs[0].y0.to_vec(),
         });
     }
     // 1. positions (the first drift; each later one closes the previous step)
@@ -231,11 +266,16 @@ fn run_impl<const L: usize, V: Lane<L>>(
         *px = drift(Pack(*px), Pack(m.vx), Pack(m.ax), dt_p, dt2h_p).0;
         *py = drift(Pack(*py), Pack(m.vy), Pack(m.ay), dt_p, dt2h_p).0;
     }
+    // Each lane's inputs: their positions at rest along the drive and across it.
+    let [in1, in2] = cfg.inputs;
+    let rest = specs.map(|s| match cfg.direction {
+        Direction::X => [s.x0[in1], s.x0[in2], s.y0[in1], s.y0[in2]],
+        Direction::Y => [s.y0[in1], s.y0[in2], s.x0[in1], s.x0[in2]],
+    });
     let mut st = Steps {
         sys,
         cfg,
-        x0,
-        y0,
+        rest,
         amps,
         labels,
         consts: &consts,
@@ -286,8 +326,8 @@ struct Motion<const L: usize> {
 struct Steps<'a, 'o, const L: usize> {
     sys: &'a System,
     cfg: &'a RunConfig,
-    x0: &'a [f64],
-    y0: &'a [f64],
+    /// Per lane, the inputs' rest positions along the drive, then across.
+    rest: [[f64; 4]; L],
     amps: [[f64; 2]; L],
     labels: [&'a str; L],
     consts: &'a LaneConstants<L>,
@@ -310,11 +350,6 @@ impl<const L: usize> Steps<'_, '_, L> {
         let dt = cfg.dt;
         let (dt2h, half_dt) = (dt * dt / 2.0, dt / 2.0);
         let [in1, in2] = cfg.inputs;
-        let (x0, y0) = (self.x0, self.y0);
-        let (base1, base2, fix1, fix2) = match cfg.direction {
-            Direction::X => (x0[in1], x0[in2], y0[in1], y0[in2]),
-            Direction::Y => (y0[in1], y0[in2], x0[in1], x0[in2]),
-        };
         let mut scratch_x = if self.observer.is_some() { vec![0.0; n] } else { Vec::new() };
         let mut scratch_y = scratch_x.clone();
         let out = cfg.output;
@@ -328,6 +363,7 @@ impl<const L: usize> Steps<'_, '_, L> {
             let (x, y) = (&mut *self.x, &mut *self.y);
             // 2. drive
             for l in 0..L {
+                let [base1, base2, fix1, fix2] = self.rest[l];
                 let (d1, d2) = (self.amps[l][0] * s + base1, self.amps[l][1] * s + base2);
                 match cfg.direction {
                     Direction::X => {

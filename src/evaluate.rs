@@ -179,6 +179,27 @@ pub struct Options<'a> {
     pub observer: Option<&'a mut dyn Observer>,
 }
 
+/// An evaluation up to its runs (see `Evaluator::setup`).
+struct Setup {
+    t0: Instant,
+    sys: System,
+    relaxed: Arc<Relaxed>,
+    modes: Option<Modes>,
+    cases: Vec<Case>,
+    cfg: RunConfig,
+    est: EstimatorSettings,
+    work: Work,
+}
+
+/// What the runs of an evaluation gave.
+struct Simulated {
+    gains: BTreeMap<String, f64>,
+    extremes: BTreeMap<String, Extremes>,
+    twin: Option<Twin>,
+    adaptive: Option<Adaptive>,
+    traces: Option<Traces>,
+}
+
 /// Evaluates genomes in one scene, sharing what does not depend on the genome.
 pub struct Evaluator {
     /// The scene and its origin.
@@ -259,7 +280,96 @@ impl Evaluator {
     }
 
     /// Evaluate a genome.
-    pub fn evaluate(&self, genome: &Genome, mut opts: Options<'_>) -> Result<Evaluation, Error> {
+    pub fn evaluate(&self, genome: &Genome, opts: Options<'_>) -> Result<Evaluation, Error> {
+        let setup = self.setup(genome, opts.modes, opts.keep_traces)?;
+        self.complete(genome, setup, opts)
+    }
+
+    /// Evaluate genomes of this scene together, in their order, each with
+    /// default [`Options`]: the input cases of all of them are integrated as
+    /// the lanes of as few runs as possible (four lanes each, where one
+    /// evaluation of three cases leaves a lane idle). Every result is the
+    /// one [`Evaluator::evaluate`] gives, bit for bit, except `seconds`,
+    /// which is the whole call's time divided by the number of genomes.
+    pub fn evaluate_many(&self, genomes: &[Genome]) -> Vec<Result<Evaluation, Error>> {
+        const LANES: usize = 4;
+        let t0 = Instant::now();
+        let mut out: Vec<Option<Result<Evaluation, Error>>> = genomes.iter().map(|_| None).collect();
+        // The evaluations that can share runs: cases to simulate, the
+        // scene's fixed-length run, the same time step.
+        let mut batch: Vec<(usize, Setup)> = Vec::new();
+        for (k, g) in genomes.iter().enumerate() {
+            match self.setup(g, false, false) {
+                Err(e) => out[k] = Some(Err(e)),
+                Ok(s) => {
+                    let joins = |first: &Setup| first.cfg.dt.to_bits() == s.cfg.dt.to_bits();
+                    let fits = !s.cases.is_empty()
+                        && self.scene().integration.tolerance.is_none()
+                        && batch.first().is_none_or(|(_, f)| joins(f));
+                    if fits {
+                        batch.push((k, s));
+                    } else {
+                        out[k] = Some(self.complete(g, s, Options::default()));
+                    }
+                }
+            }
+        }
+        let jobs: Vec<(usize, usize)> =
+            batch.iter().enumerate().flat_map(|(b, (_, s))| (0..s.cases.len()).map(move |c| (b, c))).collect();
+        let mut lanes: Vec<Vec<Option<dynamics::LaneResult>>> =
+            batch.iter().map(|(_, s)| vec![None; s.cases.len()]).collect();
+        let amplitude = self.scene().drive.amplitude;
+        for chunk in jobs.chunks(LANES) {
+            let spec = |&(b, c): &(usize, usize)| {
+                let s: &Setup = &batch[b].1;
+                dynamics::LaneSpec {
+                    sys: &s.sys,
+                    x0: &s.relaxed.x,
+                    y0: &s.relaxed.y,
+                    amps: case_amplitudes(s.cases[c], amplitude),
+                    label: s.cases[c].label(),
+                }
+            };
+            // A short last run repeats its first lane.
+            let specs: [dynamics::LaneSpec<'_>; LANES] =
+                std::array::from_fn(|l| spec(chunk.get(l).unwrap_or(&chunk[0])));
+            // A failed run leaves its evaluations to be repeated alone below,
+            // which reports the error of the one that fails.
+            if let Ok(mut run) = dynamics::run_lanes(specs, &batch[chunk[0].0].1.cfg, None) {
+                for (l, &(b, c)) in chunk.iter().enumerate() {
+                    lanes[b][c] = Some(std::mem::take(&mut run.lanes[l]));
+                }
+            }
+        }
+        for ((k, mut s), lanes) in batch.into_iter().zip(lanes) {
+            let g = &genomes[k];
+            let result = match lanes.into_iter().collect::<Option<Vec<_>>>() {
+                Some(lanes) => {
+                    s.work.cases += s.cases.len();
+                    s.work.steps += s.cases.len() * s.cfg.steps;
+                    self.measure(&s.relaxed, &s.cfg, &s.cases, &s.est, &lanes).map(|(gains, extremes)| {
+                        self.conclude(g, s, Simulated { gains, extremes, twin: None, adaptive: None, traces: None })
+                    })
+                }
+                None => self.complete(g, s, Options::default()),
+            };
+            out[k] = Some(result);
+        }
+        let share = t0.elapsed().as_secs_f64() / genomes.len().max(1) as f64;
+        out.into_iter()
+            .map(|r| {
+                let mut r = r.expect("every genome has a result");
+                if let Ok(e) = r.as_mut() {
+                    e.seconds = share;
+                }
+                r
+            })
+            .collect()
+    }
+
+    /// An evaluation up to its dynamics: the system, its relaxation, the
+    /// modes asked for, the run's configuration.
+    fn setup(&self, genome: &Genome, modes_asked: bool, keep: bool) -> Result<Setup, Error> {
         let t0 = Instant::now();
         let scene = self.scene();
         genome.check(scene).map_err(|message| Error::Genome { genome: genome.to_string(), message })?;
@@ -269,11 +379,11 @@ impl Evaluator {
         sys.set_anchors(&relaxed.x, &relaxed.y);
 
         let kind = scene.fitness.kind;
-        let want_modes = opts.modes || fitness::reads_modes(kind);
+        let want_modes = modes_asked || fitness::reads_modes(kind);
         let mode_effects = scene.mode_effects();
         let mut modes = None;
         if want_modes {
-            modes = Some(self.modes(&sys, &relaxed.x, &relaxed.y, &mode_effects, opts.keep_traces, &mut work)?);
+            modes = Some(self.modes(&sys, &relaxed.x, &relaxed.y, &mode_effects, keep, &mut work)?);
         }
         let cases = scene.simulated_cases();
         let dt = if cases.is_empty() {
@@ -318,10 +428,18 @@ impl Evaluator {
                 self.drive.get_or_init(|| (dt, crate::dynamics::drive_table(cfg.omega, dt, cfg.steps)));
             cfg.drive = (made_for.to_bits() == dt.to_bits() && table.len() == cfg.steps).then(|| table.clone());
         }
+        let est = self.estimator_settings(dt);
+        Ok(Setup { t0, sys, relaxed, modes, cases, cfg, est, work })
+    }
+
+    /// An evaluation from its setup: the runs, the gains, the twin.
+    fn complete(&self, genome: &Genome, setup: Setup, mut opts: Options<'_>) -> Result<Evaluation, Error> {
+        let Setup { ref sys, ref relaxed, ref cases, mut cfg, mut est, mut work, .. } = setup;
+        let scene = self.scene();
+        let dt = cfg.dt;
         let mut gains = BTreeMap::new();
         let mut extremes = BTreeMap::new();
         let mut traces = opts.keep_traces.then(Traces::default);
-        let mut est = self.estimator_settings(dt);
         let mut adaptive = None;
         if !cases.is_empty() {
             let mut last = None;
@@ -330,7 +448,7 @@ impl Evaluator {
                 let mut previous: Option<BTreeMap<String, f64>> = None;
                 loop {
                     est = self.settings_for(dt, cfg.steps, Some(Estimator::LockIn));
-                    let this = self.simulate(&sys, &relaxed, &cfg, &cases, &est, None, &mut work)?;
+                    let this = self.simulate(sys, relaxed, &cfg, cases, &est, None, &mut work)?;
                     let g = this.0.clone();
                     last = Some(this);
                     let change =
@@ -353,7 +471,7 @@ impl Evaluator {
             // has to see it happen.
             let (g, ex, run) = match (last, opts.observer.take()) {
                 (Some(done), None) => done,
-                (_, observer) => self.simulate(&sys, &relaxed, &cfg, &cases, &est, observer, &mut work)?,
+                (_, observer) => self.simulate(sys, relaxed, &cfg, cases, &est, observer, &mut work)?,
             };
             gains = g;
             extremes = ex;
@@ -363,13 +481,12 @@ impl Evaluator {
                 }
             }
         }
-        let value = fitness_value(kind, &gains, modes.as_ref().and_then(|m| m.band_gap));
         let twin = match opts.twin {
             Some(eps) if !cases.is_empty() => {
                 // The inputs are not moved, so their drive is the same.
-                let (x, y) = perturbed(&relaxed, eps, &scene.ports.inputs);
-                let moved = Relaxed { x, y, ..(*relaxed).clone() };
-                let (g, _, _) = self.simulate(&sys, &moved, &cfg, &cases, &est, None, &mut work)?;
+                let (x, y) = perturbed(relaxed, eps, &scene.ports.inputs);
+                let moved = Relaxed { x, y, ..(**relaxed).clone() };
+                let (g, _, _) = self.simulate(sys, &moved, &cfg, cases, &est, None, &mut work)?;
                 let worst = g
                     .iter()
                     .map(|(k, v)| {
@@ -391,10 +508,21 @@ impl Evaluator {
             }
             _ => None,
         };
+        let setup = Setup { cfg, est, work, ..setup };
+        Ok(self.conclude(genome, setup, Simulated { gains, extremes, twin, adaptive, traces }))
+    }
+
+    /// The evaluation of a setup whose cases have been simulated.
+    fn conclude(&self, genome: &Genome, setup: Setup, sim: Simulated) -> Evaluation {
+        let scene = self.scene();
+        let Setup { t0, sys: _, relaxed, modes, cases, cfg, est, work } = setup;
+        let Simulated { gains, extremes, twin, adaptive, mut traces } = sim;
+        let kind = scene.fitness.kind;
+        let value = fitness_value(kind, &gains, modes.as_ref().and_then(|m| m.band_gap));
         if let (Some(t), Some(m)) = (traces.as_mut(), modes.as_ref()) {
             t.modes = Some(m.clone());
         }
-        Ok(Evaluation {
+        Evaluation {
             scene: scene.name.clone(),
             preset: self.loaded.preset.clone(),
             genome: genome.to_string(),
@@ -411,7 +539,7 @@ impl Evaluator {
                 residual: relaxed.residual,
                 converged: relaxed.converged,
             },
-            dt,
+            dt: cfg.dt,
             steps: if cases.is_empty() { 0 } else { cfg.steps },
             extremes,
             twin,
@@ -419,7 +547,7 @@ impl Evaluator {
             work,
             seconds: t0.elapsed().as_secs_f64(),
             traces,
-        })
+        }
     }
 
     /// Simulate the cases and measure their gains.
@@ -438,10 +566,24 @@ impl Evaluator {
         let run = run_cases(sys, &relaxed.x, &relaxed.y, cfg, scene.drive.amplitude, cases, observer)?;
         work.cases += cases.len();
         work.steps += cases.len() * cfg.steps;
-        let inputs = input_amplitudes(relaxed, cfg, scene.drive.amplitude, est)?;
+        let (gains, extremes) = self.measure(relaxed, cfg, cases, est, &run.lanes)?;
+        Ok((gains, extremes, run))
+    }
+
+    /// The gains and extremes of simulated cases (`lanes[k]` is `cases[k]`).
+    #[allow(clippy::type_complexity)]
+    fn measure(
+        &self,
+        relaxed: &Relaxed,
+        cfg: &RunConfig,
+        cases: &[Case],
+        est: &EstimatorSettings,
+        lanes: &[dynamics::LaneResult],
+    ) -> Result<(BTreeMap<String, f64>, BTreeMap<String, Extremes>), Error> {
+        let inputs = input_amplitudes(relaxed, cfg, self.scene().drive.amplitude, est)?;
         let mut gains = BTreeMap::new();
         let mut extremes = BTreeMap::new();
-        for (c, lane) in cases.iter().zip(&run.lanes) {
+        for (c, lane) in cases.iter().zip(lanes) {
             gains.insert(c.gain_key().to_string(), gain(est, &lane.output, *c, inputs)?);
             extremes.insert(
                 c.label().to_string(),
@@ -455,7 +597,7 @@ impl Evaluator {
                 },
             );
         }
-        Ok((gains, extremes, run))
+        Ok((gains, extremes))
     }
 
     /// The estimator settings of this scene at time step `dt`.
@@ -534,6 +676,11 @@ fn perturbed(r: &Relaxed, eps: f64, inputs: &[usize; 2]) -> (Vec<f64>, Vec<f64>)
     (x, y)
 }
 
+/// The two inputs' amplitudes in a case: `amplitude` where its bit is 1.
+pub fn case_amplitudes(c: Case, amplitude: f64) -> [f64; 2] {
+    c.bits().map(|on| if on { amplitude } else { 0.0 })
+}
+
 /// Run the given cases as lanes of one run.
 pub fn run_cases(
     sys: &System,
@@ -544,10 +691,7 @@ pub fn run_cases(
     cases: &[Case],
     observer: Option<&mut dyn Observer>,
 ) -> Result<RunResult, Error> {
-    let amp = |c: Case| {
-        let b = c.bits();
-        [if b[0] { amplitude } else { 0.0 }, if b[1] { amplitude } else { 0.0 }]
-    };
+    let amp = |c: Case| case_amplitudes(c, amplitude);
     let label = |c: Case| c.label();
     let mut res = match cases {
         [a] => dynamics::run::<1>(sys, x0, y0, cfg, [amp(*a)], [label(*a)], observer)?,

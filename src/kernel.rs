@@ -3,7 +3,9 @@
 //!
 //! The lanes of one evaluation are its input cases: they share particles,
 //! masses and stiffnesses and differ only in their drive, so one pass over the
-//! pairs serves all of them. The loops are written once in the arithmetic of
+//! pairs serves all of them. Lanes may also belong to different genomes of one
+//! scene (a batch of evaluations): then they share the particles' sizes and
+//! the box, and each lane has its own masses, stiffnesses and packing. The loops are written once in the arithmetic of
 //! [`crate::simd`], and run in four-lane AVX2 registers when the CPU has them
 //! (with the same results, bit for bit, as the portable arithmetic). They
 //! are assembled from the scene's effects only: a system without a tether
@@ -24,8 +26,9 @@ pub struct Pair<const L: usize> {
     pub i: u32,
     /// Second particle.
     pub j: u32,
-    /// Contact stiffness over contact distance, `k / d` (as `k * (1/d)`).
-    pub k_over_d: f64,
+    /// Contact stiffness over contact distance, `k / d` (as `k * (1/d)`),
+    /// in every lane.
+    pub k_over_d: [f64; L],
     /// Inverse contact distance.
     pub inv_d: f64,
     /// 1 where the pair is in that lane's list, 0 where it is not.
@@ -67,6 +70,14 @@ impl<const L: usize> Neighbors<L> {
     /// the pairs closer than `1.2 D` and waits for a move of the whole skin
     /// (`0.2 D`), as the published code does, so it can miss contacts.
     pub fn new(sys: &System, mode: NeighborList, x: &Lanes<L>, y: &Lanes<L>) -> Self {
+        Neighbors::for_lanes([sys; L], mode, x, y)
+    }
+
+    /// [`Neighbors::new`] for lanes of different systems with the same
+    /// particles (see [`same_particles`]): lane l's contact stiffnesses
+    /// come from `systems[l]`.
+    pub fn for_lanes(systems: [&System; L], mode: NeighborList, x: &Lanes<L>, y: &Lanes<L>) -> Self {
+        let sys = systems[0];
         let dmax = sys.max_pair_d();
         let (cutoff, trigger) = match mode {
             NeighborList::Exact => (1.5 * dmax, 0.25 * dmax),
@@ -81,7 +92,7 @@ impl<const L: usize> Neighbors<L> {
                     all.push(Pair {
                         i: i as u32,
                         j: j as u32,
-                        k_over_d: sys.pair_k(i, j) * inv_d,
+                        k_over_d: systems.map(|s| s.pair_k(i, j) * inv_d),
                         inv_d,
                         mask: [0.0; L],
                     });
@@ -281,7 +292,7 @@ fn add_contact_force<const L: usize, V: Lane<L>, const WRAP: bool>(
     let dx = V::load(&x[i]) - V::load(&x[j]);
     let dx = if WRAP { b.wrap(dx) } else { dx };
     let dy = V::load(&y[i]) - V::load(&y[j]);
-    let f = effects::contact_force_factor(V::splat(p.k_over_d), V::splat(p.inv_d), dx * dx + dy * dy);
+    let f = effects::contact_force_factor(V::load(&p.k_over_d), V::splat(p.inv_d), dx * dx + dy * dy);
     let f = f * V::load(&p.mask);
     let (gx, gy) = (f * dx, f * dy);
     (V::load(&fx[i]) + gx).store(&mut fx[i]);
@@ -318,20 +329,25 @@ pub struct LaneConstants<const L: usize> {
 impl<const L: usize> LaneConstants<L> {
     /// Expand a system's constants to `L` lanes.
     pub fn new(sys: &System) -> LaneConstants<L> {
-        let particles = (0..sys.n)
+        LaneConstants::for_lanes([sys; L])
+    }
+
+    /// Lane l's constants from `systems[l]` (systems with the same
+    /// particles, see [`same_particles`]).
+    pub fn for_lanes(systems: [&System; L]) -> LaneConstants<L> {
+        let particles = (0..systems[0].n)
             .map(|i| {
-                let r = sys.radius[i];
-                let (tether, ax, ay) = match sys.effects.tether {
-                    Some(kt) => (effects::tether_stiffness(kt, r), sys.anchor_x[i], sys.anchor_y[i]),
+                let tether = |s: &System| match s.effects.tether {
+                    Some(kt) => (effects::tether_stiffness(kt, s.radius[i]), s.anchor_x[i], s.anchor_y[i]),
                     None => (0.0, 0.0, 0.0),
                 };
                 ParticleConstants {
-                    stiffness: [sys.stiffness[i]; L],
-                    inv_radius: [1.0 / r; L],
-                    tether: [tether; L],
-                    anchor_x: [ax; L],
-                    anchor_y: [ay; L],
-                    inv_mass: [1.0 / sys.mass[i]; L],
+                    stiffness: systems.map(|s| s.stiffness[i]),
+                    inv_radius: systems.map(|s| 1.0 / s.radius[i]),
+                    tether: systems.map(|s| tether(s).0),
+                    anchor_x: systems.map(|s| tether(s).1),
+                    anchor_y: systems.map(|s| tether(s).2),
+                    inv_mass: systems.map(|s| 1.0 / s.mass[i]),
                 }
             })
             .collect();
@@ -408,6 +424,17 @@ pub fn conservative_forces<const L: usize>(
             (*f, *g) = (u.0, v.0);
         }
     })
+}
+
+/// Whether two systems can be lanes of one run: the same particles (number
+/// and sizes), box and effects, so that they share the contact distances,
+/// the neighbour-list geometry and the step loop; masses, stiffnesses and
+/// tether anchors may differ.
+pub fn same_particles(a: &System, b: &System) -> bool {
+    a.n == b.n
+        && a.radius.iter().zip(&b.radius).all(|(r, s)| r.to_bits() == s.to_bits())
+        && a.boundary == b.boundary
+        && a.effects == b.effects
 }
 
 /// Spread one configuration into `L` identical lanes.

@@ -484,20 +484,33 @@ fn run() -> Result<ExitCode> {
                 match format {
                     Format::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
                     Format::Text => {
+                        println!("one genome at a time (as evaluate) | {} genomes at a time, their cases sharing runs (as searches)", grainlogic::search::BATCH);
                         println!(
-                            "{:<24} {:>8} {:>12} {:>14} {:>16}",
-                            "scene", "steps", "ms/eval (1)", "evals/s (1)", "evals/s (all)"
+                            "{:<24} {:>8} {:>12} {:>12} {:>14} | {:>12} {:>12} {:>14}",
+                            "scene",
+                            "steps",
+                            "ms/eval (1)",
+                            "evals/s (1)",
+                            "evals/s (all)",
+                            "ms/eval (1)",
+                            "evals/s (1)",
+                            "evals/s (all)"
                         );
                         for r in &rows {
                             println!(
-                                "{:<24} {:>8} {:>12.3} {:>14.1} {:>11.1} ({} threads)",
+                                "{:<24} {:>8} {:>12.3} {:>12.1} {:>14.1} | {:>12.3} {:>12.1} {:>14.1}",
                                 r.scene,
                                 r.steps_per_eval,
                                 r.ms_per_eval_1_thread,
                                 r.evals_per_s_1_thread,
                                 r.evals_per_s_all_threads,
-                                r.threads
+                                r.ms_per_eval_batched_1_thread,
+                                r.evals_per_s_batched_1_thread,
+                                r.evals_per_s_batched_all_threads,
                             );
+                        }
+                        if let Some(r) = rows.first() {
+                            println!("all threads: {}", r.threads);
                         }
                     }
                 }

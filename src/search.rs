@@ -58,10 +58,18 @@ impl Record {
     }
 }
 
-/// Evaluate genomes in parallel, keeping their order. A failed evaluation
-/// gets fitness 0 and its error in [`Record::failed`].
+/// Genomes evaluated together ([`Evaluator::evaluate_many`]) by one thread:
+/// four evaluations of three cases fill three four-lane runs.
+pub const BATCH: usize = 4;
+
+/// Evaluate genomes in parallel, [`BATCH`] at a time, keeping their order.
+/// A failed evaluation gets fitness 0 and its error in [`Record::failed`].
+/// The results do not depend on the batching or the number of threads.
 pub fn evaluate_all(ev: &Evaluator, genomes: &[Genome]) -> Vec<Record> {
-    genomes.par_iter().map(|g| Record::from_result(g, ev.evaluate(g, Options::default()))).collect()
+    genomes
+        .par_chunks(BATCH)
+        .flat_map_iter(|batch| batch.iter().zip(ev.evaluate_many(batch)).map(|(g, r)| Record::from_result(g, r)))
+        .collect()
 }
 
 /// Receives progress; every method has an empty default.

@@ -255,3 +255,50 @@ fn report_redraws_figures_from_files_alone() {
     let bad = Command::new(bin()).args(["report", "/no/such/run"]).output().unwrap();
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("/no/such/run"));
 }
+
+/// An evaluation's JSON without its wall-clock time.
+fn without_time(e: &grainlogic::evaluate::Evaluation) -> serde_json::Value {
+    let mut v = serde_json::to_value(e).unwrap();
+    v.as_object_mut().unwrap().remove("seconds");
+    v
+}
+
+#[test]
+fn evaluating_genomes_together_gives_each_one_its_own_result_bit_for_bit() {
+    use grainlogic::evaluate::{Evaluator, Options};
+    // Mass presets share one packing, stiffness presets relax each genome;
+    // the G11 variant simulates one case, so four genomes fill one run.
+    let mut g11 = Scene::load("and-stiffness").unwrap();
+    g11.scene.fitness.kind = grainlogic::scene::FitnessKind::G11;
+    let mut scenes: Vec<_> =
+        ["and-mass", "and-stiffness", "xor-mass", "xor-stiffness"].iter().map(|n| Scene::load(n).unwrap()).collect();
+    scenes.push(g11);
+    for loaded in scenes {
+        let name = loaded.scene.name.clone();
+        let ev = Evaluator::new(loaded);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        // Seven genomes (three cases each: five four-lane runs, the last
+        // one short) and a malformed one in their midst.
+        let mut genomes: Vec<Genome> = (0..7).map(|_| Genome::random(ev.scene(), &mut rng)).collect();
+        genomes.insert(3, Genome { bits: vec![1; 29] });
+        // A mass scene's one relaxation is counted by the evaluation that
+        // runs it: run it before both.
+        ev.evaluate(&genomes[0], Options::default()).unwrap();
+        let together = ev.evaluate_many(&genomes);
+        assert_eq!(together.len(), genomes.len());
+        for (g, t) in genomes.iter().zip(&together) {
+            match (ev.evaluate(g, Options::default()), t) {
+                (Ok(alone), Ok(t)) => {
+                    let (a, b) = (without_time(&alone), without_time(t));
+                    let differ: Vec<&String> =
+                        a.as_object().unwrap().iter().filter(|(k, v)| b[k.as_str()] != **v).map(|(k, _)| k).collect();
+                    assert!(differ.is_empty(), "{name}, genome {g}: {differ:?} differ: {a} vs {b}");
+                    assert!(alone.work.cases > 0 && alone.work.steps > 0);
+                }
+                (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string(), "{name}"),
+                (a, b) => panic!("{name}, genome {g}: alone {a:?}, together {b:?}"),
+            }
+        }
+        assert!(together[3].is_err(), "{name}: the malformed genome fails in its place");
+    }
+}
