@@ -407,7 +407,8 @@ impl<const L: usize> Steps<'_, '_, L> {
             }
             let drifts = step + 1 < cfg.steps;
             let nb = &*self.nb;
-            let mut past = 0;
+            // The largest squared move of a particle in each lane.
+            let mut travel = V::splat(0.0);
             let forces = self.fx.iter_mut().zip(self.fy.iter_mut());
             let state = x.iter_mut().zip(y.iter_mut()).zip(self.motion.iter_mut());
             for (i, (((px, py), m), (f, g))) in state.zip(forces).enumerate().take(n) {
@@ -428,10 +429,10 @@ impl<const L: usize> Steps<'_, '_, L> {
                     qy = drift(qy, vy, ay, dt_v, dt2h_v);
                     qx.store(px);
                     qy.store(py);
-                    past |= nb.moved(i, qx, qy, rebuild_at2);
+                    travel = travel.max(nb.travel2(i, qx, qy));
                 }
             }
-            moved = past != 0;
+            moved = travel.at_least(rebuild_at2) != 0;
         }
         Ok(())
     }

@@ -184,9 +184,16 @@ impl<const L: usize> Neighbors<L> {
     /// the same, and a longer one is not mistaken for a short one.
     #[inline(always)]
     pub fn moved<V: Lane<L>>(&self, i: usize, x: V, y: V, rebuild_at2: V) -> u32 {
+        self.travel2(i, x, y).at_least(rebuild_at2)
+    }
+
+    /// The squared move of particle `i` at `(x, y)` since the last build, in
+    /// every lane (see [`Neighbors::moved`]).
+    #[inline(always)]
+    pub fn travel2<V: Lane<L>>(&self, i: usize, x: V, y: V) -> V {
         let dx = x - V::load(&self.saved_x[i]);
         let dy = y - V::load(&self.saved_y[i]);
-        (dx * dx + dy * dy).at_least(rebuild_at2)
+        dx * dx + dy * dy
     }
 
     /// Rebuild the lanes whose particles have moved far enough; returns

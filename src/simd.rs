@@ -22,6 +22,8 @@ pub trait Real: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Se
     fn above(self, t: Self, a: Self) -> Self;
     /// `if self < t { a } else { 0 }`.
     fn below(self, t: Self, a: Self) -> Self;
+    /// `if self > o { self } else { o }` (so a NaN `self` gives `o`).
+    fn max(self, o: Self) -> Self;
 }
 
 /// `L` lanes of numbers kept in memory as `[f64; L]`.
@@ -67,6 +69,14 @@ impl Real for f64 {
             0.0
         }
     }
+    #[inline(always)]
+    fn max(self, o: f64) -> f64 {
+        if self > o {
+            self
+        } else {
+            o
+        }
+    }
 }
 
 /// `L` numbers operated on one at a time (the compiler may vectorise).
@@ -109,6 +119,10 @@ impl<const L: usize> Real for Pack<L> {
     #[inline(always)]
     fn below(self, t: Self, a: Self) -> Self {
         Pack(std::array::from_fn(|l| self.0[l].below(t.0[l], a.0[l])))
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        Pack(std::array::from_fn(|l| Real::max(self.0[l], o.0[l])))
     }
 }
 
@@ -194,6 +208,12 @@ mod avx {
         fn below(self, t: Avx4, a: Avx4) -> Avx4 {
             // SAFETY: see the type's documentation.
             Avx4(unsafe { _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(self.0, t.0), a.0) })
+        }
+        #[inline(always)]
+        fn max(self, o: Avx4) -> Avx4 {
+            // `vmaxpd a, b` is `a > b ? a : b`, as `f64::max` above.
+            // SAFETY: see the type's documentation.
+            Avx4(unsafe { _mm256_max_pd(self.0, o.0) })
         }
     }
 
