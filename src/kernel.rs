@@ -29,6 +29,9 @@ pub struct Pair<const L: usize> {
     /// Contact stiffness over contact distance, `k / d` (as `k * (1/d)`),
     /// in every lane.
     pub k_over_d: [f64; L],
+    /// `k_over_d` where the pair is in that lane's list, 0 where it is not:
+    /// what the force loop multiplies by.
+    pub k_listed: [f64; L],
     /// Inverse contact distance.
     pub inv_d: f64,
     /// 1 where the pair is in that lane's list, 0 where it is not.
@@ -93,6 +96,7 @@ impl<const L: usize> Neighbors<L> {
                         i: i as u32,
                         j: j as u32,
                         k_over_d: systems.map(|s| s.pair_k(i, j) * inv_d),
+                        k_listed: [0.0; L],
                         inv_d,
                         mask: [0.0; L],
                     });
@@ -142,6 +146,7 @@ impl<const L: usize> Neighbors<L> {
             let dx = b.wrap(x[j][l] - x[i][l]);
             let listed = dy.abs() < cutoff && dx.abs() < cutoff && dx * dx + dy * dy < self.cutoff2;
             p.mask[l] = if listed { 1.0 } else { 0.0 };
+            p.k_listed[l] = if listed { p.k_over_d[l] } else { 0.0 };
         }
         for i in 0..sys.n {
             self.saved_x[i][l] = x[i][l];
@@ -299,8 +304,8 @@ fn add_contact_force<const L: usize, V: Lane<L>, const WRAP: bool>(
     let dx = V::load(&x[i]) - V::load(&x[j]);
     let dx = if WRAP { b.wrap(dx) } else { dx };
     let dy = V::load(&y[i]) - V::load(&y[j]);
-    let f = effects::contact_force_factor(V::load(&p.k_over_d), V::splat(p.inv_d), dx * dx + dy * dy);
-    let f = f * V::load(&p.mask);
+    // An unlisted pair's factor is 0, as if the force were masked out.
+    let f = effects::contact_force_factor(V::load(&p.k_listed), V::splat(p.inv_d), dx * dx + dy * dy);
     let (gx, gy) = (f * dx, f * dy);
     (V::load(&fx[i]) + gx).store(&mut fx[i]);
     (V::load(&fy[i]) + gy).store(&mut fy[i]);
