@@ -517,7 +517,7 @@ fn track_extremes<const L: usize>(
 ) {
     let b = sys.boundary;
     for (l, lr) in lanes.iter_mut().enumerate() {
-        for p in &nb.pairs {
+        for p in nb.listed(l) {
             let (i, j) = (p.i as usize, p.j as usize);
             let dx = b.wrap(x[i][l] - x[j][l]);
             let dy = y[i][l] - y[j][l];

@@ -41,7 +41,11 @@ pub struct Pair<const L: usize> {
 /// Per-lane Verlet neighbour lists, merged into one pair list with masks.
 ///
 /// The merged list holds each pair once (`i < j`); the force loop walks it
-/// once per step.
+/// once per step. Pairs come in fixed groups of four ([`Quad`]), the unit in
+/// which the force loop computes inverse distances; a group is in the merged
+/// list when some lane lists one of its pairs. The groups are made once from
+/// the lattice sites, so that a pair's group, and hence its arithmetic, is
+/// the same whichever lanes share the run.
 #[derive(Debug, Clone)]
 pub struct Neighbors<const L: usize> {
     mode: NeighborList,
@@ -50,13 +54,12 @@ pub struct Neighbors<const L: usize> {
     trigger2: f64,
     saved_x: Lanes<L>,
     saved_y: Lanes<L>,
-    /// Every pair i < j of the system with its constants; `mask` holds which
-    /// lanes list it.
-    all: Vec<Pair<L>>,
-    /// The merged list: the pairs some lane lists; the first `image_free`
-    /// of them need no minimum image (see `merge`).
-    pub pairs: Vec<Pair<L>>,
-    image_free: usize,
+    /// Every pair i < j of the system with its constants, neighbours on the
+    /// lattice first, in groups of four; `mask` holds which lanes list a pair.
+    all: Vec<Group<L>>,
+    /// The merged list: the groups with a pair some lane lists (a pair of
+    /// such a group that no lane lists has mask and `k_listed` 0).
+    pub groups: Vec<Group<L>>,
     /// The x separation below which a pair's minimum image is the pair
     /// itself until the next merge (infinite without a periodic x).
     image_free_below: f64,
@@ -87,12 +90,12 @@ impl<const L: usize> Neighbors<L> {
             NeighborList::Published => (1.2 * dmax, 0.2 * dmax),
         };
         let n = sys.n;
-        let mut all = Vec::new();
+        let mut pairs = Vec::new();
         if sys.effects.contact {
             for i in 0..n {
                 for j in i + 1..n {
                     let inv_d = 1.0 / sys.pair_d(i, j);
-                    all.push(Pair {
+                    pairs.push(Pair {
                         i: i as u32,
                         j: j as u32,
                         k_over_d: systems.map(|s| s.pair_k(i, j) * inv_d),
@@ -102,7 +105,27 @@ impl<const L: usize> Neighbors<L> {
                     });
                 }
             }
+            // Neighbours on the lattice first, so that the groups of four
+            // hold the pairs that touch and the merged list little else.
+            let b = &sys.boundary;
+            let apart = |p: &Pair<L>| {
+                let (i, j) = (p.i as usize, p.j as usize);
+                let (dx, dy) = (b.wrap(sys.site_x[j] - sys.site_x[i]), sys.site_y[j] - sys.site_y[i]);
+                dx * dx + dy * dy >= cutoff * cutoff
+            };
+            pairs.sort_by_key(apart);
         }
+        // The last group is padded with a pair of zero stiffness that no
+        // lane ever lists.
+        let pad = Pair { i: 0, j: 1, k_over_d: [0.0; L], k_listed: [0.0; L], inv_d: 1.0, mask: [0.0; L] };
+        let all: Vec<Group<L>> = pairs
+            .chunks(4)
+            .map(|c| Group {
+                pairs: std::array::from_fn(|k| c.get(k).copied().unwrap_or(pad)),
+                len: c.len(),
+                wrap: true,
+            })
+            .collect();
         let mut nb = Neighbors {
             mode,
             n,
@@ -111,8 +134,7 @@ impl<const L: usize> Neighbors<L> {
             saved_x: x.clone(),
             saved_y: y.clone(),
             all,
-            pairs: Vec::new(),
-            image_free: 0,
+            groups: Vec::new(),
             // While a list is in use each particle is at most the trigger
             // from its lane's last build, as it was at the merge: from the
             // merge on, a separation changes by at most four triggers.
@@ -140,13 +162,16 @@ impl<const L: usize> Neighbors<L> {
     fn build_lane(&mut self, sys: &System, l: usize, x: &[[f64; L]], y: &[[f64; L]]) {
         let b = &sys.boundary;
         let cutoff = self.cutoff2.sqrt();
-        for p in self.all.iter_mut() {
-            let (i, j) = (p.i as usize, p.j as usize);
-            let dy = y[j][l] - y[i][l];
-            let dx = b.wrap(x[j][l] - x[i][l]);
-            let listed = dy.abs() < cutoff && dx.abs() < cutoff && dx * dx + dy * dy < self.cutoff2;
-            p.mask[l] = if listed { 1.0 } else { 0.0 };
-            p.k_listed[l] = if listed { p.k_over_d[l] } else { 0.0 };
+        for g in self.all.iter_mut() {
+            let len = g.len;
+            for p in &mut g.pairs[..len] {
+                let (i, j) = (p.i as usize, p.j as usize);
+                let dy = y[j][l] - y[i][l];
+                let dx = b.wrap(x[j][l] - x[i][l]);
+                let listed = dy.abs() < cutoff && dx.abs() < cutoff && dx * dx + dy * dy < self.cutoff2;
+                p.mask[l] = if listed { 1.0 } else { 0.0 };
+                p.k_listed[l] = if listed { p.k_over_d[l] } else { 0.0 };
+            }
         }
         for i in 0..sys.n {
             self.saved_x[i][l] = x[i][l];
@@ -155,19 +180,25 @@ impl<const L: usize> Neighbors<L> {
         self.builds += 1;
     }
 
-    /// Collect the pairs some lane lists: first those whose x separation is
-    /// so far below half the box in every lane that it cannot reach it
-    /// before the next merge (their minimum image is the pair itself, and
-    /// the force loop skips [`Boundary::wrap`] for them, which would return
-    /// the separation unchanged), then the others.
+    /// Collect the groups with a pair some lane lists, in their fixed order,
+    /// noting those whose every pair has an x separation so far below half
+    /// the box in every lane that it cannot reach it before the next merge:
+    /// their minimum image is the pair itself, and the force loop skips
+    /// [`Boundary::wrap`] for them (which would return the same separation).
     fn merge(&mut self, x: &Lanes<L>) {
-        self.pairs.clear();
+        self.groups.clear();
         let below = self.image_free_below;
-        let image_free = |p: &&Pair<L>| (0..L).all(|l| (x[p.i as usize][l] - x[p.j as usize][l]).abs() < below);
-        let listed = || self.all.iter().filter(|p| p.mask.iter().any(|&m| m != 0.0));
-        self.pairs.extend(listed().filter(image_free));
-        self.image_free = self.pairs.len();
-        self.pairs.extend(listed().filter(|p| !image_free(p)));
+        let image_free = |p: &Pair<L>| (0..L).all(|l| (x[p.i as usize][l] - x[p.j as usize][l]).abs() < below);
+        for g in &self.all {
+            if g.real().iter().any(|p| p.mask.iter().any(|&m| m != 0.0)) {
+                self.groups.push(Group { wrap: !g.real().iter().all(image_free), ..*g });
+            }
+        }
+    }
+
+    /// The pairs lane `l` lists.
+    pub fn listed(&self, l: usize) -> impl Iterator<Item = &Pair<L>> {
+        self.groups.iter().flat_map(|g| g.real()).filter(move |p| p.mask[l] != 0.0)
     }
 
     /// The squared move since the last build at which a lane's list is
@@ -258,11 +289,10 @@ impl<const L: usize> Neighbors<L> {
         self.add_contact_forces_in::<Pack<L>>(x, y, fx, fy, b);
     }
 
-    /// [`Neighbors::add_contact_forces`] in the arithmetic `V`: a loop over
-    /// the pairs that need no minimum image, then one over those that do,
-    /// each adding a pair's force to both its particles in memory (a loop
-    /// over all pairs has one predictable exit per pass, where a loop per
-    /// particle would exit unpredictably after its few pairs).
+    /// [`Neighbors::add_contact_forces`] in the arithmetic `V`: one loop over
+    /// the groups, each adding its pairs' forces to both their particles in
+    /// memory (a loop over all pairs has one predictable exit per pass, where
+    /// a loop per particle would exit unpredictably after its few pairs).
     #[inline(always)]
     pub fn add_contact_forces_in<V: Lane<L>>(
         &self,
@@ -274,39 +304,85 @@ impl<const L: usize> Neighbors<L> {
     ) {
         let n = self.n;
         let (x, y, fx, fy) = (&x[..n], &y[..n], &mut fx[..n], &mut fy[..n]);
-        let (near, across) = self.pairs.split_at(self.image_free);
-        for p in near {
-            add_contact_force::<L, V, false>(p, x, y, fx, fy, b);
-        }
-        for p in across {
-            add_contact_force::<L, V, true>(p, x, y, fx, fy, b);
+        for g in &self.groups {
+            if g.wrap {
+                add_group_forces::<L, V, true>(&g.pairs, x, y, fx, fy, b);
+            } else {
+                add_group_forces::<L, V, false>(&g.pairs, x, y, fx, fy, b);
+            }
         }
     }
 }
 
-/// One pair's force added to both its particles; `WRAP` takes the minimum
-/// image of the x separation.
+/// A fixed group of four pairs, the unit of the force loop (see
+/// [`Neighbors`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Group<const L: usize> {
+    /// The pairs; after the first `len`, padding that no lane lists.
+    pub pairs: [Pair<L>; 4],
+    /// The number of real pairs.
+    pub len: usize,
+    /// Whether the force loop takes the minimum image (set by the merge).
+    wrap: bool,
+}
+
+impl<const L: usize> Group<L> {
+    /// The real pairs.
+    pub fn real(&self) -> &[Pair<L>] {
+        &self.pairs[..self.len]
+    }
+}
+
+/// The forces of a group of pairs added to both their particles, with the
+/// four inverse distances computed together ([`effects::inverse_roots4`]).
 #[inline(always)]
-fn add_contact_force<const L: usize, V: Lane<L>, const WRAP: bool>(
-    p: &Pair<L>,
+fn add_group_forces<const L: usize, V: Lane<L>, const WRAP: bool>(
+    pairs: &[Pair<L>; 4],
     x: &[[f64; L]],
     y: &[[f64; L]],
     fx: &mut [[f64; L]],
     fy: &mut [[f64; L]],
     b: &Boundary,
 ) {
+    let [p0, p1, p2, p3] = pairs;
+    let sep = |p: &Pair<L>| separation::<L, V, WRAP>(p, x, y, b);
+    let d = [sep(p0), sep(p1), sep(p2), sep(p3)];
+    let inv = effects::inverse_roots4([d[0].2, d[1].2, d[2].2, d[3].2]);
+    apply_contact_force(p0, d[0], inv[0], fx, fy);
+    apply_contact_force(p1, d[1], inv[1], fx, fy);
+    apply_contact_force(p2, d[2], inv[2], fx, fy);
+    apply_contact_force(p3, d[3], inv[3], fx, fy);
+}
+
+/// A pair's separation `(dx, dy, r^2)`; `WRAP` takes the minimum image of
+/// the x separation.
+#[inline(always)]
+fn separation<const L: usize, V: Lane<L>, const WRAP: bool>(
+    p: &Pair<L>,
+    x: &[[f64; L]],
+    y: &[[f64; L]],
+    b: &Boundary,
+) -> (V, V, V) {
     let (i, j) = (p.i as usize, p.j as usize);
-    let n = x.len();
-    // Every listed pair indexes particles of this system (`new` builds them
-    // so) and the four slices have its length; the check lets the compiler
-    // drop the bounds checks below.
-    assert!(i < n && j < n && y.len() == n && fx.len() == n && fy.len() == n);
     let dx = V::load(&x[i]) - V::load(&x[j]);
     let dx = if WRAP { b.wrap(dx) } else { dx };
     let dy = V::load(&y[i]) - V::load(&y[j]);
-    // An unlisted pair's factor is 0, as if the force were masked out.
-    let f = effects::contact_force_factor(V::load(&p.k_listed), V::splat(p.inv_d), dx * dx + dy * dy);
-    let (gx, gy) = (f * dx, f * dy);
+    (dx, dy, dx * dx + dy * dy)
+}
+
+/// A pair's force at separation `d` and inverse distance `inv_r`, added to
+/// both its particles.
+#[inline(always)]
+fn apply_contact_force<const L: usize, V: Lane<L>>(
+    p: &Pair<L>,
+    d: (V, V, V),
+    inv_r: V,
+    fx: &mut [[f64; L]],
+    fy: &mut [[f64; L]],
+) {
+    let (i, j) = (p.i as usize, p.j as usize);
+    let f = effects::contact_force_factor_at(V::load(&p.k_listed), V::splat(p.inv_d), inv_r);
+    let (gx, gy) = (f * d.0, f * d.1);
     (V::load(&fx[i]) + gx).store(&mut fx[i]);
     (V::load(&fy[i]) + gy).store(&mut fy[i]);
     (V::load(&fx[j]) - gx).store(&mut fx[j]);
@@ -438,8 +514,8 @@ pub fn conservative_forces<const L: usize>(
     })
 }
 
-/// Whether two systems can be lanes of one run: the same particles (number
-/// and sizes), box and effects, so that they share the contact distances,
+/// Whether two systems can be lanes of one run: the same particles (number,
+/// sizes and lattice sites), box and effects, so that they share the contact distances,
 /// the neighbour-list geometry and the step loop; masses, stiffnesses and
 /// tether anchors may differ.
 pub fn same_particles(a: &System, b: &System) -> bool {
@@ -447,6 +523,8 @@ pub fn same_particles(a: &System, b: &System) -> bool {
         && a.radius.iter().zip(&b.radius).all(|(r, s)| r.to_bits() == s.to_bits())
         && a.boundary == b.boundary
         && a.effects == b.effects
+        && a.site_x == b.site_x
+        && a.site_y == b.site_y
 }
 
 /// Spread one configuration into `L` identical lanes.

@@ -64,8 +64,29 @@ pub mod effects {
     /// ([`Real`]).
     #[inline(always)]
     pub fn contact_force_factor<T: Real>(k_over_d: T, inv_d: T, r2: T) -> T {
-        let inv_r = T::splat(1.0) / r2.sqrt();
+        contact_force_factor_at(k_over_d, inv_d, T::splat(1.0) / r2.sqrt())
+    }
+
+    /// [`contact_force_factor`] from the inverse distance `inv_r = 1/r`.
+    #[inline(always)]
+    pub fn contact_force_factor_at<T: Real>(k_over_d: T, inv_d: T, inv_r: T) -> T {
         k_over_d * (inv_r - inv_d).positive_part()
+    }
+
+    /// The inverse square roots of four numbers with five operations of the
+    /// divider (four roots and one division) instead of eight:
+    /// `1/sqrt(a0) = sqrt(a1) / (sqrt(a0) sqrt(a1))`, and the two products
+    /// share one division. Each is within a few units in the last place of
+    /// the correctly rounded value (the error of a root common to numerator
+    /// and denominator cancels); the force loops compute the contacts' `1/r`
+    /// four pairs at a time this way, as the divider bounds their speed.
+    #[inline(always)]
+    pub fn inverse_roots4<T: Real>(a: [T; 4]) -> [T; 4] {
+        let u = [a[0].sqrt(), a[1].sqrt(), a[2].sqrt(), a[3].sqrt()];
+        let (p, q) = (u[0] * u[1], u[2] * u[3]);
+        let w = T::splat(1.0) / (p * q);
+        let (ip, iq) = (q * w, p * w);
+        [u[1] * ip, u[0] * ip, u[3] * iq, u[2] * iq]
     }
 
     /// Contact Hessian block `H = (k/d^2) n n^T - k (1 - r/d)/(d r) (I - n n^T)`.

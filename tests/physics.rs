@@ -316,3 +316,24 @@ fn four_lanes_and_one_lane_integrate_identically() {
         );
     }
 }
+
+#[test]
+fn four_inverse_roots_together_are_within_a_few_ulp() {
+    use grainlogic::system::effects::inverse_roots4;
+    // Squared contact distances over many scales, and a deterministic spread.
+    let mut worst = 0.0f64;
+    let mut v = 0.37f64;
+    for k in 0..20_000 {
+        v = (v * 3.9 * (1.0 - v)).clamp(1e-3, 1.0 - 1e-3); // logistic map
+        let scale = 10f64.powi(k % 9 - 4);
+        let a = [v * scale, (1.0 - v) * scale, (0.5 + v) * scale, (2.0 - v) * scale];
+        let inv = inverse_roots4(a);
+        for (x, r) in a.iter().zip(inv) {
+            let exact = 1.0 / x.sqrt();
+            worst = worst.max(((r - exact) / exact).abs() / f64::EPSILON);
+        }
+    }
+    eprintln!("worst error of inverse_roots4: {worst:.2} epsilon");
+    assert!(worst <= 4.0, "worst error {worst} units of epsilon");
+    assert!(worst > 0.0, "the shared division rounds differently from 1/sqrt somewhere");
+}
