@@ -359,6 +359,9 @@ impl<const L: usize> Steps<'_, '_, L> {
         // Whether some particle may have moved past the list's trigger (the
         // first drift is checked in full).
         let mut moved = true;
+        // Whether the tether's x displacement needs its minimum image (the
+        // same forces either way; skipped where it cannot change them).
+        let mut tether_wrap = TETHER && !self.nb.tethers_image_free(b, self.consts);
         for (step, &s) in drive[..cfg.steps].iter().enumerate() {
             let (x, y) = (&mut *self.x, &mut *self.y);
             // 2. drive
@@ -397,10 +400,10 @@ impl<const L: usize> Steps<'_, '_, L> {
             // particles, their own forces, 4. velocities and the next step's
             // 1. positions, noting whether a list has to be rebuilt. The drive
             // moves the inputs after that pass; they are checked here.
-            if moved {
-                self.nb.update(sys, x, y);
-            } else {
-                self.nb.update_checking(sys, x, y, cfg.inputs);
+            let rebuilt =
+                if moved { self.nb.update(sys, x, y) } else { self.nb.update_checking(sys, x, y, cfg.inputs) };
+            if TETHER && rebuilt {
+                tether_wrap = !self.nb.tethers_image_free(b, self.consts);
             }
             if sys.effects.contact {
                 self.nb.add_contact_forces_in::<V>(x, y, self.fx, self.fy, b);
@@ -414,7 +417,8 @@ impl<const L: usize> Steps<'_, '_, L> {
             for (i, (((px, py), m), (f, g))) in state.zip(forces).enumerate().take(n) {
                 let c = &self.consts.particles[i];
                 let (mut qx, mut qy) = (V::load(px), V::load(py));
-                let (fxi, fyi) = particle_force::<L, V, WALLS, TETHER>(b, c, qx, qy, (V::load(f), V::load(g)));
+                let (fxi, fyi) =
+                    particle_force::<L, V, WALLS, TETHER>(b, c, qx, qy, (V::load(f), V::load(g)), tether_wrap);
                 V::splat(0.0).store(f);
                 V::splat(0.0).store(g);
                 let inv_m = V::load(&c.inv_mass);

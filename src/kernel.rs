@@ -201,6 +201,24 @@ impl<const L: usize> Neighbors<L> {
         self.groups.iter().flat_map(|g| g.real()).filter(move |p| p.mask[l] != 0.0)
     }
 
+    /// Whether, as long as the lists are in use, every particle of every
+    /// lane stays closer than half the box in x to its tether anchor, so
+    /// that the tether's minimum image is its displacement itself: while a
+    /// list is in use each particle is within the trigger of where it was
+    /// at its lane's last build. Always true without a periodic x (where
+    /// the minimum image is the identity), false without contacts (no
+    /// lists are kept then).
+    pub fn tethers_image_free(&self, b: &Boundary, c: &LaneConstants<L>) -> bool {
+        if !b.periodic_x {
+            return true;
+        }
+        if self.all.is_empty() {
+            return false;
+        }
+        let limit = 0.5 * b.lx - 2.0 * self.trigger2.sqrt();
+        self.saved_x.iter().zip(&c.particles).all(|(s, p)| (0..L).all(|l| (s[l] - p.anchor_x[l]).abs() < limit))
+    }
+
     /// The squared move since the last build at which a lane's list is
     /// rebuilt: `Published` rebuilds at a move of the trigger itself, `Exact`
     /// past it.
@@ -448,6 +466,9 @@ impl<const L: usize> LaneConstants<L> {
 /// definition), added to `f` (its contact forces), in the arithmetic `V`.
 /// The effects are compile-time flags so that a loop over the particles
 /// carries no code, and no branch, for an effect the system does not use.
+/// `tether_wrap` false skips the minimum image of the tether's x
+/// displacement, for a caller that knows it to be the displacement itself
+/// ([`Neighbors::tethers_image_free`]).
 #[inline(always)]
 pub fn particle_force<const L: usize, V: Lane<L>, const WALLS: bool, const TETHER: bool>(
     b: &Boundary,
@@ -455,6 +476,7 @@ pub fn particle_force<const L: usize, V: Lane<L>, const WALLS: bool, const TETHE
     x: V,
     y: V,
     f: (V, V),
+    tether_wrap: bool,
 ) -> (V, V) {
     let (mut fx, mut fy) = f;
     if WALLS {
@@ -463,7 +485,8 @@ pub fn particle_force<const L: usize, V: Lane<L>, const WALLS: bool, const TETHE
     }
     if TETHER {
         let s = V::load(&c.tether);
-        fx = fx - s * b.wrap(x - V::load(&c.anchor_x));
+        let u = x - V::load(&c.anchor_x);
+        fx = fx - s * if tether_wrap { b.wrap(u) } else { u };
         fy = fy - s * (y - V::load(&c.anchor_y));
     }
     (fx, fy)
@@ -508,7 +531,8 @@ pub fn conservative_forces<const L: usize>(
     let b = &sys.boundary;
     with_effects!(sys, |WALLS, TETHER| {
         for (((c, f), g), (x, y)) in c.particles.iter().zip(fx.iter_mut()).zip(fy.iter_mut()).zip(x.iter().zip(y)) {
-            let (u, v) = particle_force::<L, Pack<L>, WALLS, TETHER>(b, c, Pack(*x), Pack(*y), (Pack(*f), Pack(*g)));
+            let (u, v) =
+                particle_force::<L, Pack<L>, WALLS, TETHER>(b, c, Pack(*x), Pack(*y), (Pack(*f), Pack(*g)), true);
             (*f, *g) = (u.0, v.0);
         }
     })

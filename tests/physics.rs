@@ -337,3 +337,49 @@ fn four_inverse_roots_together_are_within_a_few_ulp() {
     assert!(worst <= 4.0, "worst error {worst} units of epsilon");
     assert!(worst > 0.0, "the shared division rounds differently from 1/sqrt somewhere");
 }
+
+#[test]
+fn the_tether_skips_its_minimum_image_only_where_it_is_the_identity() {
+    let (mut sys, x, y) = messy_system();
+    assert!(sys.boundary.periodic_x);
+    let (xl, yl) = (to_lanes::<4>(&x), to_lanes::<4>(&y));
+    let nb = Neighbors::<4>::new(&sys, NeighborList::Exact, &xl, &yl);
+    let b = sys.boundary;
+    assert!(nb.tethers_image_free(&b, &LaneConstants::<4>::new(&sys)), "anchors 0.001 from the disks");
+    // One anchor half a box away: its displacement needs the minimum image.
+    let mut ax = sys.anchor_x.clone();
+    ax[7] += 0.5 * b.lx;
+    let ay = sys.anchor_y.clone();
+    sys.set_anchors(&ax, &ay);
+    let c = LaneConstants::<4>::new(&sys);
+    assert!(!nb.tethers_image_free(&b, &c));
+    // Without contacts no lists are kept, so nothing is known.
+    let mut loose = sys.clone();
+    loose.effects.contact = false;
+    let nb0 = Neighbors::<4>::new(&loose, NeighborList::Exact, &xl, &yl);
+    sys.set_anchors(&x, &y);
+    assert!(!nb0.tethers_image_free(&b, &LaneConstants::<4>::new(&sys)));
+    // With and without the image, the tether force is the same where the
+    // image is free, and not where it is not.
+    let force = |sys: &System, wrap: bool| {
+        use grainlogic::simd::Pack;
+        let c = LaneConstants::<4>::new(sys);
+        let zero = (Pack([0.0; 4]), Pack([0.0; 4]));
+        let (fx, _) = grainlogic::kernel::particle_force::<4, Pack<4>, false, true>(
+            &b,
+            &c.particles[7],
+            Pack(xl[7]),
+            Pack(yl[7]),
+            zero,
+            wrap,
+        );
+        fx.0[0]
+    };
+    let near: Vec<f64> = x.iter().map(|v| v - 0.003).collect();
+    sys.set_anchors(&near, &y);
+    assert!(force(&sys, true) != 0.0 && force(&sys, true) == force(&sys, false));
+    let mut far = near.clone();
+    far[7] += 0.5 * b.lx + 0.01;
+    sys.set_anchors(&far, &y);
+    assert!(force(&sys, true) != force(&sys, false));
+}
