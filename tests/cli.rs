@@ -1,19 +1,13 @@
 //! The command line as a user meets it: presets, round trips, JSON keys,
 //! work counters, and clear errors for bad input.
 
-use std::path::PathBuf;
+mod common;
+
+use common::Scratch;
 use std::process::{Command, Output};
 
 fn grainlogic(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_grainlogic")).args(args).output().expect("runs")
-}
-
-fn tmp(name: &str, text: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("grainlogic-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
 }
 
 fn json(out: &Output) -> serde_json::Value {
@@ -32,10 +26,11 @@ fn scene_list_names_the_five_presets() {
 
 #[test]
 fn scene_show_gives_a_file_with_identical_results() {
+    let dir = Scratch::new("cli-shown");
     for p in ["and-stiffness", "xor-mass", "bandgap-mass"] {
         let shown = grainlogic(&["scene", "show", p]);
         assert!(shown.status.success());
-        let file = tmp(&format!("{p}.toml"), &String::from_utf8(shown.stdout).unwrap());
+        let file = dir.write(&format!("{p}.toml"), &String::from_utf8(shown.stdout).unwrap());
         let a = json(&grainlogic(&["evaluate", "--scene", p, "--format", "json", "--modes"]));
         let b = json(&grainlogic(&["evaluate", "--scene", file.to_str().unwrap(), "--format", "json", "--modes"]));
         for key in ["gains", "fitness", "band_gap", "relaxed", "work", "eigenfrequencies"] {
@@ -71,7 +66,8 @@ fn a_fitness_on_g11_alone_simulates_one_case() {
     let shown = String::from_utf8(grainlogic(&["scene", "show", "and-mass"]).stdout).unwrap();
     let text = shown.replace("kind = \"and-ness\"", "kind = \"g11\"");
     assert_ne!(text, shown);
-    let file = tmp("g11.toml", &text);
+    let dir = Scratch::new("cli-g11");
+    let file = dir.write("g11.toml", &text);
     let v = json(&grainlogic(&["evaluate", "--scene", file.to_str().unwrap(), "--format", "json"]));
     assert_eq!(v["work"]["cases"], 1);
     assert_eq!(v["work"]["steps"], 10000);
@@ -102,8 +98,9 @@ fn bad_scene_files_fail_clearly() {
         ("port.toml", "[ports]\noutput = 99\n", vec!["port.toml", "ports.output", "99"]),
         ("zero-omega.toml", "[drive]\nomega = 0.0\n", vec!["zero-omega.toml", "drive.omega"]),
     ];
+    let dir = Scratch::new("cli-bad");
     for (name, text, needles) in cases {
-        let f = tmp(name, text);
+        let f = dir.write(name, text);
         fails_with(&["evaluate", "--scene", f.to_str().unwrap()], &needles);
     }
     fails_with(&["evaluate", "--scene", "/no/such/scene.toml"], &["/no/such/scene.toml", "no such file"]);
@@ -143,7 +140,6 @@ fn analyse_reads_a_folder_as_the_recordings_in_it() {
     assert_eq!(a.as_array().unwrap().len(), 2);
     assert_eq!(a, b);
     assert!(a[0]["gains"]["G11"].as_f64().unwrap() > 0.0);
-    let empty = std::env::temp_dir().join(format!("grainlogic-cli-empty-{}", std::process::id()));
-    std::fs::create_dir_all(&empty).unwrap();
+    let empty = Scratch::new("cli-empty");
     fails_with(&["analyse", empty.to_str().unwrap()], &["no .mcap recordings found in", empty.to_str().unwrap()]);
 }

@@ -2,6 +2,9 @@
 //! large drives, difficult relaxations, degenerate modes, zero
 //! denominators, chaotic responses, and the work a scene does not call for.
 
+mod common;
+
+use common::Scratch;
 use grainlogic::dynamics::{self, RunConfig};
 use grainlogic::scene::{Contrast, Direction, EffectName, NeighborList, Scheme, TimeStep};
 use grainlogic::system::System;
@@ -61,12 +64,10 @@ fn a_step_beyond_the_stability_limit_is_refused_clearly() {
     let err = ev.evaluate(&g, Options::default()).unwrap_err().to_string();
     assert!(err.contains("time step") && err.contains("stability limit"), "{err}");
     // The command line: a non-zero exit, the step and the limit, no NaN.
-    let dir = std::env::temp_dir().join(format!("grainlogic-hard-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let f = dir.join("unstable.toml");
+    let dir = Scratch::new("hard-unstable");
     let mut s = extreme(Contrast::Stiffness);
     s.integration.dt = TimeStep::Fraction(0.5);
-    std::fs::write(&f, s.to_toml()).unwrap();
+    let f = dir.write("unstable.toml", &s.to_toml());
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_grainlogic"))
         .args(["evaluate", "--genome", "111111111111111111111111111111", "--scene"])
         .arg(&f)

@@ -1,17 +1,17 @@
 //! Recordings: round trips, the golden file, damaged and foreign files,
 //! third-party decoding, and re-scoring.
 
+mod common;
+
+use common::Scratch;
 use grainlogic::analyse::{analyse, AnalyseOptions, FitnessExpr};
 use grainlogic::record::{Recorder, Recording};
 use grainlogic::{Evaluator, Genome, Options, Scene};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("grainlogic-rec-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmpdir(name: &str) -> Scratch {
+    Scratch::new(&format!("rec-{name}"))
 }
 
 /// Evaluate and record; returns the live evaluation (with its traces).
@@ -224,7 +224,7 @@ fn rescore_ranks_recordings_by_a_new_expression() {
     for (k, g) in genomes.iter().enumerate() {
         live.push(record("and-mass", Some(g), &d.join(format!("{k}.mcap")), 2));
     }
-    let files = grainlogic::analyse::recording_files(std::slice::from_ref(&d)).unwrap();
+    let files = grainlogic::analyse::recording_files(&[d.to_path_buf()]).unwrap();
     assert_eq!(files.len(), 3);
     let expr = FitnessExpr::parse("G10 + G01 - 2 * G11").unwrap();
     let (rows, bad) = grainlogic::analyse::rescore(&files, &expr);

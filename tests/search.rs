@@ -1,12 +1,15 @@
 //! AFPO and random search: the algorithm's rules, determinism, threads, and
 //! resumption after a kill.
 
+mod common;
+
+use common::Scratch;
 use grainlogic::genome::Genome;
 use grainlogic::search::{dominates, Afpo, Algorithm, Member};
 use grainlogic::Scene;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 fn m(fitness: f64, age: u32, id: u64) -> Member {
@@ -101,10 +104,8 @@ fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_grainlogic")
 }
 
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("grainlogic-search-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn tmpdir(name: &str) -> Scratch {
+    Scratch::absent(&format!("search-{name}"))
 }
 
 fn evolve_args(out: &Path) -> Vec<String> {

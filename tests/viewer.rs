@@ -2,6 +2,9 @@
 //! expected entities and frames, and a replay logs the same data as a live
 //! evaluation.
 
+mod common;
+
+use common::Scratch;
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -21,10 +24,8 @@ fn rerun_cli() -> Option<String> {
     }
 }
 
-fn tmpdir() -> PathBuf {
-    let d = std::env::temp_dir().join(format!("grainlogic-viewer-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmpdir(name: &str) -> Scratch {
+    Scratch::new(&format!("viewer-{name}"))
 }
 
 fn grainlogic(args: &[&str]) -> std::process::Output {
@@ -48,7 +49,7 @@ fn rows(text: &str, entity: &str, component: &str) -> usize {
 #[test]
 fn saved_rrd_files_verify_and_replays_match_live_runs() {
     let Some(rerun) = rerun_cli() else { return };
-    let d = tmpdir();
+    let d = tmpdir("replay");
     let (live, mcap, replay) = (d.join("live.rrd"), d.join("run.mcap"), d.join("replay.rrd"));
     let g = "101010010001010100010110001000";
     let save = |p: &PathBuf| format!("save:{}", p.display());
@@ -120,7 +121,7 @@ fn saved_rrd_files_verify_and_replays_match_live_runs() {
 #[test]
 fn evolve_logs_generations_to_an_rrd_file() {
     let Some(rerun) = rerun_cli() else { return };
-    let d = tmpdir();
+    let d = tmpdir("evolve");
     let rrd = d.join("evolve.rrd");
     let out_dir = d.join("ev");
     grainlogic(&[
