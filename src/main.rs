@@ -39,8 +39,11 @@ enum Command {
         /// Compute the modes and band gap even if the fitness does not read them.
         #[arg(long)]
         modes: bool,
-        /// Also run from the relaxed packing moved by EPS and report the
-        /// largest relative change of a gain.
+        /// Also run from the relaxed packing moved by EPS (a length; 1e-13 to
+        /// 1e-11 is a good choice) and report the largest relative change of
+        /// a gain, flagging the evaluation chaotic when that change over
+        /// EPS/D exceeds 1e6. A response that jumps changes by about the same
+        /// amount whatever EPS, so a large EPS can hide it.
         #[arg(long, value_name = "EPS")]
         twin: Option<f64>,
         /// Output format.
