@@ -10,10 +10,6 @@ use grainlogic::{Evaluator, Genome, Options, Scene};
 use std::path::Path;
 use std::process::Command;
 
-fn tmpdir(name: &str) -> Scratch {
-    Scratch::new(&format!("rec-{name}"))
-}
-
 /// Evaluate and record; returns the live evaluation (with its traces).
 fn record(preset: &str, genome: Option<&str>, path: &Path, every: usize) -> grainlogic::Evaluation {
     let ev = Evaluator::new(Scene::load(preset).unwrap());
@@ -30,7 +26,7 @@ fn record(preset: &str, genome: Option<&str>, path: &Path, every: usize) -> grai
 
 #[test]
 fn a_full_rate_recording_round_trips_exactly() {
-    let d = tmpdir("roundtrip");
+    let d = Scratch::new("rec-roundtrip");
     let path = d.join("r.mcap");
     let live = record("and-stiffness", None, &path, 1);
     assert!(!grainlogic::io::temp_name(&path).exists(), "no temporary file is left");
@@ -75,7 +71,7 @@ fn a_full_rate_recording_round_trips_exactly() {
 
 #[test]
 fn every_compression_level_reads_back_the_same_and_fast_levels_take_effect() {
-    let d = tmpdir("levels");
+    let d = Scratch::new("rec-levels");
     let ev = Evaluator::new(Scene::load("and-mass").unwrap());
     let g = Genome::example(ev.scene());
     let mut sizes = Vec::new();
@@ -95,7 +91,7 @@ fn every_compression_level_reads_back_the_same_and_fast_levels_take_effect() {
 
 #[test]
 fn decimated_recordings_keep_every_kth_step() {
-    let d = tmpdir("decimated");
+    let d = Scratch::new("rec-decimated");
     let path = d.join("r.mcap");
     let live = record("xor-mass", None, &path, 10);
     let rec = Recording::read(&path).unwrap();
@@ -135,7 +131,7 @@ fn the_golden_recordings_read_to_their_values() {
 
 #[test]
 fn damaged_and_foreign_files_give_clear_errors() {
-    let d = tmpdir("damaged");
+    let d = Scratch::new("rec-damaged");
     let good = d.join("good.mcap");
     record("and-mass", None, &good, 5);
     let bytes = std::fs::read(&good).unwrap();
@@ -197,7 +193,7 @@ fn a_third_party_reader_decodes_a_fresh_recording() {
             return;
         }
     };
-    let d = tmpdir("python");
+    let d = Scratch::new("rec-python");
     let path = d.join("fresh.mcap");
     let live = record("and-mass", Some("001011100001101011111001011010"), &path, 1);
     let tool = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/decode_recording.py");
@@ -217,7 +213,7 @@ fn a_third_party_reader_decodes_a_fresh_recording() {
 
 #[test]
 fn rescore_ranks_recordings_by_a_new_expression() {
-    let d = tmpdir("rescore");
+    let d = Scratch::new("rec-rescore");
     let genomes =
         ["010101111111000110101110111110", "001011100001101011111001011010", "111000111000111000111000111000"];
     let mut live = Vec::new();
@@ -258,7 +254,7 @@ fn rescore_ranks_recordings_by_a_new_expression() {
 
 #[test]
 fn the_signals_are_read_without_the_trajectory_chunks() {
-    let d = tmpdir("signals");
+    let d = Scratch::new("rec-signals");
     let path = d.join("r.mcap");
     record("and-mass", None, &path, 1);
     let pristine = Recording::read_signals(&path).unwrap();

@@ -104,10 +104,6 @@ fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_grainlogic")
 }
 
-fn tmpdir(name: &str) -> Scratch {
-    Scratch::absent(&format!("search-{name}"))
-}
-
 fn evolve_args(out: &Path) -> Vec<String> {
     [
         "evolve",
@@ -142,7 +138,7 @@ fn outcome(out: &Path) -> Vec<String> {
 
 #[test]
 fn evolution_is_identical_on_one_and_two_threads() {
-    let (a, b) = (tmpdir("t1"), tmpdir("t2"));
+    let (a, b) = (Scratch::absent("search-t1"), Scratch::absent("search-t2"));
     for (dir, threads) in [(&a, "1"), (&b, "2")] {
         let st = Command::new(bin()).args(evolve_args(dir)).env("RAYON_NUM_THREADS", threads).output().unwrap();
         assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
@@ -154,7 +150,7 @@ fn evolution_is_identical_on_one_and_two_threads() {
 
 #[test]
 fn a_killed_run_resumes_to_the_uninterrupted_result() {
-    let (whole, killed) = (tmpdir("whole"), tmpdir("killed"));
+    let (whole, killed) = (Scratch::absent("search-whole"), Scratch::absent("search-killed"));
     let st = Command::new(bin()).args(evolve_args(&whole)).output().unwrap();
     assert!(st.status.success());
     // Kill the second run once replicate 0 has checkpointed a few generations.
@@ -184,7 +180,7 @@ fn a_killed_run_resumes_to_the_uninterrupted_result() {
 
 #[test]
 fn random_search_writes_its_files_and_is_reproducible() {
-    let (a, b) = (tmpdir("rs-a"), tmpdir("rs-b"));
+    let (a, b) = (Scratch::absent("search-rs-a"), Scratch::absent("search-rs-b"));
     for (d, threads) in [(&a, "1"), (&b, "2")] {
         let st = Command::new(bin())
             .args([
@@ -229,7 +225,7 @@ fn random_search_writes_its_files_and_is_reproducible() {
 
 #[test]
 fn report_redraws_figures_from_files_alone() {
-    let d = tmpdir("report");
+    let d = Scratch::absent("search-report");
     let st = Command::new(bin())
         .args([
             "evolve",

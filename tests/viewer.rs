@@ -24,10 +24,6 @@ fn rerun_cli() -> Option<String> {
     }
 }
 
-fn tmpdir(name: &str) -> Scratch {
-    Scratch::new(&format!("viewer-{name}"))
-}
-
 fn grainlogic(args: &[&str]) -> std::process::Output {
     let out = Command::new(env!("CARGO_BIN_EXE_grainlogic")).args(args).output().unwrap();
     assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
@@ -49,7 +45,7 @@ fn rows(text: &str, entity: &str, component: &str) -> usize {
 #[test]
 fn saved_rrd_files_verify_and_replays_match_live_runs() {
     let Some(rerun) = rerun_cli() else { return };
-    let d = tmpdir("replay");
+    let d = Scratch::new("viewer-replay");
     let (live, mcap, replay) = (d.join("live.rrd"), d.join("run.mcap"), d.join("replay.rrd"));
     let g = "101010010001010100010110001000";
     let save = |p: &PathBuf| format!("save:{}", p.display());
@@ -121,7 +117,7 @@ fn saved_rrd_files_verify_and_replays_match_live_runs() {
 #[test]
 fn evolve_logs_generations_to_an_rrd_file() {
     let Some(rerun) = rerun_cli() else { return };
-    let d = tmpdir("evolve");
+    let d = Scratch::new("viewer-evolve");
     let rrd = d.join("evolve.rrd");
     let out_dir = d.join("ev");
     grainlogic(&[
