@@ -281,6 +281,11 @@ impl Evaluator {
 
     /// Evaluate a genome.
     pub fn evaluate(&self, genome: &Genome, opts: Options<'_>) -> Result<Evaluation, Error> {
+        if let Some(eps) = opts.twin.filter(|e| !(e.is_finite() && *e > 0.0)) {
+            return Err(Error::Invalid(format!(
+                "the twin's displacement (--twin) must be a positive length, got {eps}"
+            )));
+        }
         let setup = self.setup(genome, opts.modes, opts.keep_traces)?;
         self.complete(genome, setup, opts)
     }

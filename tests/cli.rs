@@ -104,6 +104,9 @@ fn bad_scene_files_fail_clearly() {
         fails_with(&["evaluate", "--scene", f.to_str().unwrap()], &needles);
     }
     fails_with(&["evaluate", "--scene", "/no/such/scene.toml"], &["/no/such/scene.toml", "no such file"]);
+    for eps in ["nan", "0", "-1e-12", "inf"] {
+        fails_with(&["evaluate", "--scene", "and-mass", &format!("--twin={eps}")], &["--twin", "positive length"]);
+    }
 }
 
 #[test]
