@@ -3,9 +3,10 @@
 //! Up to four input cases are advanced together as lanes of one run (see
 //! [`crate::kernel`]), of one genome or of several genomes of a scene
 //! ([`run_lanes`]; each lane's result is the one it has in a run alone). The time loop is written once over the arithmetic of
-//! [`crate::simd`] and compiled for the portable baseline and with AVX2 (four
-//! lanes in one register), and the faster one is chosen at run time; all
-//! perform the same IEEE operations in the same order, so they give
+//! [`crate::simd`] and compiled for the portable baseline and with AVX2 and
+//! FMA (four lanes in one register), and the faster one is chosen at run
+//! time; all perform the same IEEE operations in the same order (a fused
+//! multiply-add is one correctly rounded operation in each), so they give
 //! identical results. The loop is also compiled once per combination of the
 //! effects it can carry (walls, tether) and damping rule, so that a run
 //! executes no code for an effect its system lacks.
@@ -176,10 +177,10 @@ pub fn run_lanes<const L: usize>(
         }
     }
     #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
+    if crate::simd::avx2_fma() {
         if L == 4 {
             let lanes: [LaneSpec<'_>; 4] = std::array::from_fn(|l| lanes[l]);
-            // SAFETY: the CPU supports AVX2, checked just above.
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
             return unsafe { run_avx2::<4, crate::simd::Avx4>(lanes, cfg, observer) };
         }
         // SAFETY: as above.
@@ -188,9 +189,9 @@ pub fn run_lanes<const L: usize>(
     run_impl::<L, Pack<L>>(lanes, cfg, observer)
 }
 
-/// [`run_impl`] compiled with AVX2 enabled.
+/// [`run_impl`] compiled with AVX2 and FMA enabled.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 unsafe fn run_avx2<const L: usize, V: Lane<L>>(
     lanes: [LaneSpec<'_>; L],
     cfg: &RunConfig,
@@ -307,10 +308,11 @@ fn run_impl<const L: usize, V: Lane<L>>(
     Ok(RunResult { lanes, list_builds: nb.builds, final_state })
 }
 
-/// Velocity Verlet's position step `p + v dt + a dt^2/2`.
+/// Velocity Verlet's position step `p + v dt + a dt^2/2`, as two fused
+/// multiply-adds.
 #[inline(always)]
 fn drift<V: Real>(p: V, v: V, a: V, dt: V, dt2h: V) -> V {
-    p + v * dt + a * dt2h
+    a.mul_add(dt2h, v.mul_add(dt, p))
 }
 
 /// A particle's velocity and last acceleration in every lane.
@@ -471,15 +473,15 @@ impl<const L: usize> Kick<L> for Undamped {
     #[inline(always)]
     fn apply<V: Lane<L>>(&self, _: usize, v: V, a: V, f: V, inv_m: V, half_dt: V) -> (V, V) {
         let na = f * inv_m;
-        (v + (a + na) * half_dt, na)
+        ((a + na).mul_add(half_dt, v), na)
     }
 }
 
 impl<const L: usize> Kick<L> for Lagged {
     #[inline(always)]
     fn apply<V: Lane<L>>(&self, _: usize, v: V, a: V, f: V, inv_m: V, half_dt: V) -> (V, V) {
-        let na = (f - V::splat(self.0) * v) * inv_m;
-        (v + (a + na) * half_dt, na)
+        let na = v.mul_add(V::splat(-self.0), f) * inv_m;
+        ((a + na).mul_add(half_dt, v), na)
     }
 }
 
@@ -487,8 +489,8 @@ impl<const L: usize> Kick<L> for &Trapezoidal<L> {
     #[inline(always)]
     fn apply<V: Lane<L>>(&self, i: usize, v: V, a: V, f: V, inv_m: V, half_dt: V) -> (V, V) {
         let ac = f * inv_m;
-        let v = (v + (a + ac) * half_dt) * V::load(&self.implicit[i]);
-        (v, ac - V::splat(self.b) * v * inv_m)
+        let v = (a + ac).mul_add(half_dt, v) * V::load(&self.implicit[i]);
+        (v, (V::splat(-self.b) * v).mul_add(inv_m, ac))
     }
 }
 

@@ -6,8 +6,9 @@
 //! pairs serves all of them. Lanes may also belong to different genomes of one
 //! scene (a batch of evaluations): then they share the particles' sizes and
 //! the box, and each lane has its own masses, stiffnesses and packing. The loops are written once in the arithmetic of
-//! [`crate::simd`], and run in four-lane AVX2 registers when the CPU has them
-//! (with the same results, bit for bit, as the portable arithmetic). They
+//! [`crate::simd`], and run in four-lane AVX2 registers, with FMA, when the
+//! CPU has them (with the same results, bit for bit, as the portable
+//! arithmetic). They
 //! are assembled from the scene's effects only: a system without a tether
 //! runs no tether code, one without walls no wall code. The forces come from
 //! [`crate::system::effects`], the single definition of each effect.
@@ -291,16 +292,21 @@ impl<const L: usize> Neighbors<L> {
     /// each pair), for every lane, in the fastest arithmetic the CPU has.
     pub fn add_contact_forces(&self, x: &Lanes<L>, y: &Lanes<L>, fx: &mut Lanes<L>, fy: &mut Lanes<L>, b: &Boundary) {
         #[cfg(target_arch = "x86_64")]
-        if L == 4 && std::is_x86_feature_detected!("avx2") {
-            // SAFETY: L == 4, so `Neighbors<L>` is `Neighbors<4>` and
-            // `[f64; L]` is `[f64; 4]`; the CPU supports AVX2, checked just
-            // above.
-            unsafe {
-                let nb = &*(self as *const Neighbors<L> as *const Neighbors<4>);
-                let four = |v: &Lanes<L>| std::slice::from_raw_parts(v.as_ptr() as *const [f64; 4], v.len());
-                let four_mut =
-                    |v: &mut Lanes<L>| std::slice::from_raw_parts_mut(v.as_mut_ptr() as *mut [f64; 4], v.len());
-                contact_forces_avx2(nb, four(x), four(y), four_mut(fx), four_mut(fy), b);
+        if crate::simd::avx2_fma() {
+            if L == 4 {
+                // SAFETY: L == 4, so `Neighbors<L>` is `Neighbors<4>` and
+                // `[f64; L]` is `[f64; 4]`; the CPU supports AVX2 and FMA,
+                // checked just above.
+                unsafe {
+                    let nb = &*(self as *const Neighbors<L> as *const Neighbors<4>);
+                    let four = |v: &Lanes<L>| std::slice::from_raw_parts(v.as_ptr() as *const [f64; 4], v.len());
+                    let four_mut =
+                        |v: &mut Lanes<L>| std::slice::from_raw_parts_mut(v.as_mut_ptr() as *mut [f64; 4], v.len());
+                    contact_forces_avx2(nb, four(x), four(y), four_mut(fx), four_mut(fy), b);
+                }
+            } else {
+                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+                unsafe { crate::simd::with_fma(|| self.add_contact_forces_in::<Pack<L>>(x, y, fx, fy, b)) };
             }
             return;
         }
@@ -385,7 +391,7 @@ fn separation<const L: usize, V: Lane<L>, const WRAP: bool>(
     let dx = V::load(&x[i]) - V::load(&x[j]);
     let dx = if WRAP { b.wrap(dx) } else { dx };
     let dy = V::load(&y[i]) - V::load(&y[j]);
-    (dx, dy, dx * dx + dy * dy)
+    (dx, dy, dy.mul_add(dy, dx * dx))
 }
 
 /// A pair's force at separation `d` and inverse distance `inv_r`, added to
@@ -415,8 +421,9 @@ pub struct ParticleConstants<const L: usize> {
     pub stiffness: [f64; L],
     /// Inverse disk radius.
     pub inv_radius: [f64; L],
-    /// Tether stiffness `kt/R^2` (zero without a tether, and then not read).
-    pub tether: [f64; L],
+    /// Minus the tether stiffness, `-kt/R^2` (zero without a tether, and
+    /// then not read), so that the force is one fused multiply-add.
+    pub tether_neg: [f64; L],
     /// Tether anchor x.
     pub anchor_x: [f64; L],
     /// Tether anchor y.
@@ -450,7 +457,7 @@ impl<const L: usize> LaneConstants<L> {
                 ParticleConstants {
                     stiffness: systems.map(|s| s.stiffness[i]),
                     inv_radius: systems.map(|s| 1.0 / s.radius[i]),
-                    tether: systems.map(|s| tether(s).0),
+                    tether_neg: systems.map(|s| -tether(s).0),
                     anchor_x: systems.map(|s| tether(s).1),
                     anchor_y: systems.map(|s| tether(s).2),
                     inv_mass: systems.map(|s| 1.0 / s.mass[i]),
@@ -484,10 +491,10 @@ pub fn particle_force<const L: usize, V: Lane<L>, const WALLS: bool, const TETHE
         fy = fy + (effects::wall_force(ks, rs, y) - effects::wall_force(ks, rs, V::splat(b.ly) - y));
     }
     if TETHER {
-        let s = V::load(&c.tether);
+        let s = V::load(&c.tether_neg);
         let u = x - V::load(&c.anchor_x);
-        fx = fx - s * if tether_wrap { b.wrap(u) } else { u };
-        fy = fy - s * (y - V::load(&c.anchor_y));
+        fx = (if tether_wrap { b.wrap(u) } else { u }).mul_add(s, fx);
+        fy = (y - V::load(&c.anchor_y)).mul_add(s, fy);
     }
     (fx, fy)
 }
@@ -512,9 +519,28 @@ macro_rules! with_effects {
 pub(crate) use with_effects;
 
 /// Conservative forces of the system's effects on every particle, for every
-/// lane, into `fx`, `fy` (overwritten).
-#[inline(always)]
+/// lane, into `fx`, `fy` (overwritten), with hardware FMA where the CPU has it
+/// (the same results either way).
 pub fn conservative_forces<const L: usize>(
+    sys: &System,
+    c: &LaneConstants<L>,
+    nb: &mut Neighbors<L>,
+    x: &Lanes<L>,
+    y: &Lanes<L>,
+    fx: &mut Lanes<L>,
+    fy: &mut Lanes<L>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::avx2_fma() {
+        // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+        return unsafe { crate::simd::with_fma(|| conservative_forces_in(sys, c, nb, x, y, fx, fy)) };
+    }
+    conservative_forces_in(sys, c, nb, x, y, fx, fy)
+}
+
+/// [`conservative_forces`] in the portable arithmetic.
+#[inline(always)]
+fn conservative_forces_in<const L: usize>(
     sys: &System,
     c: &LaneConstants<L>,
     nb: &mut Neighbors<L>,
@@ -561,9 +587,9 @@ pub fn lane<const L: usize>(v: &Lanes<L>, l: usize) -> Vec<f64> {
     v.iter().map(|a| a[l]).collect()
 }
 
-/// [`Neighbors::add_contact_forces_in`] with AVX2.
+/// [`Neighbors::add_contact_forces_in`] with AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 unsafe fn contact_forces_avx2(
     nb: &Neighbors<4>,
     x: &[[f64; 4]],

@@ -5,7 +5,7 @@
 //! root, a compare-and-select); [`Lane`] adds loading and storing `L` lanes.
 //! Implementations: `f64` (one value), [`Pack`] (`L` values, one at a time,
 //! left to the compiler) and, on x86-64, `Avx4` (four values in one AVX2
-//! register). All perform the same IEEE operations in the same order, so a
+//! register, with FMA). All perform the same IEEE operations in the same order, so a
 //! loop gives identical results, bit for bit, in every implementation.
 
 use std::ops::{Add, Div, Mul, Sub};
@@ -24,6 +24,8 @@ pub trait Real: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Se
     fn below(self, t: Self, a: Self) -> Self;
     /// `if self > o { self } else { o }` (so a NaN `self` gives `o`).
     fn max(self, o: Self) -> Self;
+    /// `self * a + b` with one rounding (a fused multiply-add).
+    fn mul_add(self, a: Self, b: Self) -> Self;
 }
 
 /// `L` lanes of numbers kept in memory as `[f64; L]`.
@@ -77,6 +79,10 @@ impl Real for f64 {
             o
         }
     }
+    #[inline(always)]
+    fn mul_add(self, a: f64, b: f64) -> f64 {
+        f64::mul_add(self, a, b)
+    }
 }
 
 /// `L` numbers operated on one at a time (the compiler may vectorise).
@@ -124,6 +130,10 @@ impl<const L: usize> Real for Pack<L> {
     fn max(self, o: Self) -> Self {
         Pack(std::array::from_fn(|l| Real::max(self.0[l], o.0[l])))
     }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        Pack(std::array::from_fn(|l| f64::mul_add(self.0[l], a.0[l], b.0[l])))
+    }
 }
 
 impl<const L: usize> Lane<L> for Pack<L> {
@@ -148,6 +158,25 @@ impl<const L: usize> Lane<L> for Pack<L> {
 #[cfg(target_arch = "x86_64")]
 pub(crate) use avx::Avx4;
 
+/// Whether this CPU has AVX2 and FMA, which [`Avx4`] and the loops compiled
+/// for it need.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub(crate) fn avx2_fma() -> bool {
+    std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+}
+
+/// Run `f` compiled with AVX2 and FMA, so that the portable arithmetic's
+/// fused multiply-adds in it are single instructions rather than calls.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA ([`avx2_fma`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+pub(crate) unsafe fn with_fma<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx {
     use super::{Lane, Real};
@@ -156,12 +185,12 @@ mod avx {
 
     /// Four numbers in one AVX2 register.
     ///
-    /// Its operations are safe functions around AVX intrinsics. A value of
-    /// this type is only ever made inside code that runs after the CPU was
-    /// found to support AVX2 (the run-time dispatch in `kernel` and
-    /// `dynamics`), and the type is private to the crate, so no operation
-    /// runs on a CPU without it. Every method is `inline(always)` so that it
-    /// is compiled into its AVX2-enabled caller.
+    /// Its operations are safe functions around AVX and FMA intrinsics. A
+    /// value of this type is only ever made inside code that runs after the
+    /// CPU was found to support both ([`super::avx2_fma`], the run-time
+    /// dispatch in `kernel` and `dynamics`), and the type is private to the
+    /// crate, so no operation runs on a CPU without them. Every method is
+    /// `inline(always)` so that it is compiled into its AVX2-enabled caller.
     #[derive(Clone, Copy)]
     pub(crate) struct Avx4(__m256d);
 
@@ -215,6 +244,11 @@ mod avx {
             // SAFETY: see the type's documentation.
             Avx4(unsafe { _mm256_max_pd(self.0, o.0) })
         }
+        #[inline(always)]
+        fn mul_add(self, a: Avx4, b: Avx4) -> Avx4 {
+            // SAFETY: see the type's documentation.
+            Avx4(unsafe { _mm256_fmadd_pd(self.0, a.0, b.0) })
+        }
     }
 
     impl Lane<4> for Avx4 {
@@ -246,7 +280,8 @@ mod tests {
         let b = [1.1, 0.0, -2.5e-3, 4.0];
         let t = Pack([0.5, -0.5, 0.0, 1.0]);
         let (p, q) = (Pack(a), Pack(b));
-        let results = [p + q, p - q, p * q, p / q, p.sqrt(), p.positive_part(), p.above(t, q), p.below(t, q)];
+        let results =
+            [p + q, p - q, p * q, p / q, p.sqrt(), p.positive_part(), p.above(t, q), p.below(t, q), p.mul_add(q, t)];
         for l in 0..4 {
             let s = (a[l], b[l]);
             let scalar = [
@@ -258,16 +293,31 @@ mod tests {
                 s.0.positive_part(),
                 s.0.above(t.0[l], s.1),
                 s.0.below(t.0[l], s.1),
+                s.0.mul_add(s.1, t.0[l]),
             ];
             for (r, e) in results.iter().zip(scalar) {
                 assert_eq!(r.0[l].to_bits(), e.to_bits());
             }
         }
         assert_eq!(p.at_least(t), 0b0100);
+        // The fused multiply-add rounds once: 0.3 * 1.1 + 0.5 is 0.83, where
+        // a product then a sum gives the next number up.
+        assert_eq!(p.mul_add(q, t).0[0], 0.83);
+        assert_ne!((p * q + t).0[0], 0.83);
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
+        if avx2_fma() {
             let (u, v, w) = (Avx4::load(&a), Avx4::load(&b), Avx4::load(&t.0));
-            let vector = [u + v, u - v, u * v, u / v, u.sqrt(), u.positive_part(), u.above(w, v), u.below(w, v)];
+            let vector = [
+                u + v,
+                u - v,
+                u * v,
+                u / v,
+                u.sqrt(),
+                u.positive_part(),
+                u.above(w, v),
+                u.below(w, v),
+                u.mul_add(v, w),
+            ];
             for (r, e) in vector.iter().zip(results) {
                 let mut out = [0.0; 4];
                 r.store(&mut out);
