@@ -419,8 +419,14 @@ impl<const L: usize> Steps<'_, '_, L> {
             for (i, (((px, py), m), (f, g))) in state.zip(forces).enumerate().take(n) {
                 let c = &self.consts.particles[i];
                 let (mut qx, mut qy) = (V::load(px), V::load(py));
-                let (fxi, fyi) =
-                    particle_force::<L, V, WALLS, TETHER>(b, c, qx, qy, (V::load(f), V::load(g)), tether_wrap);
+                // A particle the lists keep away from the walls gets no
+                // wall force (it would be zero).
+                let contacts = (V::load(f), V::load(g));
+                let (fxi, fyi) = if WALLS && !nb.wall_free[i] {
+                    particle_force::<L, V, true, TETHER>(b, c, qx, qy, contacts, tether_wrap)
+                } else {
+                    particle_force::<L, V, false, TETHER>(b, c, qx, qy, contacts, tether_wrap)
+                };
                 V::splat(0.0).store(f);
                 V::splat(0.0).store(g);
                 let inv_m = V::load(&c.inv_mass);

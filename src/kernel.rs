@@ -64,6 +64,10 @@ pub struct Neighbors<const L: usize> {
     /// The x separation below which a pair's minimum image is the pair
     /// itself until the next merge (infinite without a periodic x).
     image_free_below: f64,
+    /// Per particle, whether it is so far from both walls in every lane
+    /// that it cannot touch one before the next merge (set by the merge;
+    /// all false without contacts, as no lists then bound the moves).
+    pub wall_free: Vec<bool>,
     /// Number of list builds over all lanes, the first ones included.
     pub builds: usize,
 }
@@ -144,13 +148,14 @@ impl<const L: usize> Neighbors<L> {
             } else {
                 f64::INFINITY
             },
+            wall_free: vec![false; n],
             builds: 0,
         };
         if sys.effects.contact {
             for l in 0..L {
                 nb.build_lane(sys, l, x, y);
             }
-            nb.merge(x);
+            nb.merge(sys, x, y);
         }
         nb
     }
@@ -186,7 +191,17 @@ impl<const L: usize> Neighbors<L> {
     /// the box in every lane that it cannot reach it before the next merge:
     /// their minimum image is the pair itself, and the force loop skips
     /// [`Boundary::wrap`] for them (which would return the same separation).
-    fn merge(&mut self, x: &Lanes<L>) {
+    /// Also notes the particles that cannot reach a wall before the next
+    /// merge ([`Neighbors::wall_free`]): when the forces are computed every
+    /// particle is within the trigger of where it was at its lane's last
+    /// build, as it was at the merge, so it stays within two triggers of
+    /// where it is now.
+    fn merge(&mut self, sys: &System, x: &Lanes<L>, y: &Lanes<L>) {
+        let reach = 2.0 * self.trigger2.sqrt();
+        let ly = sys.boundary.ly;
+        for ((free, yi), r) in self.wall_free.iter_mut().zip(y).zip(&sys.radius) {
+            *free = yi.iter().all(|&y| y.min(ly - y) > r + reach);
+        }
         self.groups.clear();
         let below = self.image_free_below;
         let image_free = |p: &Pair<L>| (0..L).all(|l| (x[p.i as usize][l] - x[p.j as usize][l]).abs() < below);
@@ -284,7 +299,7 @@ impl<const L: usize> Neighbors<L> {
                 self.build_lane(sys, l, x, y);
             }
         }
-        self.merge(x);
+        self.merge(sys, x, y);
         true
     }
 

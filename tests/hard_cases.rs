@@ -135,6 +135,57 @@ fn without_drive_or_damping_energy_stays_in_a_band_without_drift() {
 }
 
 #[test]
+fn a_disk_sent_from_the_interior_bounces_off_the_wall() {
+    // A dilute lattice (D < d0/2): disk 7 of the second row falls freely
+    // through the gap of the bottom row, meets the bottom wall and, without
+    // damping, comes back up at the speed it came with. The run skips the
+    // wall force of disks the lists keep away from the walls; this disk starts
+    // far from them, so the lists must notice it coming.
+    let mut s = Scene::load("and-stiffness").unwrap().scene;
+    s.lattice.compression = -0.7;
+    s.effects.damping = None;
+    s.integration.neighbor_list = NeighborList::Exact;
+    let g = Genome::parse("000000000000000000000000000000", &s).unwrap();
+    let sys = System::new(&s, &g);
+    assert!(sys.diameter < 0.5 * s.lattice.spacing, "dilute: D = {}", sys.diameter);
+    let (x0, y0) = (sys.site_x.clone(), sys.site_y.clone());
+    let (mut vx, mut vy) = (vec![0.0; sys.n], vec![0.0; sys.n]);
+    let v0 = 0.5;
+    vy[7] = -v0;
+    vx[7] = 0.0;
+    // Down to the wall and back up past where it started.
+    let (dt, fall) = (sys.diameter / 40.0, (y0[7] - sys.radius[7]) / v0);
+    let cfg = RunConfig {
+        dt,
+        steps: (3.0 * fall / dt) as usize,
+        scheme: Scheme::Paper,
+        neighbor_list: NeighborList::Exact,
+        omega: 7.0,
+        inputs: s.ports.inputs,
+        output: 7,
+        direction: Direction::Y,
+        initial_velocity: Some((vx, vy)),
+        drive: None,
+    };
+    let r = dynamics::run::<1>(&sys, &x0, &y0, &cfg, [[0.0, 0.0]], ["none"], None).unwrap();
+    let [x, y, u, w] = &r.final_state;
+    let lowest = r.lanes[0].output.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+    assert!(lowest > 0.0 && lowest < sys.radius[7], "it touched the wall and stayed in the box: lowest y {lowest}");
+    assert!(
+        (w[7] - v0).abs() < 1e-3 * v0 && u[7].abs() < 1e-9,
+        "it comes back at the speed it came with: ({}, {})",
+        u[7],
+        w[7]
+    );
+    assert!(y[7] > y0[7] && x[7] == x0[7], "and rises past its start: ({}, {})", x[7], y[7]);
+    assert!(r.list_builds > 5, "the lists followed it: {} builds", r.list_builds);
+    // Nothing else moved.
+    for i in (0..sys.n).filter(|&i| i != 7) {
+        assert!(x[i] == x0[i] && y[i] == y0[i], "disk {i} moved");
+    }
+}
+
+#[test]
 fn a_large_drive_keeps_disks_apart_and_says_who_crossed_a_wall() {
     let mut s = Scene::load("and-mass").unwrap().scene;
     s.drive.amplitude = 0.05;
