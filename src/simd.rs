@@ -1,12 +1,13 @@
 //! The arithmetic the force loops are written in, so that each is written
 //! once and runs either portably or with explicit vector instructions.
 //!
-//! [`Real`] is what an effect's force needs (the four operations, a square
-//! root, a compare-and-select); [`Lane`] adds loading and storing `L` lanes.
-//! Implementations: `f64` (one value), [`Pack`] (`L` values, one at a time,
-//! left to the compiler) and, on x86-64, `Avx4` (four values in one AVX2
-//! register, with FMA). All perform the same IEEE operations in the same order, so a
-//! loop gives identical results, bit for bit, in every implementation.
+//! [`Real`] is what an effect's force and the integrator need (the four
+//! operations, a fused multiply-add, a square root, a compare-and-select);
+//! [`Lane`] adds loading and storing `L` lanes. Implementations: `f64` (one
+//! value), [`Pack`] (`L` values, one at a time, left to the compiler) and,
+//! on x86-64, `Avx4` (four values in one AVX2 register, with FMA). All
+//! perform the same IEEE operations in the same order, so a loop gives
+//! identical results, bit for bit, in every implementation.
 
 use std::ops::{Add, Div, Mul, Sub};
 
