@@ -8,10 +8,10 @@
 //! the box, and each lane has its own masses, stiffnesses and packing. The loops are written once in the arithmetic of
 //! [`crate::simd`], and run in four-lane AVX2 registers, with FMA, when the
 //! CPU has them (with the same results, bit for bit, as the portable
-//! arithmetic). They
-//! are assembled from the scene's effects only: a system without a tether
-//! runs no tether code, one without walls no wall code. The forces come from
-//! [`crate::system::effects`], the single definition of each effect.
+//! arithmetic). They are assembled from the scene's effects only: a system
+//! without a tether runs no tether code, one without walls no wall code.
+//! The forces come from [`crate::system::effects`], the single definition
+//! of each effect.
 
 use crate::scene::NeighborList;
 use crate::simd::{Lane, Pack, Real};
@@ -534,28 +534,11 @@ macro_rules! with_effects {
 pub(crate) use with_effects;
 
 /// Conservative forces of the system's effects on every particle, for every
-/// lane, into `fx`, `fy` (overwritten), with hardware FMA where the CPU has it
-/// (the same results either way).
-pub fn conservative_forces<const L: usize>(
-    sys: &System,
-    c: &LaneConstants<L>,
-    nb: &mut Neighbors<L>,
-    x: &Lanes<L>,
-    y: &Lanes<L>,
-    fx: &mut Lanes<L>,
-    fy: &mut Lanes<L>,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if crate::simd::avx2_fma() {
-        // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-        return unsafe { crate::simd::with_fma(|| conservative_forces_in(sys, c, nb, x, y, fx, fy)) };
-    }
-    conservative_forces_in(sys, c, nb, x, y, fx, fy)
-}
-
-/// [`conservative_forces`] in the portable arithmetic.
+/// lane, into `fx`, `fy` (overwritten). The contacts run in the fastest
+/// arithmetic the CPU has ([`Neighbors::add_contact_forces`]); the rest in
+/// the caller's.
 #[inline(always)]
-fn conservative_forces_in<const L: usize>(
+pub fn conservative_forces<const L: usize>(
     sys: &System,
     c: &LaneConstants<L>,
     nb: &mut Neighbors<L>,

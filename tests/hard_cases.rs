@@ -149,10 +149,10 @@ fn a_disk_sent_from_the_interior_bounces_off_the_wall() {
     let sys = System::new(&s, &g);
     assert!(sys.diameter < 0.5 * s.lattice.spacing, "dilute: D = {}", sys.diameter);
     let (x0, y0) = (sys.site_x.clone(), sys.site_y.clone());
-    let (mut vx, mut vy) = (vec![0.0; sys.n], vec![0.0; sys.n]);
     let v0 = 0.5;
+    let vx = vec![0.0; sys.n];
+    let mut vy = vec![0.0; sys.n];
     vy[7] = -v0;
-    vx[7] = 0.0;
     // Down to the wall and back up past where it started.
     let (dt, fall) = (sys.diameter / 40.0, (y0[7] - sys.radius[7]) / v0);
     let cfg = RunConfig {
