@@ -42,11 +42,14 @@ pub struct Pair<const L: usize> {
 /// Per-lane Verlet neighbour lists, merged into one pair list with masks.
 ///
 /// The merged list holds each pair once (`i < j`); the force loop walks it
-/// once per step. Pairs come in fixed groups of four ([`Quad`]), the unit in
-/// which the force loop computes inverse distances; a group is in the merged
-/// list when some lane lists one of its pairs. The groups are made once from
-/// the lattice sites, so that a pair's group, and hence its arithmetic, is
-/// the same whichever lanes share the run.
+/// once per step. The pairs of neighbouring lattice sites come in fixed
+/// groups of four ([`Group`]), the unit in which the force loop computes
+/// inverse distances; a group is in the merged list when some lane lists one
+/// of its pairs. The other pairs, which a lane lists only when its packing
+/// is strongly distorted, are taken one by one. The groups are made once
+/// from the lattice sites, and a pair taken alone has an inverse distance of
+/// its own, so that a pair's arithmetic is the same whichever lanes share
+/// the run.
 #[derive(Debug, Clone)]
 pub struct Neighbors<const L: usize> {
     mode: NeighborList,
@@ -55,12 +58,18 @@ pub struct Neighbors<const L: usize> {
     trigger2: f64,
     saved_x: Lanes<L>,
     saved_y: Lanes<L>,
-    /// Every pair i < j of the system with its constants, neighbours on the
-    /// lattice first, in groups of four; `mask` holds which lanes list a pair.
+    /// The pairs i < j of the system with their constants, neighbours on
+    /// the lattice first, in groups of four, up to the last group that holds
+    /// a pair of neighbours; `mask` holds which lanes list a pair.
     all: Vec<Group<L>>,
+    /// The other pairs, taken one by one.
+    far: Vec<Pair<L>>,
     /// The merged list: the groups with a pair some lane lists (a pair of
     /// such a group that no lane lists has mask and `k_listed` 0).
     pub groups: Vec<Group<L>>,
+    /// The pairs of `far` some lane lists, in their fixed order, each with
+    /// whether the force loop takes its minimum image.
+    pub singles: Vec<(Pair<L>, bool)>,
     /// The x separation below which a pair's minimum image is the pair
     /// itself until the next merge (infinite without a periodic x).
     image_free_below: f64,
@@ -96,6 +105,7 @@ impl<const L: usize> Neighbors<L> {
         };
         let n = sys.n;
         let mut pairs = Vec::new();
+        let mut far = Vec::new();
         if sys.effects.contact {
             for i in 0..n {
                 for j in i + 1..n {
@@ -119,6 +129,10 @@ impl<const L: usize> Neighbors<L> {
                 dx * dx + dy * dy >= cutoff * cutoff
             };
             pairs.sort_by_key(apart);
+            // The groups of four end with the last one that holds a pair of
+            // neighbours; the pairs after it are taken one by one.
+            let lattice = pairs.iter().filter(|p| !apart(p)).count();
+            far = pairs.split_off((lattice.div_ceil(4) * 4).min(pairs.len()));
         }
         // The last group is padded with a pair of zero stiffness that no
         // lane ever lists.
@@ -139,7 +153,9 @@ impl<const L: usize> Neighbors<L> {
             saved_x: x.clone(),
             saved_y: y.clone(),
             all,
+            far,
             groups: Vec::new(),
+            singles: Vec::new(),
             // While a list is in use each particle is at most the trigger
             // from its lane's last build, as it was at the merge: from the
             // merge on, a separation changes by at most four triggers.
@@ -167,17 +183,19 @@ impl<const L: usize> Neighbors<L> {
 
     fn build_lane(&mut self, sys: &System, l: usize, x: &[[f64; L]], y: &[[f64; L]]) {
         let b = &sys.boundary;
-        let cutoff = self.cutoff2.sqrt();
-        for g in self.all.iter_mut() {
+        let cutoff2 = self.cutoff2;
+        let cutoff = cutoff2.sqrt();
+        let grouped = self.all.iter_mut().flat_map(|g| {
             let len = g.len;
-            for p in &mut g.pairs[..len] {
-                let (i, j) = (p.i as usize, p.j as usize);
-                let dy = y[j][l] - y[i][l];
-                let dx = b.wrap(x[j][l] - x[i][l]);
-                let listed = dy.abs() < cutoff && dx.abs() < cutoff && dx * dx + dy * dy < self.cutoff2;
-                p.mask[l] = if listed { 1.0 } else { 0.0 };
-                p.k_listed[l] = if listed { p.k_over_d[l] } else { 0.0 };
-            }
+            &mut g.pairs[..len]
+        });
+        for p in grouped.chain(&mut self.far) {
+            let (i, j) = (p.i as usize, p.j as usize);
+            let dy = y[j][l] - y[i][l];
+            let dx = b.wrap(x[j][l] - x[i][l]);
+            let listed = dy.abs() < cutoff && dx.abs() < cutoff && dx * dx + dy * dy < cutoff2;
+            p.mask[l] = if listed { 1.0 } else { 0.0 };
+            p.k_listed[l] = if listed { p.k_over_d[l] } else { 0.0 };
         }
         for i in 0..sys.n {
             self.saved_x[i][l] = x[i][l];
@@ -205,16 +223,20 @@ impl<const L: usize> Neighbors<L> {
         self.groups.clear();
         let below = self.image_free_below;
         let image_free = |p: &Pair<L>| (0..L).all(|l| (x[p.i as usize][l] - x[p.j as usize][l]).abs() < below);
+        let listed = |p: &Pair<L>| p.mask.iter().any(|&m| m != 0.0);
         for g in &self.all {
-            if g.real().iter().any(|p| p.mask.iter().any(|&m| m != 0.0)) {
+            if g.real().iter().any(listed) {
                 self.groups.push(Group { wrap: !g.real().iter().all(image_free), ..*g });
             }
         }
+        self.singles.clear();
+        self.singles.extend(self.far.iter().filter(|p| listed(p)).map(|p| (*p, !image_free(p))));
     }
 
     /// The pairs lane `l` lists.
     pub fn listed(&self, l: usize) -> impl Iterator<Item = &Pair<L>> {
-        self.groups.iter().flat_map(|g| g.real()).filter(move |p| p.mask[l] != 0.0)
+        let singles = self.singles.iter().map(|(p, _)| p);
+        self.groups.iter().flat_map(|g| g.real()).chain(singles).filter(move |p| p.mask[l] != 0.0)
     }
 
     /// Whether, as long as the lists are in use, every particle of every
@@ -228,7 +250,7 @@ impl<const L: usize> Neighbors<L> {
         if !b.periodic_x {
             return true;
         }
-        if self.all.is_empty() {
+        if self.all.is_empty() && self.far.is_empty() {
             return false;
         }
         let limit = 0.5 * b.lx - 2.0 * self.trigger2.sqrt();
@@ -331,7 +353,9 @@ impl<const L: usize> Neighbors<L> {
     /// [`Neighbors::add_contact_forces`] in the arithmetic `V`: one loop over
     /// the groups, each adding its pairs' forces to both their particles in
     /// memory (a loop over all pairs has one predictable exit per pass, where
-    /// a loop per particle would exit unpredictably after its few pairs).
+    /// a loop per particle would exit unpredictably after its few pairs),
+    /// then one over the pairs taken alone, whose inverse distance is a
+    /// root and a division of their own.
     #[inline(always)]
     pub fn add_contact_forces_in<V: Lane<L>>(
         &self,
@@ -349,6 +373,10 @@ impl<const L: usize> Neighbors<L> {
             } else {
                 add_group_forces::<L, V, false>(&g.pairs, x, y, fx, fy, b);
             }
+        }
+        for (p, wrap) in &self.singles {
+            let d = if *wrap { separation::<L, V, true>(p, x, y, b) } else { separation::<L, V, false>(p, x, y, b) };
+            apply_contact_force(p, d, V::splat(1.0) / d.2.sqrt(), fx, fy);
         }
     }
 }

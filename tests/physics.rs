@@ -85,27 +85,82 @@ fn every_effect_hessian_is_the_force_jacobian() {
     }
 }
 
+/// The force loop's conservative forces on `L` lanes of `sys` at `(x, y)`.
+fn lane_forces<const L: usize>(
+    sys: &System,
+    mode: NeighborList,
+    x: &[[f64; L]],
+    y: &[[f64; L]],
+) -> (Vec<[f64; L]>, Vec<[f64; L]>, Neighbors<L>) {
+    let (x, y) = (x.to_vec(), y.to_vec());
+    let mut nb = Neighbors::<L>::new(sys, mode, &x, &y);
+    let c = LaneConstants::<L>::new(sys);
+    let (mut fx, mut fy) = (vec![[0.0; L]; sys.n], vec![[0.0; L]; sys.n]);
+    conservative_forces::<L>(sys, &c, &mut nb, &x, &y, &mut fx, &mut fy);
+    (fx, fy, nb)
+}
+
 #[test]
 fn the_fast_force_loop_equals_the_all_pairs_definition() {
     let (sys, x, y) = messy_system();
     let (rx, ry) = sys.forces(&x, &y, &ALL);
     let scale = rx.iter().chain(&ry).map(|f| f.abs()).fold(0.0, f64::max);
     for mode in [NeighborList::Exact, NeighborList::Published] {
-        let (xl, yl) = (to_lanes::<4>(&x), to_lanes::<4>(&y));
-        let mut nb = Neighbors::<4>::new(&sys, mode, &xl, &yl);
-        let c = LaneConstants::<4>::new(&sys);
-        let (mut fx, mut fy) = (vec![[0.0; 4]; sys.n], vec![[0.0; 4]; sys.n]);
-        conservative_forces::<4>(&sys, &c, &mut nb, &xl, &yl, &mut fx, &mut fy);
-        let (xs, ys) = (to_lanes::<1>(&x), to_lanes::<1>(&y));
-        let mut nb1 = Neighbors::<1>::new(&sys, mode, &xs, &ys);
-        let c1 = LaneConstants::<1>::new(&sys);
-        let (mut gx, mut gy) = (vec![[0.0; 1]; sys.n], vec![[0.0; 1]; sys.n]);
-        conservative_forces::<1>(&sys, &c1, &mut nb1, &xs, &ys, &mut gx, &mut gy);
+        let (fx, fy, _) = lane_forces::<4>(&sys, mode, &to_lanes(&x), &to_lanes(&y));
+        let (gx, gy, _) = lane_forces::<1>(&sys, mode, &to_lanes(&x), &to_lanes(&y));
         for i in 0..sys.n {
             for l in 0..4 {
                 assert!((fx[i][l] - rx[i]).abs() < 1e-13 * scale && (fy[i][l] - ry[i]).abs() < 1e-13 * scale);
                 assert_eq!(fx[i][l].to_bits(), gx[i][0].to_bits(), "lanes of 4 and 1 differ bit-wise");
                 assert_eq!(fy[i][l].to_bits(), gy[i][0].to_bits());
+            }
+        }
+    }
+}
+
+#[test]
+fn pairs_apart_on_the_lattice_are_taken_alone_exactly_and_lane_by_lane() {
+    // Rows squeezed together until disks two rows apart overlap, so that
+    // pairs that are not neighbours on the lattice touch: the lower three
+    // rows in lane 1, the upper three in lane 3 (each lists pairs the other
+    // does not).
+    let (sys, x, y) = messy_system();
+    let squeeze = |rows: std::ops::Range<usize>| -> Vec<f64> {
+        let mid = y[6 * (rows.start + 1)];
+        y.iter().enumerate().map(|(i, &v)| if rows.contains(&(i / 6)) { mid + 0.6 * (v - mid) } else { v }).collect()
+    };
+    let (lower, upper) = (squeeze(0..3), squeeze(2..5));
+    let packings = [(&x, &y), (&x, &lower), (&x, &y), (&x, &upper)];
+    let xl: Vec<[f64; 4]> = (0..sys.n).map(|i| packings.map(|p| p.0[i])).collect();
+    let yl: Vec<[f64; 4]> = (0..sys.n).map(|i| packings.map(|p| p.1[i])).collect();
+    for mode in [NeighborList::Exact, NeighborList::Published] {
+        let (fx, fy, nb) = lane_forces::<4>(&sys, mode, &xl, &yl);
+        let touching = |p: &grainlogic::kernel::Pair<4>, x: &[f64], y: &[f64]| {
+            let (i, j) = (p.i as usize, p.j as usize);
+            let (dx, dy) = (sys.boundary.wrap(x[i] - x[j]), y[i] - y[j]);
+            (dx * dx + dy * dy).sqrt() < sys.pair_d(i, j)
+        };
+        for ys in [&lower, &upper] {
+            let alone = nb.singles.iter().filter(|(p, _)| touching(p, &x, ys)).count();
+            assert!(alone >= 3, "{mode:?}: {alone} touching pairs taken alone");
+        }
+        assert!(
+            nb.singles.iter().all(|(p, _)| p.mask[0] == 0.0 && p.mask[2] == 0.0),
+            "{mode:?}: lanes 0 and 2 list none"
+        );
+        for (a, b) in [(1, 3), (3, 1)] {
+            let only = nb.singles.iter().filter(|(p, _)| p.mask[a] != 0.0 && p.mask[b] == 0.0).count();
+            assert!(only > 0, "{mode:?}: lane {b} lists every pair lane {a} does");
+        }
+        for (l, (px, py)) in packings.into_iter().enumerate() {
+            let (rx, ry) = sys.forces(px, py, &ALL);
+            let scale = rx.iter().chain(&ry).map(|f| f.abs()).fold(0.0, f64::max);
+            let (gx, gy, _) = lane_forces::<1>(&sys, mode, &to_lanes(px), &to_lanes(py));
+            for i in 0..sys.n {
+                let err = (fx[i][l] - rx[i]).abs().max((fy[i][l] - ry[i]).abs());
+                assert!(err < 1e-13 * scale, "{mode:?} lane {l} particle {i}: off by {err:e} of {scale:e}");
+                assert_eq!(fx[i][l].to_bits(), gx[i][0].to_bits(), "{mode:?} lane {l}: depends on the other lanes");
+                assert_eq!(fy[i][l].to_bits(), gy[i][0].to_bits(), "{mode:?} lane {l}: depends on the other lanes");
             }
         }
     }
