@@ -376,7 +376,8 @@ impl<const L: usize> Neighbors<L> {
         }
         for (p, wrap) in &self.singles {
             let d = if *wrap { separation::<L, V, true>(p, x, y, b) } else { separation::<L, V, false>(p, x, y, b) };
-            apply_contact_force(p, d, V::splat(1.0) / d.2.sqrt(), fx, fy);
+            let f = effects::contact_force_factor(V::load(&p.k_listed), V::splat(p.inv_d), d.2);
+            apply_contact_force(p, d, f, fx, fy);
         }
     }
 }
@@ -415,10 +416,10 @@ fn add_group_forces<const L: usize, V: Lane<L>, const WRAP: bool>(
     let sep = |p: &Pair<L>| separation::<L, V, WRAP>(p, x, y, b);
     let d = [sep(p0), sep(p1), sep(p2), sep(p3)];
     let inv = effects::inverse_roots4([d[0].2, d[1].2, d[2].2, d[3].2]);
-    apply_contact_force(p0, d[0], inv[0], fx, fy);
-    apply_contact_force(p1, d[1], inv[1], fx, fy);
-    apply_contact_force(p2, d[2], inv[2], fx, fy);
-    apply_contact_force(p3, d[3], inv[3], fx, fy);
+    for ((p, d), inv_r) in pairs.iter().zip(d).zip(inv) {
+        let f = effects::contact_force_factor_at(V::load(&p.k_listed), V::splat(p.inv_d), inv_r);
+        apply_contact_force(p, d, f, fx, fy);
+    }
 }
 
 /// A pair's separation `(dx, dy, r^2)`; `WRAP` takes the minimum image of
@@ -437,18 +438,17 @@ fn separation<const L: usize, V: Lane<L>, const WRAP: bool>(
     (dx, dy, dy.mul_add(dy, dx * dx))
 }
 
-/// A pair's force at separation `d` and inverse distance `inv_r`, added to
-/// both its particles.
+/// A pair's force at separation `d` with force factor `f` (see
+/// [`effects::contact_force_factor`]), added to both its particles.
 #[inline(always)]
 fn apply_contact_force<const L: usize, V: Lane<L>>(
     p: &Pair<L>,
     d: (V, V, V),
-    inv_r: V,
+    f: V,
     fx: &mut [[f64; L]],
     fy: &mut [[f64; L]],
 ) {
     let (i, j) = (p.i as usize, p.j as usize);
-    let f = effects::contact_force_factor_at(V::load(&p.k_listed), V::splat(p.inv_d), inv_r);
     let (gx, gy) = (f * d.0, f * d.1);
     (V::load(&fx[i]) + gx).store(&mut fx[i]);
     (V::load(&fy[i]) + gy).store(&mut fy[i]);
