@@ -143,6 +143,19 @@ pub struct LaneSpec<'a> {
     pub label: &'a str,
 }
 
+/// The label of a lane that drives neither input ([`LaneSpec::at_rest`]).
+pub const AT_REST: &str = "00";
+
+impl LaneSpec<'_> {
+    /// The same packing with neither input driven: a lane that fills a run
+    /// whose result nobody reads. It stays at its relaxed positions, so it
+    /// never rebuilds its neighbour list, and as every lane's arithmetic is
+    /// its own it leaves the other lanes' results unchanged.
+    pub fn at_rest(self) -> Self {
+        LaneSpec { amps: [0.0; 2], label: AT_REST, ..self }
+    }
+}
+
 /// Integrate `L` lanes of one system from positions `(x0, y0)` at rest;
 /// `amps[l]` holds lane l's amplitudes of the two inputs.
 pub fn run<const L: usize>(

@@ -335,9 +335,10 @@ impl Evaluator {
                     label: s.cases[c].label(),
                 }
             };
-            // A short last run repeats its first lane.
+            // A short last run fills its idle lanes with its first packing
+            // at rest, which never rebuilds a neighbour list.
             let specs: [dynamics::LaneSpec<'_>; LANES] =
-                std::array::from_fn(|l| spec(chunk.get(l).unwrap_or(&chunk[0])));
+                std::array::from_fn(|l| chunk.get(l).map(spec).unwrap_or_else(|| spec(&chunk[0]).at_rest()));
             // A failed run leaves its evaluations to be repeated alone below,
             // which reports the error of the one that fails.
             if let Ok(mut run) = dynamics::run_lanes(specs, &batch[chunk[0].0].1.cfg, None) {
@@ -702,8 +703,9 @@ pub fn run_cases(
         [a] => dynamics::run::<1>(sys, x0, y0, cfg, [amp(*a)], [label(*a)], observer)?,
         [a, b] => dynamics::run::<2>(sys, x0, y0, cfg, [amp(*a), amp(*b)], [label(*a), label(*b)], observer)?,
         [a, b, c] => {
-            // Three cases run as four lanes (the fourth repeats the first),
-            // which vectorises better than three.
+            // Three cases run as four lanes, which vectorises better than
+            // three; the fourth holds the packing at rest (no input
+            // driven), which costs no neighbour-list rebuilds.
             let mut wrapped = observer.map(|o| SkipLane { inner: o, skip: 3 });
             let obs = wrapped.as_mut().map(|w| w as &mut dyn Observer);
             dynamics::run::<4>(
@@ -711,8 +713,8 @@ pub fn run_cases(
                 x0,
                 y0,
                 cfg,
-                [amp(*a), amp(*b), amp(*c), amp(*a)],
-                [label(*a), label(*b), label(*c), label(*a)],
+                [amp(*a), amp(*b), amp(*c), [0.0; 2]],
+                [label(*a), label(*b), label(*c), dynamics::AT_REST],
                 obs,
             )?
         }

@@ -373,6 +373,30 @@ fn four_lanes_and_one_lane_integrate_identically() {
 }
 
 #[test]
+fn a_lane_at_rest_stays_put_rebuilds_nothing_and_changes_no_other_lane() {
+    // Three cases of a tethered mass packing, whose disks move far enough
+    // to rebuild their lists, with the fourth lane at rest.
+    let (sys, x0, y0, cfg) = example_run("and-mass", 3000);
+    let amps = [[0.01, 0.01], [0.01, 0.0], [0.0, 0.01], [0.0, 0.0]];
+    let four = dynamics::run::<4>(&sys, &x0, &y0, &cfg, amps, ["11", "10", "01", "00"], None).unwrap();
+    let mut builds = 0;
+    for (l, amp) in amps.iter().enumerate().take(3) {
+        let one = dynamics::run::<1>(&sys, &x0, &y0, &cfg, [*amp], ["x"], None).unwrap();
+        builds += one.list_builds;
+        assert!(
+            one.lanes[0].output.iter().zip(&four.lanes[l].output).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "lane {l}"
+        );
+    }
+    // The lane at rest is built once, with the others, and never again.
+    assert!(builds > 3, "the driven lanes rebuild their lists ({builds} builds)");
+    assert_eq!(four.list_builds, builds + 1);
+    let rest = x0[cfg.output];
+    let drift = four.lanes[3].output.iter().map(|o| (o - rest).abs()).fold(0.0, f64::max);
+    assert!(drift < 1e-9 * sys.diameter, "the output at rest moves by {drift:e}");
+}
+
+#[test]
 fn four_inverse_roots_together_are_within_a_few_ulp() {
     use grainlogic::system::effects::inverse_roots4;
     // Squared contact distances over many scales, and a deterministic spread.
