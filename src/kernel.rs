@@ -39,6 +39,15 @@ pub struct Pair<const L: usize> {
     pub mask: [f64; L],
 }
 
+impl<const L: usize> Pair<L> {
+    /// Note whether lane `l` lists the pair.
+    #[inline(always)]
+    fn set_listed(&mut self, l: usize, listed: bool) {
+        self.mask[l] = if listed { 1.0 } else { 0.0 };
+        self.k_listed[l] = if listed { self.k_over_d[l] } else { 0.0 };
+    }
+}
+
 /// Per-lane Verlet neighbour lists, merged into one pair list with masks.
 ///
 /// The merged list holds each pair once (`i < j`); the force loop walks it
@@ -62,8 +71,15 @@ pub struct Neighbors<const L: usize> {
     /// the lattice first, in groups of four, up to the last group that holds
     /// a pair of neighbours; `mask` holds which lanes list a pair.
     all: Vec<Group<L>>,
-    /// The other pairs, taken one by one.
+    /// The other pairs, taken one by one (their masks and listed
+    /// stiffnesses are not kept here but in `far_listed`).
     far: Vec<Pair<L>>,
+    /// The particles of each pair of `far`, which a list build reads.
+    far_ij: Vec<(u32, u32)>,
+    /// Per lane, which pairs of `far` its list holds: bit `k % 64` of word
+    /// `k / 64` for pair k (so that a merge finds them without looking
+    /// through the others).
+    far_listed: [Vec<u64>; L],
     /// The merged list: the groups with a pair some lane lists (a pair of
     /// such a group that no lane lists has mask and `k_listed` 0).
     pub groups: Vec<Group<L>>,
@@ -145,6 +161,7 @@ impl<const L: usize> Neighbors<L> {
                 wrap: true,
             })
             .collect();
+        let far_words = far.len().div_ceil(64);
         let mut nb = Neighbors {
             mode,
             n,
@@ -153,7 +170,9 @@ impl<const L: usize> Neighbors<L> {
             saved_x: x.clone(),
             saved_y: y.clone(),
             all,
+            far_ij: far.iter().map(|p| (p.i, p.j)).collect(),
             far,
+            far_listed: std::array::from_fn(|_| vec![0; far_words]),
             groups: Vec::new(),
             singles: Vec::new(),
             // While a list is in use each particle is at most the trigger
@@ -183,19 +202,19 @@ impl<const L: usize> Neighbors<L> {
 
     fn build_lane(&mut self, sys: &System, l: usize, x: &[[f64; L]], y: &[[f64; L]]) {
         let b = &sys.boundary;
-        let cutoff2 = self.cutoff2;
-        let cutoff = cutoff2.sqrt();
-        let grouped = self.all.iter_mut().flat_map(|g| {
+        let cutoff = (self.cutoff2.sqrt(), self.cutoff2);
+        for g in &mut self.all {
             let len = g.len;
-            &mut g.pairs[..len]
-        });
-        for p in grouped.chain(&mut self.far) {
-            let (i, j) = (p.i as usize, p.j as usize);
-            let dy = y[j][l] - y[i][l];
-            let dx = b.wrap(x[j][l] - x[i][l]);
-            let listed = dy.abs() < cutoff && dx.abs() < cutoff && dx * dx + dy * dy < cutoff2;
-            p.mask[l] = if listed { 1.0 } else { 0.0 };
-            p.k_listed[l] = if listed { p.k_over_d[l] } else { 0.0 };
+            for p in &mut g.pairs[..len] {
+                p.set_listed(l, within(p.i as usize, p.j as usize, l, x, y, b, cutoff));
+            }
+        }
+        for (word, pairs) in self.far_listed[l].iter_mut().zip(self.far_ij.chunks(64)) {
+            let mut bits = 0;
+            for (k, &(i, j)) in pairs.iter().enumerate() {
+                bits |= (within(i as usize, j as usize, l, x, y, b, cutoff) as u64) << k;
+            }
+            *word = bits;
         }
         for i in 0..sys.n {
             self.saved_x[i][l] = x[i][l];
@@ -230,7 +249,18 @@ impl<const L: usize> Neighbors<L> {
             }
         }
         self.singles.clear();
-        self.singles.extend(self.far.iter().filter(|p| listed(p)).map(|p| (*p, !image_free(p))));
+        for w in 0..self.far.len().div_ceil(64) {
+            let mut any = self.far_listed.iter().fold(0, |a, bits| a | bits[w]);
+            while any != 0 {
+                let k = any.trailing_zeros();
+                let mut p = self.far[w * 64 + k as usize];
+                for (l, bits) in self.far_listed.iter().enumerate() {
+                    p.set_listed(l, bits[w] & (1 << k) != 0);
+                }
+                self.singles.push((p, !image_free(&p)));
+                any &= any - 1;
+            }
+        }
     }
 
     /// The pairs lane `l` lists.
@@ -380,6 +410,23 @@ impl<const L: usize> Neighbors<L> {
             apply_contact_force(p, d, f, fx, fy);
         }
     }
+}
+
+/// Whether particles `i` and `j` of lane `l` are closer than the cutoff,
+/// given as `(cutoff, cutoff^2)`.
+#[inline(always)]
+fn within<const L: usize>(
+    i: usize,
+    j: usize,
+    l: usize,
+    x: &[[f64; L]],
+    y: &[[f64; L]],
+    b: &Boundary,
+    (cutoff, cutoff2): (f64, f64),
+) -> bool {
+    let dy = y[j][l] - y[i][l];
+    let dx = b.wrap(x[j][l] - x[i][l]);
+    dy.abs() < cutoff && dx.abs() < cutoff && dx * dx + dy * dy < cutoff2
 }
 
 /// A fixed group of four pairs, the unit of the force loop (see
