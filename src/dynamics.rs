@@ -379,18 +379,16 @@ impl<const L: usize> Steps<'_, '_, L> {
         let mut tether_wrap = TETHER && !self.nb.tethers_image_free(b, self.consts);
         for (step, &s) in drive[..cfg.steps].iter().enumerate() {
             let (x, y) = (&mut *self.x, &mut *self.y);
-            // 2. drive
+            // 2. drive: each input's lanes written at once, so that the
+            // loads of them that follow read one store.
+            let d1: [f64; L] = std::array::from_fn(|l| self.amps[l][0] * s + self.rest[l][0]);
+            let d2: [f64; L] = std::array::from_fn(|l| self.amps[l][1] * s + self.rest[l][1]);
+            let (fix1, fix2) = (std::array::from_fn(|l| self.rest[l][2]), std::array::from_fn(|l| self.rest[l][3]));
+            match cfg.direction {
+                Direction::X => (x[in1], y[in1], x[in2], y[in2]) = (d1, fix1, d2, fix2),
+                Direction::Y => (y[in1], x[in1], y[in2], x[in2]) = (d1, fix1, d2, fix2),
+            }
             for l in 0..L {
-                let [base1, base2, fix1, fix2] = self.rest[l];
-                let (d1, d2) = (self.amps[l][0] * s + base1, self.amps[l][1] * s + base2);
-                match cfg.direction {
-                    Direction::X => {
-                        (x[in1][l], y[in1][l], x[in2][l], y[in2][l]) = (d1, fix1, d2, fix2);
-                    }
-                    Direction::Y => {
-                        (y[in1][l], x[in1][l], y[in2][l], x[in2][l]) = (d1, fix1, d2, fix2);
-                    }
-                }
                 let o = match cfg.direction {
                     Direction::X => x[out][l],
                     Direction::Y => y[out][l],
