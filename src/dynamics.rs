@@ -143,16 +143,13 @@ pub struct LaneSpec<'a> {
     pub label: &'a str,
 }
 
-/// The label of a lane that drives neither input ([`LaneSpec::at_rest`]).
-pub const AT_REST: &str = "00";
-
 impl LaneSpec<'_> {
-    /// The same packing with neither input driven: a lane that fills a run
+    /// The same packing with neither input driven (label `00`): a lane that fills a run
     /// whose result nobody reads. It stays at its relaxed positions, so it
     /// never rebuilds its neighbour list, and as every lane's arithmetic is
     /// its own it leaves the other lanes' results unchanged.
     pub fn at_rest(self) -> Self {
-        LaneSpec { amps: [0.0; 2], label: AT_REST, ..self }
+        LaneSpec { amps: [0.0; 2], label: "00", ..self }
     }
 }
 
@@ -377,13 +374,15 @@ impl<const L: usize> Steps<'_, '_, L> {
         // Whether the tether's x displacement needs its minimum image (the
         // same forces either way; skipped where it cannot change them).
         let mut tether_wrap = TETHER && !self.nb.tethers_image_free(b, self.consts);
+        // The inputs' lanes across the drive, which it holds fixed.
+        let fix1: [f64; L] = std::array::from_fn(|l| self.rest[l][2]);
+        let fix2: [f64; L] = std::array::from_fn(|l| self.rest[l][3]);
         for (step, &s) in drive[..cfg.steps].iter().enumerate() {
             let (x, y) = (&mut *self.x, &mut *self.y);
             // 2. drive: each input's lanes written at once, so that the
             // loads of them that follow read one store.
             let d1: [f64; L] = std::array::from_fn(|l| self.amps[l][0] * s + self.rest[l][0]);
             let d2: [f64; L] = std::array::from_fn(|l| self.amps[l][1] * s + self.rest[l][1]);
-            let (fix1, fix2) = (std::array::from_fn(|l| self.rest[l][2]), std::array::from_fn(|l| self.rest[l][3]));
             match cfg.direction {
                 Direction::X => (x[in1], y[in1], x[in2], y[in2]) = (d1, fix1, d2, fix2),
                 Direction::Y => (y[in1], x[in1], y[in2], x[in2]) = (d1, fix1, d2, fix2),

@@ -708,15 +708,8 @@ pub fn run_cases(
             // driven), which costs no neighbour-list rebuilds.
             let mut wrapped = observer.map(|o| SkipLane { inner: o, skip: 3 });
             let obs = wrapped.as_mut().map(|w| w as &mut dyn Observer);
-            dynamics::run::<4>(
-                sys,
-                x0,
-                y0,
-                cfg,
-                [amp(*a), amp(*b), amp(*c), [0.0; 2]],
-                [label(*a), label(*b), label(*c), dynamics::AT_REST],
-                obs,
-            )?
+            let spec = |c: Case| dynamics::LaneSpec { sys, x0, y0, amps: amp(c), label: label(c) };
+            dynamics::run_lanes([spec(*a), spec(*b), spec(*c), spec(*a).at_rest()], cfg, obs)?
         }
         _ => return Err(Error::Invalid(format!("cannot run {} cases at once", cases.len()))),
     };
