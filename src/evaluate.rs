@@ -8,7 +8,7 @@ use crate::genome::Genome;
 use crate::measure::EstimatorSettings;
 use crate::modes::{self, BandGap, Modes};
 use crate::relax::{self, Relaxed};
-use crate::scene::{Case, Direction, Estimator, FitnessKind, LoadedScene, Scene, TimeStep};
+use crate::scene::{Case, Direction, Estimator, FitnessKind, LoadedScene, RelaxMethod, Scene, TimeStep};
 use crate::system::System;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -265,6 +265,36 @@ impl Evaluator {
         r.clone()
     }
 
+    /// [`Evaluator::relaxed`] for each of `systems`, with the work each
+    /// counts. Where the genome moves the equilibrium they relax four at a
+    /// time as the lanes of one run, each with the result it has alone.
+    fn relaxed_many(&self, systems: &[&System]) -> Vec<(Arc<Relaxed>, Work)> {
+        const LANES: usize = 4;
+        let alone = |s: &System| {
+            let mut work = Work::default();
+            (self.relaxed(s, &mut work), work)
+        };
+        let scene = self.scene();
+        if !scene.genome_moves_equilibrium() {
+            return systems.iter().map(|s| alone(s)).collect();
+        }
+        let (k, list) = (System::min_pair_k(scene), scene.integration.neighbor_list);
+        let mut out = Vec::with_capacity(systems.len());
+        for chunk in systems.chunks(LANES) {
+            // A short chunk fills its idle lanes with its first system.
+            let lanes: [&System; LANES] = std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]));
+            match (chunk.len() > 1).then(|| relax::relax_together(lanes, &scene.relaxation, k, list)).flatten() {
+                Some(relaxed) => {
+                    self.relaxations.fetch_add(chunk.len(), Ordering::Relaxed);
+                    let work = Work { relaxations: 1, ..Work::default() };
+                    out.extend(relaxed.into_iter().take(chunk.len()).map(|r| (Arc::new(r), work)));
+                }
+                None => out.extend(chunk.iter().map(|s| alone(s))),
+            }
+        }
+        out
+    }
+
     fn modes(
         &self,
         sys: &System,
@@ -293,7 +323,9 @@ impl Evaluator {
     /// Evaluate genomes of this scene together, in their order, each with
     /// default [`Options`]: the input cases of all of them are integrated as
     /// the lanes of as few runs as possible (four lanes each, where one
-    /// evaluation of three cases leaves a lane idle). Every result is the
+    /// evaluation of three cases leaves a lane idle), and where the genome
+    /// moves the equilibrium they relax four at a time in the same way
+    /// ([`relax::relax_together`]). Every result is the
     /// one [`Evaluator::evaluate`] gives, bit for bit, except `seconds`,
     /// which is the whole call's time divided by the number of genomes.
     pub fn evaluate_many(&self, genomes: &[Genome]) -> Vec<Result<Evaluation, Error>> {
@@ -303,8 +335,17 @@ impl Evaluator {
         // The evaluations that can share runs: cases to simulate, the
         // scene's fixed-length run, the same time step.
         let mut batch: Vec<(usize, Setup)> = Vec::new();
+        let mut systems = Vec::new();
         for (k, g) in genomes.iter().enumerate() {
-            match self.setup(g, false, false) {
+            match self.system(g) {
+                Err(e) => out[k] = Some(Err(e)),
+                Ok(sys) => systems.push((k, sys)),
+            }
+        }
+        let relaxed = self.relaxed_many(&systems.iter().map(|(_, s)| s).collect::<Vec<_>>());
+        for ((k, sys), (relaxed, work)) in systems.into_iter().zip(relaxed) {
+            let g = &genomes[k];
+            match self.setup_relaxed(t0, sys, relaxed, work, false, false) {
                 Err(e) => out[k] = Some(Err(e)),
                 Ok(s) => {
                     let joins = |first: &Setup| first.cfg.dt.to_bits() == s.cfg.dt.to_bits();
@@ -377,11 +418,45 @@ impl Evaluator {
     /// modes asked for, the run's configuration.
     fn setup(&self, genome: &Genome, modes_asked: bool, keep: bool) -> Result<Setup, Error> {
         let t0 = Instant::now();
+        let sys = self.system(genome)?;
+        let mut work = Work::default();
+        let relaxed = self.relaxed(&sys, &mut work);
+        self.setup_relaxed(t0, sys, relaxed, work, modes_asked, keep)
+    }
+
+    /// A genome's system, or why the genome does not fit the scene.
+    fn system(&self, genome: &Genome) -> Result<System, Error> {
         let scene = self.scene();
         genome.check(scene).map_err(|message| Error::Genome { genome: genome.to_string(), message })?;
-        let mut work = Work::default();
-        let mut sys = System::new(scene, genome);
-        let relaxed = self.relaxed(&sys, &mut work);
+        Ok(System::new(scene, genome))
+    }
+
+    /// [`Evaluator::setup`] from the system's relaxation.
+    fn setup_relaxed(
+        &self,
+        t0: Instant,
+        mut sys: System,
+        relaxed: Arc<Relaxed>,
+        mut work: Work,
+        modes_asked: bool,
+        keep: bool,
+    ) -> Result<Setup, Error> {
+        let scene = self.scene();
+        if !relaxed.residual.is_finite() {
+            let r = &scene.relaxation;
+            let (key, value) = match r.method {
+                RelaxMethod::SteepestDescent => ("sd_step", r.sd_step),
+                RelaxMethod::Fire => ("fire_dt0", r.fire_dt0),
+            };
+            return Err(Error::Numerical {
+                context: format!("relaxation ({})", relaxed.method),
+                message: format!(
+                    "the residual force left the finite numbers at step {} ({}); the step \
+                     (relaxation.{key} = {value}) is likely too large for the stiffest contact",
+                    relaxed.steps, relaxed.residual
+                ),
+            });
+        }
         sys.set_anchors(&relaxed.x, &relaxed.y);
 
         let kind = scene.fitness.kind;

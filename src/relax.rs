@@ -4,8 +4,14 @@
 //! system's conservative forces through the same force loop as the dynamics,
 //! and the scene's contact search. The tether is left out: its anchor is the
 //! relaxed position itself, so it exerts no force there.
+//!
+//! Several systems with the same particles (the genomes of one stiffness
+//! scene) relax together as the lanes of one force loop
+//! ([`relax_lanes`]): each lane keeps its own step, mixing and counters and
+//! stops at its own convergence, so it takes the same steps, bit for bit, as
+//! it would alone.
 
-use crate::kernel::{conservative_forces, LaneConstants, Lanes, Neighbors};
+use crate::kernel::{conservative_forces, same_particles, LaneConstants, Lanes, Neighbors};
 use crate::scene::{NeighborList, RelaxMethod, Relaxation};
 use crate::system::System;
 use serde::Serialize;
@@ -27,136 +33,240 @@ pub struct Relaxed {
     pub converged: bool,
 }
 
-fn total_abs(fx: &Lanes<1>, fy: &Lanes<1>) -> f64 {
-    fx.iter().zip(fy).map(|(a, b)| a[0].abs() + b[0].abs()).sum()
-}
-
 /// Relax `sys` from its lattice sites.
 pub fn relax(sys: &System, params: &Relaxation, min_pair_k: f64, list: NeighborList) -> Relaxed {
-    let mut s = sys.clone();
-    s.effects.tether = None;
-    match params.method {
-        RelaxMethod::SteepestDescent => steepest_descent(&s, params, list),
-        RelaxMethod::Fire => fire(&s, params, min_pair_k, list),
+    let [r] = relax_lanes([sys], params, min_pair_k, list);
+    r
+}
+
+/// Relax each of `systems` from its lattice sites, together: lane l's result
+/// is the one [`relax`] gives for `systems[l]`, bit for bit. The systems
+/// must have the same particles ([`same_particles`]); `None` if they do not.
+///
+/// A lane stops when its residual falls below the tolerance, at the step
+/// cap, or when its residual leaves the finite numbers (a step too large
+/// for its stiffest contact): then the residual is not finite, and the
+/// result is only a report of the divergence.
+pub fn relax_together<const L: usize>(
+    systems: [&System; L],
+    params: &Relaxation,
+    min_pair_k: f64,
+    list: NeighborList,
+) -> Option<[Relaxed; L]> {
+    systems.iter().all(|s| same_particles(systems[0], s)).then(|| relax_lanes(systems, params, min_pair_k, list))
+}
+
+fn relax_lanes<const L: usize>(
+    systems: [&System; L],
+    params: &Relaxation,
+    min_pair_k: f64,
+    list: NeighborList,
+) -> [Relaxed; L] {
+    let untethered = systems.map(|s| {
+        let mut s = s.clone();
+        s.effects.tether = None;
+        s
+    });
+    let mut run = Run::new(untethered.each_ref(), list);
+    let method = match params.method {
+        RelaxMethod::SteepestDescent => steepest_descent(&mut run, params),
+        RelaxMethod::Fire => fire(&mut run, params, min_pair_k),
+    };
+    std::array::from_fn(|l| Relaxed {
+        x: crate::kernel::lane(&run.x, l),
+        y: crate::kernel::lane(&run.y, l),
+        method,
+        steps: run.steps[l],
+        residual: run.residual[l],
+        converged: run.residual[l] < params.tolerance,
+    })
+}
+
+/// The lanes' packings, their forces and what each lane has done.
+struct Run<'a, const L: usize> {
+    systems: [&'a System; L],
+    consts: LaneConstants<L>,
+    nb: Neighbors<L>,
+    x: Lanes<L>,
+    y: Lanes<L>,
+    fx: Lanes<L>,
+    fy: Lanes<L>,
+    /// Per lane: steps taken, residual at its last force evaluation, and
+    /// whether it has stopped.
+    steps: [usize; L],
+    residual: [f64; L],
+    done: [bool; L],
+}
+
+impl<'a, const L: usize> Run<'a, L> {
+    /// Every lane at its lattice sites, with its forces there.
+    fn new(systems: [&'a System; L], list: NeighborList) -> Self {
+        let sys = systems[0];
+        let x: Lanes<L> = (0..sys.n).map(|i| systems.map(|s| s.site_x[i])).collect();
+        let y: Lanes<L> = (0..sys.n).map(|i| systems.map(|s| s.site_y[i])).collect();
+        let nb = Neighbors::for_lanes(systems, list, &x, &y);
+        let mut run = Run {
+            systems,
+            consts: LaneConstants::for_lanes(systems),
+            nb,
+            fx: vec![[0.0; L]; sys.n],
+            fy: vec![[0.0; L]; sys.n],
+            x,
+            y,
+            steps: [0; L],
+            residual: [f64::INFINITY; L],
+            done: [false; L],
+        };
+        run.forces();
+        run
+    }
+
+    /// The forces at the current positions, with the lists brought up to date.
+    fn forces(&mut self) {
+        let sys = self.systems[0];
+        self.nb.update(sys, &self.x, &self.y);
+        conservative_forces::<L>(sys, &self.consts, &mut self.nb, &self.x, &self.y, &mut self.fx, &mut self.fy);
+    }
+
+    /// Whether lane l stops at its last residual: it is below the
+    /// tolerance, or it has left the finite numbers (which its caller
+    /// reports; no later step could bring it back, and its forces would no
+    /// longer be the ones it has alone).
+    fn stops(&self, l: usize, p: &Relaxation) -> bool {
+        self.residual[l] < p.tolerance || !self.residual[l].is_finite()
+    }
+
+    /// `sum_i (|Fx_i| + |Fy_i|)` of lane l.
+    fn total_abs(&self, l: usize) -> f64 {
+        self.fx.iter().zip(&self.fy).map(|(a, b)| a[l].abs() + b[l].abs()).sum()
     }
 }
 
-fn steepest_descent(sys: &System, p: &Relaxation, list: NeighborList) -> Relaxed {
-    let n = sys.n;
-    let mut x: Lanes<1> = crate::kernel::to_lanes(&sys.site_x);
-    let mut y: Lanes<1> = crate::kernel::to_lanes(&sys.site_y);
-    let (mut fx, mut fy) = (vec![[0.0]; n], vec![[0.0]; n]);
-    let mut nb = Neighbors::<1>::new(sys, list, &x, &y);
-    let consts = LaneConstants::<1>::new(sys);
-    let h = p.sd_step * sys.diameter;
-    let mut residual = f64::INFINITY;
-    let mut steps = 0;
+fn steepest_descent<const L: usize>(run: &mut Run<'_, L>, p: &Relaxation) -> &'static str {
+    let h = p.sd_step * run.systems[0].diameter;
     for step in 0..p.max_steps {
-        nb.update(sys, &x, &y);
-        conservative_forces::<1>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
-        for i in 0..n {
-            x[i][0] += fx[i][0] * h;
-            y[i][0] += fy[i][0] * h;
+        if step > 0 {
+            run.forces();
         }
-        residual = total_abs(&fx, &fy);
-        steps = step + 1;
-        if residual < p.tolerance {
+        for l in 0..L {
+            if run.done[l] {
+                continue;
+            }
+            for i in 0..run.x.len() {
+                run.x[i][l] += run.fx[i][l] * h;
+                run.y[i][l] += run.fy[i][l] * h;
+            }
+            run.residual[l] = run.total_abs(l);
+            run.steps[l] = step + 1;
+            run.done[l] = run.stops(l, p);
+        }
+        if !run.done.contains(&false) {
             break;
         }
     }
-    Relaxed {
-        x: crate::kernel::lane(&x, 0),
-        y: crate::kernel::lane(&y, 0),
-        method: "steepest-descent",
-        steps,
-        residual,
-        converged: residual < p.tolerance,
-    }
+    "steepest-descent"
 }
 
-fn fire(sys: &System, p: &Relaxation, min_pair_k: f64, list: NeighborList) -> Relaxed {
-    let n = sys.n;
-    // The published step rule, kept below the Verlet stability limit of the
-    // stiffest contacts (Gershgorin's bound on w_max, unit masses): for the
-    // paper's materials the cap is not reached.
-    let mut unit = sys.clone();
-    unit.mass = vec![1.0; sys.n];
-    let w_upper = crate::modes::max_frequency_upper(&unit, &sys.site_x, &sys.site_y, &sys.dynamic_effects());
-    let cap = if w_upper > 0.0 { 1.8 / w_upper } else { f64::INFINITY };
-    let dt0 = (p.fire_dt0 * sys.diameter * min_pair_k.sqrt()).min(cap);
-    let (dt_max, dt_min) = ((p.fire_dt_max * dt0).min(cap), p.fire_dt_min * dt0);
-    let mut x: Lanes<1> = crate::kernel::to_lanes(&sys.site_x);
-    let mut y: Lanes<1> = crate::kernel::to_lanes(&sys.site_y);
-    let (mut vx, mut vy) = (vec![0.0; n], vec![0.0; n]);
-    let (mut fx, mut fy) = (vec![[0.0]; n], vec![[0.0]; n]);
-    let mut nb = Neighbors::<1>::new(sys, list, &x, &y);
-    let consts = LaneConstants::<1>::new(sys);
-    conservative_forces::<1>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
-    let mut alpha = p.fire_alpha_start;
-    let mut dt = dt0;
-    let (mut n_pos, mut n_neg) = (0usize, 0usize);
-    let mut residual = total_abs(&fx, &fy);
-    let mut steps = 0;
+/// One lane's FIRE state.
+#[derive(Clone, Copy)]
+struct Fire {
+    dt: f64,
+    dt_max: f64,
+    dt_min: f64,
+    alpha: f64,
+    n_pos: usize,
+    n_neg: usize,
+}
+
+fn fire<const L: usize>(run: &mut Run<'_, L>, p: &Relaxation, min_pair_k: f64) -> &'static str {
+    let n = run.x.len();
+    let mut state = run.systems.map(|sys| {
+        // The published step rule, kept below the Verlet stability limit of
+        // the stiffest contacts (Gershgorin's bound on w_max, unit masses):
+        // for the paper's materials the cap is not reached.
+        let mut unit = sys.clone();
+        unit.mass = vec![1.0; sys.n];
+        let w_upper = crate::modes::max_frequency_upper(&unit, &sys.site_x, &sys.site_y, &sys.dynamic_effects());
+        let cap = if w_upper > 0.0 { 1.8 / w_upper } else { f64::INFINITY };
+        let dt0 = (p.fire_dt0 * sys.diameter * min_pair_k.sqrt()).min(cap);
+        let (dt_max, dt_min) = ((p.fire_dt_max * dt0).min(cap), p.fire_dt_min * dt0);
+        Fire { dt: dt0, dt_max, dt_min, alpha: p.fire_alpha_start, n_pos: 0, n_neg: 0 }
+    });
+    for l in 0..L {
+        run.residual[l] = run.total_abs(l);
+        run.done[l] = !run.residual[l].is_finite();
+    }
+    let (mut vx, mut vy): (Lanes<L>, Lanes<L>) = (vec![[0.0; L]; n], vec![[0.0; L]; n]);
     for step in 0..p.max_steps {
-        steps = step + 1;
-        let power: f64 = (0..n).map(|i| vx[i] * fx[i][0] + vy[i] * fy[i][0]).sum();
-        if power > 0.0 {
-            n_pos += 1;
-            n_neg = 0;
-            if n_pos > p.fire_n_delay {
-                dt = (p.fire_f_inc * dt).min(dt_max);
-                alpha *= p.fire_f_alpha;
+        let mut moving = [false; L];
+        for l in 0..L {
+            if run.done[l] {
+                continue;
             }
-        } else {
-            n_pos = 0;
-            n_neg += 1;
-            if n_neg > p.fire_max_uphill {
-                break;
-            }
-            if step >= p.fire_n_delay {
-                if p.fire_f_dec * dt > dt_min {
-                    dt *= p.fire_f_dec;
+            let s = &mut state[l];
+            let (x, y, fx, fy) = (&mut run.x, &mut run.y, &run.fx, &run.fy);
+            run.steps[l] = step + 1;
+            let power: f64 = (0..n).map(|i| vx[i][l] * fx[i][l] + vy[i][l] * fy[i][l]).sum();
+            if power > 0.0 {
+                s.n_pos += 1;
+                s.n_neg = 0;
+                if s.n_pos > p.fire_n_delay {
+                    s.dt = (p.fire_f_inc * s.dt).min(s.dt_max);
+                    s.alpha *= p.fire_f_alpha;
                 }
-                alpha = p.fire_alpha_start;
-                for i in 0..n {
-                    x[i][0] -= vx[i] * (dt / 2.0);
-                    y[i][0] -= vy[i] * (dt / 2.0);
-                    vx[i] = 0.0;
-                    vy[i] = 0.0;
+            } else {
+                s.n_pos = 0;
+                s.n_neg += 1;
+                if s.n_neg > p.fire_max_uphill {
+                    run.done[l] = true;
+                    continue;
+                }
+                if step >= p.fire_n_delay {
+                    if p.fire_f_dec * s.dt > s.dt_min {
+                        s.dt *= p.fire_f_dec;
+                    }
+                    s.alpha = p.fire_alpha_start;
+                    for i in 0..n {
+                        x[i][l] -= vx[i][l] * (s.dt / 2.0);
+                        y[i][l] -= vy[i][l] * (s.dt / 2.0);
+                        vx[i][l] = 0.0;
+                        vy[i][l] = 0.0;
+                    }
                 }
             }
+            let half = s.dt / 2.0;
+            for i in 0..n {
+                vx[i][l] += fx[i][l] * half;
+                vy[i][l] += fy[i][l] * half;
+            }
+            let vnorm = (0..n).map(|i| vx[i][l] * vx[i][l] + vy[i][l] * vy[i][l]).sum::<f64>().sqrt();
+            let fnorm = (0..n).map(|i| fx[i][l] * fx[i][l] + fy[i][l] * fy[i][l]).sum::<f64>().sqrt();
+            let scale = if fnorm > 0.0 { vnorm / fnorm } else { 0.0 };
+            let alpha = s.alpha;
+            for i in 0..n {
+                vx[i][l] = (1.0 - alpha) * vx[i][l] + alpha * scale * fx[i][l];
+                vy[i][l] = (1.0 - alpha) * vy[i][l] + alpha * scale * fy[i][l];
+                x[i][l] += vx[i][l] * s.dt;
+                y[i][l] += vy[i][l] * s.dt;
+            }
+            moving[l] = true;
         }
-        let half = dt / 2.0;
-        for i in 0..n {
-            vx[i] += fx[i][0] * half;
-            vy[i] += fy[i][0] * half;
-        }
-        let vnorm = (0..n).map(|i| vx[i] * vx[i] + vy[i] * vy[i]).sum::<f64>().sqrt();
-        let fnorm = (0..n).map(|i| fx[i][0] * fx[i][0] + fy[i][0] * fy[i][0]).sum::<f64>().sqrt();
-        let scale = if fnorm > 0.0 { vnorm / fnorm } else { 0.0 };
-        for i in 0..n {
-            vx[i] = (1.0 - alpha) * vx[i] + alpha * scale * fx[i][0];
-            vy[i] = (1.0 - alpha) * vy[i] + alpha * scale * fy[i][0];
-            x[i][0] += vx[i] * dt;
-            y[i][0] += vy[i] * dt;
-        }
-        nb.update(sys, &x, &y);
-        conservative_forces::<1>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
-        residual = total_abs(&fx, &fy);
-        if residual < p.tolerance {
+        if !moving.contains(&true) {
             break;
         }
-        for i in 0..n {
-            vx[i] += fx[i][0] * half;
-            vy[i] += fy[i][0] * half;
+        run.forces();
+        for l in (0..L).filter(|&l| moving[l]) {
+            run.residual[l] = run.total_abs(l);
+            if run.stops(l, p) {
+                run.done[l] = true;
+                continue;
+            }
+            let half = state[l].dt / 2.0;
+            for i in 0..n {
+                vx[i][l] += run.fx[i][l] * half;
+                vy[i][l] += run.fy[i][l] * half;
+            }
         }
     }
-    Relaxed {
-        x: crate::kernel::lane(&x, 0),
-        y: crate::kernel::lane(&y, 0),
-        method: "fire",
-        steps,
-        residual,
-        converged: residual < p.tolerance,
-    }
+    "fire"
 }

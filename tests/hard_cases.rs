@@ -230,6 +230,76 @@ fn fire_on_a_strongly_mixed_packing_converges_or_reports() {
 }
 
 #[test]
+fn packings_relaxed_together_each_take_their_own_steps_bit_for_bit() {
+    use grainlogic::relax::{relax, relax_together};
+    use grainlogic::scene::RelaxMethod;
+    // Three genomes that relax in different numbers of steps, in four lanes
+    // (one twice): lanes stop at their own convergence, at a cap between
+    // their step counts, or when a step too large makes them diverge.
+    let genomes =
+        ["101010010001010100010110001000", "000000000000000000000000000000", "111000111000111000111000111000"];
+    let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+    for (method, cap) in [(RelaxMethod::Fire, 400), (RelaxMethod::SteepestDescent, 1000)] {
+        let mut scene = Scene::load("and-stiffness").unwrap().scene;
+        scene.relaxation.method = method;
+        for (max_steps, contrast) in [(100_000, 10.0), (cap, 10.0), (100_000, 1000.0)] {
+            scene.material.values = [1.0, contrast];
+            scene.relaxation.max_steps = max_steps;
+            let systems: Vec<System> =
+                genomes.iter().map(|g| System::new(&scene, &Genome::parse(g, &scene).unwrap())).collect();
+            let (k, list) = (System::min_pair_k(&scene), scene.integration.neighbor_list);
+            let lanes = [&systems[0], &systems[1], &systems[2], &systems[0]];
+            let together = relax_together(lanes, &scene.relaxation, k, list).unwrap();
+            let what = format!("{method:?}, contrast {contrast}, at most {max_steps} steps");
+            let steps: Vec<usize> = together.iter().map(|r| r.steps).collect();
+            let converged: Vec<bool> = together.iter().map(|r| r.converged).collect();
+            let finite: Vec<bool> = together.iter().map(|r| r.residual.is_finite()).collect();
+            match (max_steps, contrast) {
+                (100_000, 10.0) => assert!(steps[1] < steps[2] && steps[2] < steps[0] && !converged.contains(&false)),
+                (_, 10.0) => assert_eq!(converged, [false, true, false, false], "{what}: {steps:?}"),
+                _ if method == RelaxMethod::Fire => assert_eq!(finite, [true; 4], "{what}"),
+                // Steepest descent's fixed step is unstable on the stiffest
+                // contacts: the mixed packings diverge, and stop there.
+                _ => assert!(finite == [false, true, false, false] && steps[0] < max_steps, "{what}: {steps:?}"),
+            }
+            for (l, (sys, r)) in lanes.iter().zip(&together).enumerate() {
+                let alone = relax(sys, &scene.relaxation, k, list);
+                let what = format!("{what}, lane {l}: {r:?} alone {alone:?}");
+                assert_eq!((r.steps, r.converged), (alone.steps, alone.converged), "{what}");
+                assert_eq!(r.residual.to_bits(), alone.residual.to_bits(), "{what}");
+                assert!(bits(&r.x) == bits(&alone.x) && bits(&r.y) == bits(&alone.y), "{what}");
+            }
+        }
+    }
+    // Systems with other particles cannot share a run.
+    let a = Scene::load("and-stiffness").unwrap().scene;
+    let mut b = a.clone();
+    b.lattice.compression *= 2.0;
+    let g = Genome::parse(genomes[0], &a).unwrap();
+    let (sa, sb) = (System::new(&a, &g), System::new(&b, &g));
+    let (k, list) = (System::min_pair_k(&a), a.integration.neighbor_list);
+    assert!(relax_together([&sa, &sb], &a.relaxation, k, list).is_none());
+}
+
+#[test]
+fn a_diverging_relaxation_is_reported_as_such_alone_and_in_a_batch() {
+    let mut s = Scene::load("and-stiffness").unwrap().scene;
+    s.material.values = [1.0, 1000.0];
+    s.relaxation.method = grainlogic::scene::RelaxMethod::SteepestDescent;
+    let ev = Evaluator::new(loaded(s));
+    let genomes: Vec<Genome> = ["101010010001010100010110001000", "000000000000000000000000000000"]
+        .iter()
+        .map(|g| ev.genome(g).unwrap())
+        .collect();
+    let alone = ev.evaluate(&genomes[0], Options::default()).unwrap_err().to_string();
+    assert!(alone.starts_with("numerical failure in relaxation (steepest-descent)"), "{alone}");
+    assert!(alone.contains("(relaxation.sd_step = 0.0025)"), "{alone}");
+    let together = ev.evaluate_many(&genomes);
+    assert_eq!(together[0].as_ref().unwrap_err().to_string(), alone);
+    assert!(together[1].as_ref().is_ok_and(|e| e.relaxation.converged), "the uniform packing is unaffected");
+}
+
+#[test]
 fn degenerate_modes_of_a_ring_are_sorted_orthonormal_and_analytic() {
     // One periodic row of 8 compressed disks, no walls: a ring of springs with
     // longitudinal and (negative-stiffness) transverse branches.
