@@ -176,10 +176,38 @@ struct Fire {
     alpha: f64,
     n_pos: usize,
     n_neg: usize,
+    /// `F.v` and `|F|^2` at the last force evaluation.
+    power: f64,
+    force2: f64,
+}
+
+/// One pass over lane l's particles after a force evaluation: the residual
+/// `sum_i (|Fx_i| + |Fy_i|)` and `|F|^2`, the half kick `v += F * half`
+/// and then the power `F.v`. Each sum runs in particle order from -0, as
+/// `Iterator::sum` does, so that the pass gives what separate ones would.
+fn after_forces<const L: usize>(
+    l: usize,
+    fx: &Lanes<L>,
+    fy: &Lanes<L>,
+    vx: &mut Lanes<L>,
+    vy: &mut Lanes<L>,
+    half: f64,
+) -> (f64, f64, f64) {
+    let (mut residual, mut force2, mut power) = (-0.0, -0.0, -0.0);
+    for (((f, g), u), w) in fx.iter().zip(fy).zip(vx.iter_mut()).zip(vy.iter_mut()) {
+        let (f, g) = (f[l], g[l]);
+        residual += f.abs() + g.abs();
+        force2 += f * f + g * g;
+        u[l] += f * half;
+        w[l] += g * half;
+        power += u[l] * f + w[l] * g;
+    }
+    (residual, force2, power)
 }
 
 fn fire<const L: usize>(run: &mut Run<'_, L>, p: &Relaxation, min_pair_k: f64) -> &'static str {
     let n = run.x.len();
+    let (mut vx, mut vy): (Lanes<L>, Lanes<L>) = (vec![[0.0; L]; n], vec![[0.0; L]; n]);
     let mut state = run.systems.map(|sys| {
         // The published step rule, kept below the Verlet stability limit of
         // the stiffest contacts (Gershgorin's bound on w_max, unit masses):
@@ -190,13 +218,13 @@ fn fire<const L: usize>(run: &mut Run<'_, L>, p: &Relaxation, min_pair_k: f64) -
         let cap = if w_upper > 0.0 { 1.8 / w_upper } else { f64::INFINITY };
         let dt0 = (p.fire_dt0 * sys.diameter * min_pair_k.sqrt()).min(cap);
         let (dt_max, dt_min) = ((p.fire_dt_max * dt0).min(cap), p.fire_dt_min * dt0);
-        Fire { dt: dt0, dt_max, dt_min, alpha: p.fire_alpha_start, n_pos: 0, n_neg: 0 }
+        Fire { dt: dt0, dt_max, dt_min, alpha: p.fire_alpha_start, n_pos: 0, n_neg: 0, power: 0.0, force2: 0.0 }
     });
-    for l in 0..L {
-        run.residual[l] = run.total_abs(l);
+    for (l, s) in state.iter_mut().enumerate() {
+        // At rest: the kick by zero leaves the velocities zero.
+        (run.residual[l], s.force2, s.power) = after_forces(l, &run.fx, &run.fy, &mut vx, &mut vy, 0.0);
         run.done[l] = !run.residual[l].is_finite();
     }
-    let (mut vx, mut vy): (Lanes<L>, Lanes<L>) = (vec![[0.0; L]; n], vec![[0.0; L]; n]);
     for step in 0..p.max_steps {
         let mut moving = [false; L];
         for l in 0..L {
@@ -204,10 +232,8 @@ fn fire<const L: usize>(run: &mut Run<'_, L>, p: &Relaxation, min_pair_k: f64) -
                 continue;
             }
             let s = &mut state[l];
-            let (x, y, fx, fy) = (&mut run.x, &mut run.y, &run.fx, &run.fy);
             run.steps[l] = step + 1;
-            let power: f64 = (0..n).map(|i| vx[i][l] * fx[i][l] + vy[i][l] * fy[i][l]).sum();
-            if power > 0.0 {
+            if s.power > 0.0 {
                 s.n_pos += 1;
                 s.n_neg = 0;
                 if s.n_pos > p.fire_n_delay {
@@ -226,28 +252,31 @@ fn fire<const L: usize>(run: &mut Run<'_, L>, p: &Relaxation, min_pair_k: f64) -
                         s.dt *= p.fire_f_dec;
                     }
                     s.alpha = p.fire_alpha_start;
-                    for i in 0..n {
-                        x[i][l] -= vx[i][l] * (s.dt / 2.0);
-                        y[i][l] -= vy[i][l] * (s.dt / 2.0);
-                        vx[i][l] = 0.0;
-                        vy[i][l] = 0.0;
+                    let back = s.dt / 2.0;
+                    for (((x, y), u), w) in run.x.iter_mut().zip(&mut run.y).zip(&mut vx).zip(&mut vy) {
+                        x[l] -= u[l] * back;
+                        y[l] -= w[l] * back;
+                        (u[l], w[l]) = (0.0, 0.0);
                     }
                 }
             }
+            // The half kick, with the squared speed after it.
             let half = s.dt / 2.0;
-            for i in 0..n {
-                vx[i][l] += fx[i][l] * half;
-                vy[i][l] += fy[i][l] * half;
+            let mut v2 = -0.0;
+            for (((f, g), u), w) in run.fx.iter().zip(&run.fy).zip(&mut vx).zip(&mut vy) {
+                u[l] += f[l] * half;
+                w[l] += g[l] * half;
+                v2 += u[l] * u[l] + w[l] * w[l];
             }
-            let vnorm = (0..n).map(|i| vx[i][l] * vx[i][l] + vy[i][l] * vy[i][l]).sum::<f64>().sqrt();
-            let fnorm = (0..n).map(|i| fx[i][l] * fx[i][l] + fy[i][l] * fy[i][l]).sum::<f64>().sqrt();
+            let (vnorm, fnorm) = (f64::sqrt(v2), s.force2.sqrt());
             let scale = if fnorm > 0.0 { vnorm / fnorm } else { 0.0 };
-            let alpha = s.alpha;
-            for i in 0..n {
-                vx[i][l] = (1.0 - alpha) * vx[i][l] + alpha * scale * fx[i][l];
-                vy[i][l] = (1.0 - alpha) * vy[i][l] + alpha * scale * fy[i][l];
-                x[i][l] += vx[i][l] * s.dt;
-                y[i][l] += vy[i][l] * s.dt;
+            let (alpha, dt) = (s.alpha, s.dt);
+            let forces = run.fx.iter().zip(&run.fy);
+            for ((((f, g), u), w), (x, y)) in forces.zip(&mut vx).zip(&mut vy).zip(run.x.iter_mut().zip(&mut run.y)) {
+                u[l] = (1.0 - alpha) * u[l] + alpha * scale * f[l];
+                w[l] = (1.0 - alpha) * w[l] + alpha * scale * g[l];
+                x[l] += u[l] * dt;
+                y[l] += w[l] * dt;
             }
             moving[l] = true;
         }
@@ -256,16 +285,10 @@ fn fire<const L: usize>(run: &mut Run<'_, L>, p: &Relaxation, min_pair_k: f64) -
         }
         run.forces();
         for l in (0..L).filter(|&l| moving[l]) {
-            run.residual[l] = run.total_abs(l);
-            if run.stops(l, p) {
-                run.done[l] = true;
-                continue;
-            }
-            let half = state[l].dt / 2.0;
-            for i in 0..n {
-                vx[i][l] += run.fx[i][l] * half;
-                vy[i][l] += run.fy[i][l] * half;
-            }
+            // A lane that stops here has no use for its kicked velocities.
+            let s = &mut state[l];
+            (run.residual[l], s.force2, s.power) = after_forces(l, &run.fx, &run.fy, &mut vx, &mut vy, s.dt / 2.0);
+            run.done[l] = run.stops(l, p);
         }
     }
     "fire"
