@@ -10,18 +10,29 @@ thread_local! {
     static PLANNER: RefCell<FftPlanner<f64>> = RefCell::new(FftPlanner::new());
 }
 
+/// The discrete Fourier transform of `s` (forward, unnormalised).
+fn transform(s: &[f64]) -> Vec<Complex<f64>> {
+    let mut buf: Vec<Complex<f64>> = s.iter().map(|&v| Complex::new(v, 0.0)).collect();
+    if !s.is_empty() {
+        let fft = PLANNER.with(|p| p.borrow_mut().plan_fft_forward(s.len()));
+        fft.process(&mut buf);
+    }
+    buf
+}
+
+/// The angular frequency `2 pi k / (M dt)` of bin k of an M-sample transform.
+fn bin_frequency(k: usize, m: usize, dt: f64) -> f64 {
+    2.0 * std::f64::consts::PI * k as f64 / (m as f64 * dt)
+}
+
 /// The one-sided magnitude spectrum `|rfft(s)|/M` of `s` (length M), with the
 /// angular frequency of each bin `w_k = 2 pi k / (M dt)`, k = 0..=M/2.
 pub fn spectrum(s: &[f64], dt: f64) -> (Vec<f64>, Vec<f64>) {
     let m = s.len();
-    let mut buf: Vec<Complex<f64>> = s.iter().map(|&v| Complex::new(v, 0.0)).collect();
-    if m > 0 {
-        let fft = PLANNER.with(|p| p.borrow_mut().plan_fft_forward(m));
-        fft.process(&mut buf);
-    }
+    let buf = transform(s);
     let half = m / 2;
     let scale = 1.0 / m as f64;
-    let freqs = (0..=half).map(|k| 2.0 * std::f64::consts::PI * k as f64 / (m as f64 * dt)).collect();
+    let freqs = (0..=half).map(|k| bin_frequency(k, m, dt)).collect();
     let mags = buf[..=half.min(m.saturating_sub(1))].iter().map(|c| c.norm() * scale).collect();
     (freqs, mags)
 }
@@ -29,24 +40,28 @@ pub fn spectrum(s: &[f64], dt: f64) -> (Vec<f64>, Vec<f64>) {
 /// The paper's estimator (SPEC section 5): the spectrum of the last
 /// `window` fraction of the samples, the first bin above `omega` (k = 0
 /// excluded), and linear interpolation of the magnitude between it and the
-/// bin below, at `omega`.
+/// bin below, at `omega`. Only those two bins' magnitudes are taken, as
+/// [`spectrum`] gives them.
 pub fn paper_amplitude(s: &[f64], dt: f64, omega: f64, window: f64) -> Result<f64, Error> {
     let m = (s.len() as f64 * window) as usize;
     let tail = &s[s.len() - m..];
-    let (w, mag) = spectrum(tail, dt);
-    let k = (1..w.len()).find(|&k| w[k] > omega).ok_or_else(|| {
+    let half = m / 2;
+    let w = |k: usize| bin_frequency(k, m, dt);
+    let k = (1..=half).find(|&k| w(k) > omega).ok_or_else(|| {
         Error::Invalid(format!(
             "the drive frequency {omega} is above the highest frequency {:.4} the paper estimator's window resolves",
-            w.last().copied().unwrap_or(0.0)
+            w(half)
         ))
     })?;
     if k < 2 {
         return Err(Error::Invalid(format!(
             "the paper estimator's window ({m} samples, bin spacing {:.4}) is too short to resolve omega = {omega}: lengthen the run",
-            w.get(1).copied().unwrap_or(0.0)
+            w(1)
         )));
     }
-    Ok(mag[k - 1] + (mag[k] - mag[k - 1]) * ((omega - w[k - 1]) / (w[k] - w[k - 1])))
+    let buf = transform(tail);
+    let mag = |k: usize| buf[k].norm() * (1.0 / m as f64);
+    Ok(mag(k - 1) + (mag(k) - mag(k - 1)) * ((omega - w(k - 1)) / (w(k) - w(k - 1))))
 }
 
 /// The window a lock-in reads: from the first step at or after `settle` to
