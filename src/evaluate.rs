@@ -208,6 +208,9 @@ pub struct Evaluator {
     /// The drive table of the scene's fixed time step and length, with the
     /// time step it was made for.
     drive: OnceLock<(f64, Arc<[f64]>)>,
+    /// The inputs' amplitudes where they do not depend on the genome (see
+    /// `Evaluator::input_amplitudes`).
+    inputs: OnceLock<[f64; 2]>,
     relaxations: AtomicUsize,
     eigensolves: AtomicUsize,
 }
@@ -219,6 +222,7 @@ impl Evaluator {
             loaded,
             shared: OnceLock::new(),
             drive: OnceLock::new(),
+            inputs: OnceLock::new(),
             relaxations: AtomicUsize::new(0),
             eigensolves: AtomicUsize::new(0),
         }
@@ -661,7 +665,7 @@ impl Evaluator {
         est: &EstimatorSettings,
         lanes: &[dynamics::LaneResult],
     ) -> Result<(BTreeMap<String, f64>, BTreeMap<String, Extremes>), Error> {
-        let inputs = input_amplitudes(relaxed, cfg, self.scene().drive.amplitude, est)?;
+        let inputs = self.input_amplitudes(relaxed, cfg, est)?;
         let mut gains = BTreeMap::new();
         let mut extremes = BTreeMap::new();
         for (c, lane) in cases.iter().zip(lanes) {
@@ -679,6 +683,29 @@ impl Evaluator {
             );
         }
         Ok((gains, extremes))
+    }
+
+    /// The inputs' amplitudes ([`input_amplitudes`]), computed once where
+    /// they cannot depend on the genome: the scene's one packing driven by
+    /// its one drive table for the whole run, read with the scene's
+    /// estimator settings.
+    fn input_amplitudes(&self, relaxed: &Relaxed, cfg: &RunConfig, est: &EstimatorSettings) -> Result<[f64; 2], Error> {
+        let a = self.scene().drive.amplitude;
+        let shared_packing = self.shared.get().is_some_and(|s| std::ptr::eq(&**s, relaxed));
+        let shared_drive = match (self.drive.get(), &cfg.drive) {
+            (Some((dt, table)), Some(t)) => {
+                Arc::ptr_eq(table, t) && table.len() == cfg.steps && *est == self.estimator_settings(*dt)
+            }
+            _ => false,
+        };
+        if !(shared_packing && shared_drive) {
+            return input_amplitudes(relaxed, cfg, a, est);
+        }
+        if let Some(v) = self.inputs.get() {
+            return Ok(*v);
+        }
+        let v = input_amplitudes(relaxed, cfg, a, est)?;
+        Ok(*self.inputs.get_or_init(|| v))
     }
 
     /// The estimator settings of this scene at time step `dt`.

@@ -121,7 +121,7 @@ fn solve3(m: [[f64; 3]; 3], r: [f64; 3]) -> [f64; 3] {
 }
 
 /// Settings an estimator needs besides the signal.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorSettings {
     /// Which estimator.
     pub estimator: Estimator,
