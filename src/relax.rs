@@ -7,7 +7,7 @@
 //!
 //! Several systems with the same particles (the genomes of one stiffness
 //! scene) relax together as the lanes of one force loop
-//! ([`relax_lanes`]): each lane keeps its own step, mixing and counters and
+//! ([`relax_together`]): each lane keeps its own step, mixing and counters and
 //! stops at its own convergence, so it takes the same steps, bit for bit, as
 //! it would alone.
 
