@@ -16,6 +16,10 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
+/// Lanes of the runs and relaxations that [`Evaluator::evaluate_many`]
+/// shares between evaluations (the width of the AVX2 force loop).
+const LANES: usize = 4;
+
 /// What an evaluation actually computed.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Work {
@@ -273,7 +277,6 @@ impl Evaluator {
     /// counts. Where the genome moves the equilibrium they relax four at a
     /// time as the lanes of one run, each with the result it has alone.
     fn relaxed_many(&self, systems: &[&System]) -> Vec<(Arc<Relaxed>, Work)> {
-        const LANES: usize = 4;
         let alone = |s: &System| {
             let mut work = Work::default();
             (self.relaxed(s, &mut work), work)
@@ -333,7 +336,6 @@ impl Evaluator {
     /// one [`Evaluator::evaluate`] gives, bit for bit, except `seconds`,
     /// which is the whole call's time divided by the number of genomes.
     pub fn evaluate_many(&self, genomes: &[Genome]) -> Vec<Result<Evaluation, Error>> {
-        const LANES: usize = 4;
         let t0 = Instant::now();
         let mut out: Vec<Option<Result<Evaluation, Error>>> = genomes.iter().map(|_| None).collect();
         // The evaluations that can share runs: cases to simulate, the

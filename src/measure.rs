@@ -20,6 +20,11 @@ fn transform(s: &[f64]) -> Vec<Complex<f64>> {
     buf
 }
 
+/// The magnitude `|X_k|/M` of a bin of an M-sample transform.
+fn bin_magnitude(c: Complex<f64>, m: usize) -> f64 {
+    c.norm() * (1.0 / m as f64)
+}
+
 /// The angular frequency `2 pi k / (M dt)` of bin k of an M-sample transform.
 fn bin_frequency(k: usize, m: usize, dt: f64) -> f64 {
     2.0 * std::f64::consts::PI * k as f64 / (m as f64 * dt)
@@ -31,9 +36,8 @@ pub fn spectrum(s: &[f64], dt: f64) -> (Vec<f64>, Vec<f64>) {
     let m = s.len();
     let buf = transform(s);
     let half = m / 2;
-    let scale = 1.0 / m as f64;
     let freqs = (0..=half).map(|k| bin_frequency(k, m, dt)).collect();
-    let mags = buf[..=half.min(m.saturating_sub(1))].iter().map(|c| c.norm() * scale).collect();
+    let mags = buf[..=half.min(m.saturating_sub(1))].iter().map(|&c| bin_magnitude(c, m)).collect();
     (freqs, mags)
 }
 
@@ -60,7 +64,7 @@ pub fn paper_amplitude(s: &[f64], dt: f64, omega: f64, window: f64) -> Result<f6
         )));
     }
     let buf = transform(tail);
-    let mag = |k: usize| buf[k].norm() * (1.0 / m as f64);
+    let mag = |k: usize| bin_magnitude(buf[k], m);
     Ok(mag(k - 1) + (mag(k) - mag(k - 1)) * ((omega - w(k - 1)) / (w(k) - w(k - 1))))
 }
 
