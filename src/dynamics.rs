@@ -426,13 +426,15 @@ impl<const L: usize> Steps<'_, '_, L> {
             let mut travel = V::splat(0.0);
             let forces = self.fx.iter_mut().zip(self.fy.iter_mut());
             let state = x.iter_mut().zip(y.iter_mut()).zip(self.motion.iter_mut());
-            for (i, (((px, py), m), (f, g))) in state.zip(forces).enumerate().take(n) {
-                let c = &self.consts.particles[i];
+            let fixed = self.consts.particles.iter().zip(&nb.wall_free).zip(nb.saved());
+            for (i, ((((px, py), m), (f, g)), ((c, &wall_free), (sx, sy)))) in
+                state.zip(forces).zip(fixed).enumerate().take(n)
+            {
                 let (mut qx, mut qy) = (V::load(px), V::load(py));
                 // A particle the lists keep away from the walls gets no
                 // wall force (it would be zero).
                 let contacts = (V::load(f), V::load(g));
-                let (fxi, fyi) = if WALLS && !nb.wall_free[i] {
+                let (fxi, fyi) = if WALLS && !wall_free {
                     particle_force::<L, V, true, TETHER>(b, c, qx, qy, contacts, tether_wrap)
                 } else {
                     particle_force::<L, V, false, TETHER>(b, c, qx, qy, contacts, tether_wrap)
@@ -451,7 +453,7 @@ impl<const L: usize> Steps<'_, '_, L> {
                     qy = drift(qy, vy, ay, dt_v, dt2h_v);
                     qx.store(px);
                     qy.store(py);
-                    travel = travel.max(nb.travel2(i, qx, qy));
+                    travel = travel.max(crate::kernel::travel2_since(sx, sy, qx, qy));
                 }
             }
             moved = travel.at_least(rebuild_at2) != 0;

@@ -81,11 +81,13 @@ pub struct Neighbors<const L: usize> {
     /// through the others).
     far_listed: [Vec<u64>; L],
     /// The merged list: the groups with a pair some lane lists (a pair of
-    /// such a group that no lane lists has mask and `k_listed` 0).
-    pub groups: Vec<Group<L>>,
+    /// such a group that no lane lists has mask and `k_listed` 0). Every
+    /// pair of `all`, `far`, `groups` and `singles` has both particles below
+    /// `n` (the force loop relies on it).
+    groups: Vec<Group<L>>,
     /// The pairs of `far` some lane lists, in their fixed order, each with
     /// whether the force loop takes its minimum image.
-    pub singles: Vec<(Pair<L>, bool)>,
+    singles: Vec<(Pair<L>, bool)>,
     /// The x separation below which a pair's minimum image is the pair
     /// itself until the next merge (infinite without a periodic x).
     image_free_below: f64,
@@ -263,6 +265,12 @@ impl<const L: usize> Neighbors<L> {
         }
     }
 
+    /// The pairs of the merged list taken one by one (not in groups of
+    /// four), each with whether the force loop takes its minimum image.
+    pub fn singles(&self) -> &[(Pair<L>, bool)] {
+        &self.singles
+    }
+
     /// The pairs lane `l` lists.
     pub fn listed(&self, l: usize) -> impl Iterator<Item = &Pair<L>> {
         let singles = self.singles.iter().map(|(p, _)| p);
@@ -313,9 +321,12 @@ impl<const L: usize> Neighbors<L> {
     /// every lane (see [`Neighbors::moved`]).
     #[inline(always)]
     pub fn travel2<V: Lane<L>>(&self, i: usize, x: V, y: V) -> V {
-        let dx = x - V::load(&self.saved_x[i]);
-        let dy = y - V::load(&self.saved_y[i]);
-        dx * dx + dy * dy
+        travel2_since(&self.saved_x[i], &self.saved_y[i], x, y)
+    }
+
+    /// Every particle's position at its lane's last build, `(x, y)`.
+    pub fn saved(&self) -> impl Iterator<Item = (&[f64; L], &[f64; L])> {
+        self.saved_x.iter().zip(&self.saved_y)
     }
 
     /// Rebuild the lanes whose particles have moved far enough; returns
@@ -397,19 +408,33 @@ impl<const L: usize> Neighbors<L> {
     ) {
         let n = self.n;
         let (x, y, fx, fy) = (&x[..n], &y[..n], &mut fx[..n], &mut fy[..n]);
-        for g in &self.groups {
-            if g.wrap {
-                add_group_forces::<L, V, true>(&g.pairs, x, y, fx, fy, b);
-            } else {
-                add_group_forces::<L, V, false>(&g.pairs, x, y, fx, fy, b);
+        // SAFETY: each slice has n elements, and every pair of the merged
+        // list has both particles below n (see `groups`).
+        unsafe {
+            for g in &self.groups {
+                if g.wrap {
+                    add_group_forces::<L, V, true>(&g.pairs, x, y, fx, fy, b);
+                } else {
+                    add_group_forces::<L, V, false>(&g.pairs, x, y, fx, fy, b);
+                }
+            }
+            for (p, wrap) in &self.singles {
+                let d =
+                    if *wrap { separation::<L, V, true>(p, x, y, b) } else { separation::<L, V, false>(p, x, y, b) };
+                let f = effects::contact_force_factor(V::load(&p.k_listed), V::splat(p.inv_d), d.2);
+                apply_contact_force(p, d, f, fx, fy);
             }
         }
-        for (p, wrap) in &self.singles {
-            let d = if *wrap { separation::<L, V, true>(p, x, y, b) } else { separation::<L, V, false>(p, x, y, b) };
-            let f = effects::contact_force_factor(V::load(&p.k_listed), V::splat(p.inv_d), d.2);
-            apply_contact_force(p, d, f, fx, fy);
-        }
     }
+}
+
+/// The squared move from `(sx, sy)` to `(x, y)`, in every lane (see
+/// [`Neighbors::travel2`]).
+#[inline(always)]
+pub fn travel2_since<const L: usize, V: Lane<L>>(sx: &[f64; L], sy: &[f64; L], x: V, y: V) -> V {
+    let dx = x - V::load(sx);
+    let dy = y - V::load(sy);
+    dx * dx + dy * dy
 }
 
 /// Whether particles `i` and `j` of lane `l` are closer than the cutoff,
@@ -450,8 +475,11 @@ impl<const L: usize> Group<L> {
 
 /// The forces of a group of pairs added to both their particles, with the
 /// four inverse distances computed together ([`effects::inverse_roots4`]).
+///
+/// # Safety
+/// Both particles of every pair are below the length of each slice.
 #[inline(always)]
-fn add_group_forces<const L: usize, V: Lane<L>, const WRAP: bool>(
+unsafe fn add_group_forces<const L: usize, V: Lane<L>, const WRAP: bool>(
     pairs: &[Pair<L>; 4],
     x: &[[f64; L]],
     y: &[[f64; L]],
@@ -460,35 +488,48 @@ fn add_group_forces<const L: usize, V: Lane<L>, const WRAP: bool>(
     b: &Boundary,
 ) {
     let [p0, p1, p2, p3] = pairs;
-    let sep = |p: &Pair<L>| separation::<L, V, WRAP>(p, x, y, b);
+    // SAFETY: as the caller guarantees.
+    let sep = |p: &Pair<L>| unsafe { separation::<L, V, WRAP>(p, x, y, b) };
     let d = [sep(p0), sep(p1), sep(p2), sep(p3)];
     let inv = effects::inverse_roots4([d[0].2, d[1].2, d[2].2, d[3].2]);
     for ((p, d), inv_r) in pairs.iter().zip(d).zip(inv) {
         let f = effects::contact_force_factor_at(V::load(&p.k_listed), V::splat(p.inv_d), inv_r);
-        apply_contact_force(p, d, f, fx, fy);
+        // SAFETY: as the caller guarantees.
+        unsafe { apply_contact_force(p, d, f, fx, fy) };
     }
 }
 
 /// A pair's separation `(dx, dy, r^2)`; `WRAP` takes the minimum image of
 /// the x separation.
+///
+/// # Safety
+/// Both particles of the pair are below the length of `x` and of `y` (the
+/// force loop runs once per pair and step, and the bounds checks were a
+/// measurable part of it).
 #[inline(always)]
-fn separation<const L: usize, V: Lane<L>, const WRAP: bool>(
+unsafe fn separation<const L: usize, V: Lane<L>, const WRAP: bool>(
     p: &Pair<L>,
     x: &[[f64; L]],
     y: &[[f64; L]],
     b: &Boundary,
 ) -> (V, V, V) {
     let (i, j) = (p.i as usize, p.j as usize);
-    let dx = V::load(&x[i]) - V::load(&x[j]);
+    debug_assert!(i < x.len() && j < x.len() && i < y.len() && j < y.len());
+    // SAFETY: as the caller guarantees.
+    let (xi, xj, yi, yj) = unsafe { (x.get_unchecked(i), x.get_unchecked(j), y.get_unchecked(i), y.get_unchecked(j)) };
+    let dx = V::load(xi) - V::load(xj);
     let dx = if WRAP { b.wrap(dx) } else { dx };
-    let dy = V::load(&y[i]) - V::load(&y[j]);
+    let dy = V::load(yi) - V::load(yj);
     (dx, dy, dy.mul_add(dy, dx * dx))
 }
 
 /// A pair's force at separation `d` with force factor `f` (see
 /// [`effects::contact_force_factor`]), added to both its particles.
+///
+/// # Safety
+/// Both particles of the pair are below the length of `fx` and of `fy`.
 #[inline(always)]
-fn apply_contact_force<const L: usize, V: Lane<L>>(
+unsafe fn apply_contact_force<const L: usize, V: Lane<L>>(
     p: &Pair<L>,
     d: (V, V, V),
     f: V,
@@ -496,11 +537,17 @@ fn apply_contact_force<const L: usize, V: Lane<L>>(
     fy: &mut [[f64; L]],
 ) {
     let (i, j) = (p.i as usize, p.j as usize);
+    debug_assert!(i < fx.len() && j < fx.len() && i < fy.len() && j < fy.len());
     let (gx, gy) = (f * d.0, f * d.1);
-    (V::load(&fx[i]) + gx).store(&mut fx[i]);
-    (V::load(&fy[i]) + gy).store(&mut fy[i]);
-    (V::load(&fx[j]) - gx).store(&mut fx[j]);
-    (V::load(&fy[j]) - gy).store(&mut fy[j]);
+    // SAFETY: as the caller guarantees.
+    unsafe {
+        let (a, c) = (fx.get_unchecked_mut(i), fy.get_unchecked_mut(i));
+        (V::load(a) + gx).store(a);
+        (V::load(c) + gy).store(c);
+        let (a, c) = (fx.get_unchecked_mut(j), fy.get_unchecked_mut(j));
+        (V::load(a) - gx).store(a);
+        (V::load(c) - gy).store(c);
+    }
 }
 
 /// One particle's constants as the force loop reads them, copied to `L`

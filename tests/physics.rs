@@ -141,15 +141,15 @@ fn pairs_apart_on_the_lattice_are_taken_alone_exactly_and_lane_by_lane() {
             (dx * dx + dy * dy).sqrt() < sys.pair_d(i, j)
         };
         for ys in [&lower, &upper] {
-            let alone = nb.singles.iter().filter(|(p, _)| touching(p, &x, ys)).count();
+            let alone = nb.singles().iter().filter(|(p, _)| touching(p, &x, ys)).count();
             assert!(alone >= 3, "{mode:?}: {alone} touching pairs taken alone");
         }
         assert!(
-            nb.singles.iter().all(|(p, _)| p.mask[0] == 0.0 && p.mask[2] == 0.0),
+            nb.singles().iter().all(|(p, _)| p.mask[0] == 0.0 && p.mask[2] == 0.0),
             "{mode:?}: lanes 0 and 2 list none"
         );
         for (a, b) in [(1, 3), (3, 1)] {
-            let only = nb.singles.iter().filter(|(p, _)| p.mask[a] != 0.0 && p.mask[b] == 0.0).count();
+            let only = nb.singles().iter().filter(|(p, _)| p.mask[a] != 0.0 && p.mask[b] == 0.0).count();
             assert!(only > 0, "{mode:?}: lane {b} lists every pair lane {a} does");
         }
         for (l, (px, py)) in packings.into_iter().enumerate() {
