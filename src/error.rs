@@ -48,18 +48,6 @@ pub enum Error {
         /// The largest eigenfrequency.
         w_max: f64,
     },
-    /// A relaxation did not reach force balance.
-    #[error("relaxation ({method}) did not converge: residual force {residual:.3e} after {steps} steps (tolerance {tolerance:.1e})")]
-    Relaxation {
-        /// The method.
-        method: String,
-        /// Sum of |F| components at the end.
-        residual: f64,
-        /// Steps taken.
-        steps: usize,
-        /// The tolerance asked for.
-        tolerance: f64,
-    },
     /// Invalid input that is not a scene or genome (a flag value, say).
     #[error("{0}")]
     Invalid(String),
