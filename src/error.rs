@@ -10,6 +10,9 @@ pub enum Error {
     Scene {
         /// File path or "preset NAME".
         origin: String,
+        /// The key at fault, dotted as in the TOML, where one is (not for
+        /// a file that does not parse or does not exist).
+        key: Option<String>,
         /// What is wrong, naming the key and the value.
         message: String,
     },

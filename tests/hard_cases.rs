@@ -5,9 +5,9 @@
 mod common;
 
 use common::Scratch;
-use grainlogic::dynamics::{self, RunConfig};
-use grainlogic::scene::{Contrast, Direction, EffectName, NeighborList, Scheme, TimeStep};
-use grainlogic::system::System;
+use grainlogic::physics::dynamics::{self, RunConfig};
+use grainlogic::physics::system::System;
+use grainlogic::scene::{Contrast, Direction, Effect, EffectSet, NeighborList, Scheme, TimeStep};
 use grainlogic::{Evaluator, Genome, LoadedScene, Options, Scene};
 
 fn loaded(scene: Scene) -> LoadedScene {
@@ -38,7 +38,7 @@ fn ratio_1000_runs_stay_finite_and_converge_with_an_automatic_step() {
         let g = "101100111000101011110000111010";
         let ev = Evaluator::new(loaded(s.clone()));
         let a = ev.evaluate(&ev.genome(g).unwrap(), Options::default()).unwrap();
-        assert!(a.gains.values().all(|v| v.is_finite() && *v > 0.0), "{contrast:?}: {:?}", a.gains);
+        assert!(a.gains.values().all(|v| v.is_finite() && v > 0.0), "{contrast:?}: {:?}", a.gains);
         for x in a.extremes.values() {
             assert!(x.max_overlap < 0.5 && x.min_wall_gap > 0.0, "{contrast:?}: bounded motion {x:?}");
         }
@@ -48,9 +48,9 @@ fn ratio_1000_runs_stay_finite_and_converge_with_an_automatic_step() {
         let ev = Evaluator::new(loaded(s));
         let b = ev.evaluate(&ev.genome(g).unwrap(), Options::default()).unwrap();
         assert!((b.dt - a.dt / 2.0).abs() < 1e-15);
-        for (k, v) in &a.gains {
+        for (k, v) in a.gains.iter() {
             let rel = (b.gains[k] - v).abs() / v;
-            assert!(rel < 1e-3, "{contrast:?} {k}: {v} vs {} at half the step ({rel:.2e})", b.gains[k]);
+            assert!(rel < 1e-3, "{contrast:?} {k:?}: {v} vs {} at half the step ({rel:.2e})", b.gains[k]);
         }
     }
 }
@@ -107,7 +107,7 @@ fn without_drive_or_damping_energy_stays_in_a_band_without_drift() {
     let energy = |x: &[f64], y: &[f64], vx: &[f64], vy: &[f64]| {
         let free: Vec<f64> = (0..sys.n).map(|i| if inputs.contains(&i) { 0.0 } else { 1.0 }).collect();
         let ke: f64 = (0..sys.n).map(|i| free[i] * 0.5 * sys.mass[i] * (vx[i] * vx[i] + vy[i] * vy[i])).sum();
-        ke + sys.energy(x, y, &[EffectName::Contact, EffectName::Walls])
+        ke + sys.energy(x, y, EffectSet::of(&[Effect::Contact, Effect::Walls]))
     };
     let e0 = energy(&relaxed.x, &relaxed.y, &vx, &vy);
     let mut band = Vec::new();
@@ -192,7 +192,7 @@ fn a_large_drive_keeps_disks_apart_and_says_who_crossed_a_wall() {
     let ev = Evaluator::new(loaded(s.clone()));
     let e = ev.evaluate(&ev.genome("010101111111000110101110111110").unwrap(), Options::default()).unwrap();
     assert!(e.gains.values().all(|g| g.is_finite()));
-    let text = grainlogic::report::evaluation_text(&e);
+    let text = grainlogic::output::text::evaluation(&e);
     for (case, x) in &e.extremes {
         // Contacts open and close. The driven inputs are moved kinematically
         // half a diameter into their neighbours, so overlaps can be deep, but
@@ -231,7 +231,7 @@ fn fire_on_a_strongly_mixed_packing_converges_or_reports() {
 
 #[test]
 fn packings_relaxed_together_each_take_their_own_steps_bit_for_bit() {
-    use grainlogic::relax::{relax, relax_together};
+    use grainlogic::physics::relax::{relax, relax_together};
     use grainlogic::scene::RelaxMethod;
     // Three genomes that relax in different numbers of steps, in four lanes
     // (one twice): lanes stop at their own convergence, at a cap between
@@ -313,7 +313,7 @@ fn degenerate_modes_of_a_ring_are_sorted_orthonormal_and_analytic() {
     let g = Genome::parse("00000000", &s).unwrap();
     let sys = System::new(&s, &g);
     let (x, y) = (sys.site_x.clone(), sys.site_y.clone());
-    let m = grainlogic::modes::modes(&sys, &x, &y, &[EffectName::Contact], true).unwrap();
+    let m = grainlogic::physics::modes::modes(&sys, &x, &y, EffectSet::of(&[Effect::Contact]), true).unwrap();
     let n = 8;
     let d0 = s.lattice.spacing;
     let d = sys.diameter;
@@ -339,7 +339,7 @@ fn degenerate_modes_of_a_ring_are_sorted_orthonormal_and_analytic() {
 
 #[test]
 fn zero_denominators_give_defined_finite_fitness() {
-    use grainlogic::fitness::{and_ness, xor_ness};
+    use grainlogic::evaluate::fitness::{and_ness, xor_ness};
     assert_eq!(and_ness(0.0, 0.0, 0.0), 0.0);
     assert_eq!(xor_ness(0.0, 0.0, 0.0), 0.0);
     let a = and_ness(0.3, 0.0, 0.0);
@@ -404,7 +404,7 @@ fn the_adaptive_mode_steps_by_the_highest_mode_and_stops_when_the_gains_settle()
     // The step: the safety factor times the Verlet limit 2/w_max, w_max from
     // the mass-weighted Hessian of every dynamic effect.
     let sys = System::new(&s, &genome);
-    let h = sys.hessian(&a.relaxed.x, &a.relaxed.y, &sys.dynamic_effects());
+    let h = sys.hessian(&a.relaxed.x, &a.relaxed.y, sys.dynamic_effects());
     let inv_sqrt_m: Vec<f64> = sys.mass.iter().flat_map(|m| [1.0 / m.sqrt(); 2]).collect();
     let w = nalgebra::DMatrix::from_fn(h.nrows(), h.ncols(), |i, j| h[(i, j)] * inv_sqrt_m[i] * inv_sqrt_m[j]);
     let w_max = w.symmetric_eigenvalues().iter().cloned().fold(0.0, f64::max).sqrt();
@@ -422,8 +422,8 @@ fn the_adaptive_mode_steps_by_the_highest_mode_and_stops_when_the_gains_settle()
     s.integration.steps = 2 * ad.steps;
     let ev = Evaluator::new(loaded(s));
     let b = ev.evaluate(&genome, Options::default()).unwrap();
-    for (k, v) in &a.gains {
+    for (k, v) in a.gains.iter() {
         let rel = (b.gains[k] - v).abs() / b.gains[k];
-        assert!(rel < 1e-3, "{k}: adaptive {v} against {} from a run twice as long ({rel:.1e})", b.gains[k]);
+        assert!(rel < 1e-3, "{k:?}: adaptive {v} against {} from a run twice as long ({rel:.1e})", b.gains[k]);
     }
 }

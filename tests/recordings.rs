@@ -4,8 +4,10 @@
 mod common;
 
 use common::Scratch;
-use grainlogic::analyse::{analyse, AnalyseOptions, FitnessExpr};
-use grainlogic::record::{Recorder, Recording};
+use grainlogic::recording::analyse::{analyse, AnalyseOptions};
+use grainlogic::recording::rescore::FitnessExpr;
+use grainlogic::recording::{Recorder, Recording};
+use grainlogic::scene::Case;
 use grainlogic::{Evaluator, Genome, Options, Scene};
 use std::path::Path;
 use std::process::Command;
@@ -61,8 +63,8 @@ fn a_full_rate_recording_round_trips_exactly() {
     assert_eq!(signals.inputs["11"][0].len(), 10_000);
     // The analyser, from the file alone, gives the live result.
     let a = analyse(&signals, AnalyseOptions::default()).unwrap();
-    for (k, g) in &live.gains {
-        assert!((a.gains[k] - g).abs() <= 1e-12 * g.abs(), "{k}: {} vs live {g}", a.gains[k]);
+    for (k, g) in live.gains.iter() {
+        assert!((a.gains[k] - g).abs() <= 1e-12 * g.abs(), "{k:?}: {} vs live {g}", a.gains[k]);
     }
     assert!((a.fitness.value - live.fitness.value).abs() <= 1e-12 * live.fitness.value.abs());
     assert_eq!(a.band_gap, live.band_gap);
@@ -99,7 +101,7 @@ fn decimated_recordings_keep_every_kth_step() {
     assert!(rec.frames["11"].iter().all(|f| f.step % 10 == 0));
     assert_eq!(rec.evaluation.as_ref().unwrap().record_every, 10);
     let a = analyse(&rec, AnalyseOptions::default()).unwrap();
-    let rel = (a.gains["G11"] - live.gains["G11"]).abs() / live.gains["G11"];
+    let rel = (a.gains[Case::C11] - live.gains[Case::C11]).abs() / live.gains[Case::C11];
     assert!(rel < 0.1 && rel > 0.0, "a decimated recording measures close to, not exactly, the live gain ({rel:.3e})");
 }
 
@@ -116,8 +118,9 @@ fn the_golden_recordings_read_to_their_values() {
         let a = analyse(&rec, AnalyseOptions::default()).unwrap();
         let want: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{name}.expected.json"))).unwrap()).unwrap();
-        for k in ["G11", "G10", "G01"] {
-            assert_eq!(a.gains[k], want["gains"][k].as_f64().unwrap(), "{name} {k}");
+        for c in Case::ALL {
+            let k = c.gain_key();
+            assert_eq!(a.gains[c], want["gains"][k].as_f64().unwrap(), "{name} {k}");
         }
         assert_eq!(a.fitness.value, want["fitness"]["value"].as_f64().unwrap(), "{name}");
         assert_eq!(a.band_gap.unwrap().width, want["band_gap"]["width"].as_f64().unwrap(), "{name}");
@@ -206,7 +209,11 @@ fn a_third_party_reader_decodes_a_fresh_recording() {
     assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let g = v["G11"].as_f64().unwrap();
-    assert!((g - live.gains["G11"]).abs() < 1e-9 * live.gains["G11"], "numpy G11 {g} vs {}", live.gains["G11"]);
+    assert!(
+        (g - live.gains[Case::C11]).abs() < 1e-9 * live.gains[Case::C11],
+        "numpy G11 {g} vs {}",
+        live.gains[Case::C11]
+    );
     assert_eq!(v["frames"], 10_000);
     assert_eq!(v["particles"], 30);
 }
@@ -220,22 +227,22 @@ fn rescore_ranks_recordings_by_a_new_expression() {
     for (k, g) in genomes.iter().enumerate() {
         live.push(record("and-mass", Some(g), &d.join(format!("{k}.mcap")), 2));
     }
-    let files = grainlogic::analyse::recording_files(&[d.to_path_buf()]).unwrap();
+    let files = grainlogic::recording::analyse::recording_files(&[d.to_path_buf()]).unwrap();
     assert_eq!(files.len(), 3);
     let expr = FitnessExpr::parse("G10 + G01 - 2 * G11").unwrap();
-    let (rows, bad) = grainlogic::analyse::rescore(&files, &expr);
+    let (rows, bad) = grainlogic::recording::rescore::rescore(&files, &expr);
     assert!(bad.is_empty(), "{bad:?}");
     assert_eq!(rows.len(), 3);
     assert!(rows.windows(2).all(|w| w[0].value >= w[1].value));
     for r in &rows {
         let g = &r.gains;
-        assert!((r.value - (g["G10"] + g["G01"] - 2.0 * g["G11"])).abs() < 1e-12);
+        assert!((r.value - (g[Case::C10] + g[Case::C01] - 2.0 * g[Case::C11])).abs() < 1e-12);
         assert_eq!(r.rank, rows.iter().position(|x| x.file == r.file).unwrap() + 1);
     }
     // gain(case, omega) at the drive frequency is the gain itself; at twice it, a harmonic.
     let rec = Recording::read(&files[0]).unwrap();
     let at_drive = FitnessExpr::parse("gain(\"11\", 7.0)").unwrap().eval(&rec).unwrap();
-    let g11 = analyse(&rec, AnalyseOptions::default()).unwrap().gains["G11"];
+    let g11 = analyse(&rec, AnalyseOptions::default()).unwrap().gains[Case::C11];
     assert!((at_drive - g11).abs() < 1e-12 * g11);
     let harmonic = FitnessExpr::parse("gain(\"11\", 14.0) / G11").unwrap().eval(&rec).unwrap();
     assert!(harmonic.is_finite() && harmonic > 0.0 && harmonic < 1.0, "second harmonic ratio {harmonic}");

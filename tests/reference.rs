@@ -1,6 +1,7 @@
 //! The paper presets against values computed by the published code
 //! (`tests/data/published-code.jsonl`, `tests/data/bandgap-published-code.json`).
 
+use grainlogic::scene::Case;
 use grainlogic::{Evaluator, Options, Scene};
 use serde_json::Value;
 
@@ -39,12 +40,12 @@ fn gate_presets_reproduce_the_published_code() {
             assert!((e.relaxed.x[i] - rx[i]).abs() < 1e-9, "{kind} {}: relaxed x[{i}]", g);
             assert!((e.relaxed.y[i] - ry[i]).abs() < 1e-9, "{kind} {}: relaxed y[{i}]", g);
         }
-        for key in ["G11", "G10", "G01"] {
-            let want = r[key].as_f64().unwrap();
-            assert!(rel(e.gains[key], want) < 1e-6, "{kind} {g}: {key} {} vs {want}", e.gains[key]);
+        for c in Case::ALL {
+            let (key, want) = (c.gain_key(), r[c.gain_key()].as_f64().unwrap());
+            assert!(rel(e.gains[c], want) < 1e-6, "{kind} {g}: {key} {} vs {want}", e.gains[c]);
         }
-        let and = grainlogic::fitness::and_ness(e.gains["G11"], e.gains["G10"], e.gains["G01"]);
-        let xor = grainlogic::fitness::xor_ness(e.gains["G11"], e.gains["G10"], e.gains["G01"]);
+        let and = grainlogic::evaluate::fitness::and_ness(e.gains[Case::C11], e.gains[Case::C10], e.gains[Case::C01]);
+        let xor = grainlogic::evaluate::fitness::xor_ness(e.gains[Case::C11], e.gains[Case::C10], e.gains[Case::C01]);
         assert!(rel(and, r["and_ness"].as_f64().unwrap()) < 1e-6, "{kind} {g}: and-ness");
         assert!(rel(xor, r["xor_ness"].as_f64().unwrap()) < 1e-6, "{kind} {g}: xor-ness");
         assert!(rel(e.fitness.value, r["and_ness"].as_f64().unwrap()) < 1e-6);
@@ -88,7 +89,7 @@ fn the_correct_pair_search_differs_on_the_neighbour_list_genome() {
     let ev = Evaluator::new(grainlogic::LoadedScene { scene, source: text, preset: None, origin: "test".into() });
     let g = ev.genome(r["genome"].as_str().unwrap()).unwrap();
     let e = ev.evaluate(&g, Options::default()).unwrap();
-    let worst = ["G11", "G10", "G01"].iter().map(|k| rel(e.gains[*k], r[*k].as_f64().unwrap())).fold(0.0, f64::max);
+    let worst = Case::ALL.iter().map(|&c| rel(e.gains[c], r[c.gain_key()].as_f64().unwrap())).fold(0.0, f64::max);
     assert!(worst > 1e-4, "the exact search should change some gain, changed at most {worst:.2e}");
 }
 

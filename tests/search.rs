@@ -4,7 +4,7 @@
 mod common;
 
 use common::Scratch;
-use grainlogic::genome::Genome;
+use grainlogic::scene::genome::Genome;
 use grainlogic::search::{dominates, Afpo, Algorithm, Member};
 use grainlogic::Scene;
 use rand::SeedableRng;

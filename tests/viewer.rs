@@ -84,7 +84,7 @@ fn saved_rrd_files_verify_and_replays_match_live_runs() {
     let json = grainlogic(&["evaluate", "--scene", "and-stiffness", "--genome", g, "--format", "json"]);
     let e: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
     let (dt, omega) = (e["dt"].as_f64().unwrap(), e["omega"].as_f64().unwrap());
-    let k = grainlogic::viz::frame_every(dt, omega, 1);
+    let k = grainlogic::viewer::frame_every(dt, omega, 1);
     let per_period = 2.0 * std::f64::consts::PI / omega / (k as f64 * dt);
     assert!((30.0..33.0).contains(&per_period), "{per_period} frames per period");
     let frames = (0..10_000u64).filter(|s| s % k == 0).count();

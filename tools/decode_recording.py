@@ -3,7 +3,7 @@
 
 Uses only PyPI packages: mcap, mcap-protobuf-support (which builds the
 message classes from the FileDescriptorSet stored in the file) and numpy.
-The gain is the paper estimator (SPEC section 5): the magnitude spectrum of
+The gain is the paper estimator (docs/model.md, section 6): the magnitude spectrum of
 the second half of the samples, interpolated linearly at the drive
 frequency, output over the sum of the driven inputs.
 

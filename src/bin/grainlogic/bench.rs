@@ -1,0 +1,116 @@
+//! `grainlogic bench`: what accuracy, recordings, the viewer and
+//! evaluations cost in time.
+
+use anyhow::Result;
+use grainlogic::output::{text, Format, TableFormat};
+use grainlogic::studies::{accuracy, bench};
+use grainlogic::{Evaluator, Scene};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(clap::Subcommand)]
+pub enum Which {
+    /// What accuracy costs in time: random genomes under a grid of numerical settings.
+    Accuracy {
+        /// A preset name or a scene TOML file.
+        #[arg(long, default_value = grainlogic::scene::DEFAULT_PRESET)]
+        scene: String,
+        /// Random genomes to compare (at least two, for the rank correlation).
+        #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u64).range(2..))]
+        genomes: u64,
+        /// Seed of the genomes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "table")]
+        format: TableFormat,
+        /// Folder for accuracy.{json,csv,txt} and the plot (accuracy.svg, accuracy.png).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Recording overhead (time and bytes per evaluation) and analyser throughput.
+    Recording(CostArgs),
+    /// Cost of showing an evaluation in Rerun (logged to a .rrd file), at the
+    /// default frame rate and at every step.
+    Viewer(CostArgs),
+    /// Evaluations per second for each preset, on one thread and on all threads.
+    Throughput {
+        /// Evaluations per measurement (band-gap scenes use 20 times as many).
+        #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..))]
+        evaluations: u64,
+        #[command(flatten)]
+        timing: Timing,
+    },
+}
+
+/// What a cost benchmark measures on.
+#[derive(clap::Args)]
+pub struct CostArgs {
+    /// A preset name or a scene TOML file.
+    #[arg(long, default_value = "and-stiffness")]
+    scene: String,
+    /// Evaluations per measurement.
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
+    evaluations: u64,
+    #[command(flatten)]
+    timing: Timing,
+}
+
+/// The genomes timed, how often, and how the figures are printed.
+#[derive(clap::Args)]
+pub struct Timing {
+    /// Seed of the random genomes.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Timed passes; each figure is the fastest (others only add the
+    /// machine's other load).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..))]
+    repeat: u64,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "text")]
+    format: Format,
+}
+
+/// Print rows as JSON or as the text table `table` renders.
+fn print_rows<T: serde::Serialize>(rows: &[T], format: Format, table: fn(&[T]) -> String) -> Result<()> {
+    match format {
+        Format::Json => println!("{}", serde_json::to_string_pretty(rows)?),
+        Format::Text => print!("{}", table(rows)),
+    }
+    Ok(())
+}
+
+pub fn run(which: Which) -> Result<ExitCode> {
+    match which {
+        Which::Accuracy { scene, genomes, seed, format, out } => {
+            let loaded = Scene::load(&scene)?;
+            let mut progress = |s: &str| eprintln!("  {s}");
+            let r = accuracy::accuracy(&loaded, genomes as usize, seed, &mut progress)?;
+            let table = accuracy::table(&r);
+            match format {
+                TableFormat::Table => print!("{table}"),
+                TableFormat::Csv => print!("{}", accuracy::csv(&r)),
+                TableFormat::Json => println!("{}", serde_json::to_string_pretty(&r)?),
+            }
+            if let Some(dir) = out {
+                accuracy::write(&dir, &r)?;
+                eprintln!("wrote {}/accuracy.{{json,csv,txt,svg,png}}", dir.display());
+            }
+        }
+        Which::Recording(CostArgs { scene, evaluations, timing: t }) => {
+            let ev = Evaluator::new(Scene::load(&scene)?);
+            let rows = bench::recordings(&ev, evaluations as usize, t.seed, t.repeat as usize)?;
+            print_rows(&rows, t.format, text::recording_bench)?;
+        }
+        Which::Viewer(CostArgs { scene, evaluations, timing: t }) => {
+            let ev = Evaluator::new(Scene::load(&scene)?);
+            let rows = bench::viewers(&ev, evaluations as usize, t.seed, t.repeat as usize)?;
+            print_rows(&rows, t.format, text::viewer_bench)?;
+        }
+        Which::Throughput { evaluations, timing: t } => {
+            let rows = bench::throughput_presets(evaluations as usize, t.seed, t.repeat as usize)?;
+            print_rows(&rows, t.format, text::throughput)?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,100 @@
+//! `grainlogic evaluate`: one genome in a scene.
+
+use anyhow::{Context, Result};
+use grainlogic::output::{text, Format};
+use grainlogic::physics::dynamics::Observer;
+use grainlogic::recording::{Recorder, Recording};
+use grainlogic::viewer::{self, Target};
+use grainlogic::{Evaluator, Genome, Options, Scene};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A preset name or a scene TOML file.
+    #[arg(long, default_value = grainlogic::scene::DEFAULT_PRESET)]
+    scene: String,
+    /// 0/1 per particle; default: the scene's example genome.
+    #[arg(long)]
+    genome: Option<String>,
+    /// Compute the modes and band gap even if the fitness does not read them.
+    #[arg(long)]
+    modes: bool,
+    /// Also run from the relaxed packing moved by EPS (a length; 1e-13 to
+    /// 1e-11 is a good choice) and report the largest relative change of
+    /// a gain, flagging the evaluation chaotic when that change over
+    /// EPS/D exceeds 1e6. A response that jumps changes by about the same
+    /// amount whatever EPS, so a large EPS can hide it.
+    #[arg(long, value_name = "EPS")]
+    twin: Option<f64>,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "text")]
+    format: Format,
+    /// Archive the evaluation in full (trajectories, drives, modes) to this MCAP file.
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
+    /// Adaptive mode: automatic time step, and the run doubled until the
+    /// lock-in gains change by less than TOL (relative).
+    #[arg(long, value_name = "TOL")]
+    tolerance: Option<f64>,
+    /// Show the evaluation in Rerun: save:FILE.rrd, spawn, connect or connect:URL.
+    #[arg(long, value_name = "TARGET")]
+    rerun: Option<String>,
+    /// Log every K-th step to Rerun (default: about 30 frames per drive period).
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    rerun_every: Option<u64>,
+    /// Record every K-th step only.
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    record_every: usize,
+}
+
+pub fn run(a: Args) -> Result<ExitCode> {
+    let target = a.rerun.as_deref().map(Target::parse).transpose()?;
+    let mut loaded = Scene::load(&a.scene)?;
+    if let Some(t) = a.tolerance {
+        loaded.scene.integration.tolerance = Some(t);
+        loaded.scene.validate().map_err(|m| anyhow::anyhow!("--tolerance {t}: {m}"))?;
+    }
+    let ev = Evaluator::new(loaded);
+    let genome = match &a.genome {
+        Some(g) => ev.genome(g)?,
+        None => Genome::example(ev.scene()),
+    };
+    let mut recorder = match &a.record {
+        Some(p) => Some(Recorder::create(p, a.record_every, &ev.loaded, &genome)?),
+        None => None,
+    };
+    let e = match &target {
+        // For the viewer alone: logged while it runs.
+        Some(t) if recorder.is_none() && a.twin.is_none() => {
+            viewer::show_live(t, &ev, &genome, a.modes, a.rerun_every)?.0
+        }
+        _ => {
+            let opts = Options {
+                modes: a.modes,
+                twin: a.twin,
+                keep_traces: recorder.is_some(),
+                observer: recorder.as_mut().map(|r| r as &mut dyn Observer),
+            };
+            let mut e =
+                ev.evaluate(&genome, opts).with_context(|| format!("evaluating {genome} in {}", ev.loaded.origin))?;
+            let traces = e.traces.take();
+            if let Some(r) = recorder {
+                let path = r.finish(&ev, &e, traces.as_ref().and_then(|t| t.modes.as_ref()))?;
+                eprintln!("recorded {}", path.display());
+                if let Some(t) = &target {
+                    // The view of the archive: what a replay shows.
+                    viewer::show(t, Recording::read(&path)?, a.rerun_every)?;
+                }
+            } else if let Some(t) = &target {
+                viewer::show_live(t, &ev, &genome, a.modes, a.rerun_every)?;
+            }
+            e
+        }
+    };
+    match a.format {
+        Format::Json => println!("{}", serde_json::to_string_pretty(&e)?),
+        Format::Text => print!("{}", text::evaluation(&e)),
+    }
+    Ok(ExitCode::SUCCESS)
+}

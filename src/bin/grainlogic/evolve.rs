@@ -1,0 +1,111 @@
+//! `grainlogic evolve`: AFPO, the main job.
+
+use crate::progress::{Bars, ViewerObserver};
+use anyhow::Result;
+use clap::Parser;
+use grainlogic::output::{text, Format};
+use grainlogic::search::{EvolveConfig, RecordPolicy};
+use grainlogic::viewer::{Target, Viewer};
+use grainlogic::{Evaluator, Scene};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A preset name or a scene TOML file.
+    #[arg(long, default_value = grainlogic::scene::DEFAULT_PRESET)]
+    scene: String,
+    /// Population size; default: the scene's `search.population`.
+    #[arg(long)]
+    population: Option<usize>,
+    /// Generations; default: the scene's `search.generations`.
+    #[arg(long)]
+    generations: Option<usize>,
+    /// Independent replicates; default: the scene's `search.replicates`.
+    #[arg(long)]
+    replicates: Option<usize>,
+    /// Seed; replicate r uses seed + r.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output folder; default: out/evolve-SCENE.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Which designs to archive as MCAP recordings: none, each replicate's
+    /// best (replicate-r/best.mcap), or all of each final population.
+    #[arg(long, value_enum, default_value = "none")]
+    record: RecordPolicy,
+    /// Continue from the checkpoints in the output folder.
+    #[arg(long)]
+    resume: bool,
+    /// Stop after this many generations in this process (the checkpoint
+    /// lets `--resume` continue).
+    #[arg(long, hide = true)]
+    stop_after: Option<usize>,
+    /// Show the evolution in Rerun: save:FILE.rrd, spawn, connect or connect:URL.
+    #[arg(long, value_name = "TARGET")]
+    rerun: Option<String>,
+    /// Output format of the summary.
+    #[arg(long, value_enum, default_value = "text")]
+    format: Format,
+}
+
+/// `grainlogic evolve` with every flag at its default.
+#[derive(Parser)]
+struct Alone {
+    #[command(flatten)]
+    args: Args,
+}
+
+impl Args {
+    /// The main job: the flags' defaults, as `grainlogic evolve` alone.
+    pub fn default_job() -> Args {
+        Alone::parse_from(["evolve"]).args
+    }
+}
+
+pub fn run(a: Args) -> Result<ExitCode> {
+    let ev = Evaluator::new(Scene::load(&a.scene)?);
+    let s = ev.scene().search.clone();
+    let cfg = EvolveConfig {
+        population: a.population.unwrap_or(s.population),
+        generations: a.generations.unwrap_or(s.generations),
+        replicates: a.replicates.unwrap_or(s.replicates),
+        seed: if a.seed == 0 { 1 } else { a.seed },
+        out: a.out.unwrap_or_else(|| PathBuf::from(format!("out/evolve-{}", ev.scene().name))),
+        resume: a.resume,
+        stop_after: a.stop_after,
+        record: a.record,
+    };
+    if cfg.population < 2 || cfg.generations < 1 || cfg.replicates < 1 {
+        anyhow::bail!("--population must be at least 2, --generations and --replicates at least 1");
+    }
+    eprintln!(
+        "evolving {} with AFPO: {} replicates, P = {}, {} generations, seed {} -> {}",
+        ev.scene().name,
+        cfg.replicates,
+        cfg.population,
+        cfg.generations,
+        cfg.seed,
+        cfg.out.display()
+    );
+    let mut bars = Bars::new();
+    let summary = match &a.rerun {
+        None => grainlogic::search::evolve(&ev, &cfg, &mut bars)?,
+        Some(t) => {
+            let viewer = Viewer::open(&Target::parse(t)?, &format!("evolve {}", ev.scene().name))?;
+            let mut obs = ViewerObserver { bars: &mut bars, viewer: &viewer, ev: &ev, error: None };
+            let s = grainlogic::search::evolve(&ev, &cfg, &mut obs)?;
+            if let Some(e) = obs.error.take() {
+                return Err(e.into());
+            }
+            viewer.close()?;
+            s
+        }
+    };
+    bars.finish();
+    match a.format {
+        Format::Json => println!("{}", serde_json::to_string_pretty(&summary)?),
+        Format::Text => print!("{}", text::evolution(&summary, &cfg.out)),
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,44 @@
+//! Built-in fitness functions. Higher is better.
+
+use crate::error::Error;
+use crate::evaluate::gains::Gains;
+use crate::physics::modes::BandGap;
+use crate::scene::{Case, FitnessKind};
+
+/// A ratio whose zero denominator gives a defined value: 0 when the
+/// numerator is 0 too, and `num / f64::MIN_POSITIVE` capped at `1e300`
+/// otherwise. Never NaN for finite, non-negative inputs.
+pub fn safe_ratio(num: f64, den: f64) -> f64 {
+    if den > 0.0 {
+        num / den
+    } else if num == 0.0 {
+        0.0
+    } else {
+        1e300
+    }
+}
+
+/// AND-ness `G11 / ((G10 + G01)/2)`, computed as `2 G11 / (G10 + G01)`.
+pub fn and_ness(g11: f64, g10: f64, g01: f64) -> f64 {
+    safe_ratio(2.0 * g11, g10 + g01)
+}
+
+/// XOR-ness `((G10 + G01)/2) / G11`, computed as `(G10 + G01) / (2 G11)`.
+pub fn xor_ness(g11: f64, g10: f64, g01: f64) -> f64 {
+    safe_ratio(g10 + g01, 2.0 * g11)
+}
+
+/// The fitness `kind` of a set of gains and a band gap; a gain or band gap
+/// the fitness reads and that is missing is an error.
+pub fn value(kind: FitnessKind, gains: &Gains, gap: Option<BandGap>) -> Result<f64, Error> {
+    let g = |c: Case| gains.require(c);
+    Ok(match kind {
+        FitnessKind::AndNess => and_ness(g(Case::C11)?, g(Case::C10)?, g(Case::C01)?),
+        FitnessKind::XorNess => xor_ness(g(Case::C11)?, g(Case::C10)?, g(Case::C01)?),
+        FitnessKind::G11 => g(Case::C11)?,
+        FitnessKind::BandGap => {
+            gap.ok_or_else(|| Error::Invalid("no band gap (the modes were not computed or have one frequency)".into()))?
+                .width
+        }
+    })
+}

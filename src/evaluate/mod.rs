@@ -1,0 +1,839 @@
+//! One evaluation of a genome in a scene, computing only what the scene and
+//! the caller ask for.
+
+pub mod fitness;
+pub mod gains;
+pub mod measure;
+
+use crate::error::Error;
+use crate::evaluate::measure::EstimatorSettings;
+use crate::physics::dynamics::{self, Observer, RunConfig, RunResult};
+use crate::physics::modes::{self, BandGap, Modes};
+use crate::physics::relax::{self, Relaxed};
+use crate::physics::system::System;
+use crate::scene::genome::Genome;
+use crate::scene::{Case, Direction, Estimator, LoadedScene, Named, RelaxMethod, Scene, TimeStep};
+pub use gains::Gains;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::time::Instant;
+
+/// Lanes of the runs and relaxations that [`Evaluator::evaluate_many`]
+/// shares between evaluations (the width of the AVX2 force loop).
+const LANES: usize = 4;
+
+/// What an evaluation actually computed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Work {
+    /// Relaxations run for this evaluation (0 when a shared one was reused).
+    pub relaxations: usize,
+    /// Input cases simulated (twin runs included).
+    pub cases: usize,
+    /// Symmetric eigensolves.
+    pub eigensolves: usize,
+    /// Time steps integrated, summed over cases.
+    pub steps: usize,
+}
+
+/// A fitness value with its name.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitnessValue {
+    /// Fitness name, e.g. "and-ness".
+    pub name: String,
+    /// Its value (higher is better).
+    pub value: f64,
+}
+
+/// Positions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Positions {
+    /// x by particle.
+    pub x: Vec<f64>,
+    /// y by particle.
+    pub y: Vec<f64>,
+}
+
+/// How the relaxation went.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RelaxInfo {
+    /// Method.
+    pub method: String,
+    /// Steps taken.
+    pub steps: usize,
+    /// Residual `sum |F|`.
+    pub residual: f64,
+    /// Whether it reached the tolerance.
+    pub converged: bool,
+}
+
+/// The perturbed-twin check of a chaotic response.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Twin {
+    /// Displacement applied to the relaxed packing (length).
+    pub eps: f64,
+    /// Largest relative change of a gain.
+    pub max_relative_change: f64,
+    /// `max_relative_change / (eps / D)`: how much the response amplifies
+    /// the perturbation. Of order 1-100 for a regular response.
+    pub amplification: f64,
+    /// Whether the evaluation is flagged chaotic (amplification above
+    /// [`CHAOS_AMPLIFICATION`]).
+    pub chaotic: bool,
+}
+
+/// The outcome of an adaptive run (`integration.tolerance`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Adaptive {
+    /// The tolerance asked for.
+    pub tolerance: f64,
+    /// Largest relative change of a gain between the last run and the one
+    /// half as long: the gains' estimated error.
+    pub error_estimate: f64,
+    /// Whether the error estimate is below the tolerance.
+    pub converged: bool,
+    /// Steps per case of the accepted run.
+    pub steps: usize,
+}
+
+/// Amplification above which an evaluation is flagged chaotic.
+pub const CHAOS_AMPLIFICATION: f64 = 1e6;
+
+/// Deepest contact overlap and closest wall approach seen in a case.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Extremes {
+    /// Largest `1 - r/D` of a contact.
+    pub max_overlap: f64,
+    /// Step at which it was seen (sampled every 256 steps).
+    pub max_overlap_step: usize,
+    /// The two disks of that contact.
+    #[serde(default)]
+    pub max_overlap_pair: [usize; 2],
+    /// Smallest `gap/R` of a disk to a wall (below 0: the centre crossed it).
+    pub min_wall_gap: f64,
+    /// Step at which it was seen.
+    pub min_wall_gap_step: usize,
+    /// The disk.
+    #[serde(default)]
+    pub min_wall_gap_disk: usize,
+}
+
+/// The result of one evaluation. Its JSON form is the interface of
+/// `grainlogic evaluate --format json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// Scene name.
+    pub scene: String,
+    /// Preset name, if the scene is a preset.
+    pub preset: Option<String>,
+    /// The genome.
+    pub genome: String,
+    /// Drive frequency.
+    pub omega: f64,
+    /// Estimator used.
+    pub estimator: String,
+    /// Gains of the simulated cases.
+    pub gains: Gains,
+    /// The fitness.
+    pub fitness: FitnessValue,
+    /// The band gap, when modes were computed.
+    pub band_gap: Option<BandGap>,
+    /// Eigenfrequencies, when modes were computed.
+    pub eigenfrequencies: Option<Vec<f64>>,
+    /// The positions the dynamics started from.
+    pub relaxed: Positions,
+    /// How the relaxation went.
+    pub relaxation: RelaxInfo,
+    /// Time step used (0 when nothing was integrated).
+    pub dt: f64,
+    /// Steps per case.
+    pub steps: usize,
+    /// Per-case extremes, by case label.
+    pub extremes: BTreeMap<String, Extremes>,
+    /// The twin check, when asked for.
+    pub twin: Option<Twin>,
+    /// The adaptive run, when the scene sets a tolerance.
+    #[serde(default)]
+    pub adaptive: Option<Adaptive>,
+    /// What was computed.
+    pub work: Work,
+    /// Wall-clock time of the evaluation (seconds).
+    pub seconds: f64,
+    /// The simulated signals, when asked for (not serialized).
+    #[serde(skip)]
+    pub traces: Option<Traces>,
+}
+
+/// Signals kept for recording and plotting.
+#[derive(Debug, Clone, Default)]
+pub struct Traces {
+    /// Output coordinate per step, by case.
+    pub output: BTreeMap<Case, Vec<f64>>,
+    /// Modes, when computed.
+    pub modes: Option<Modes>,
+}
+
+/// What to compute besides what the scene's fitness reads.
+#[derive(Default)]
+pub struct Options<'a> {
+    /// Compute the modes and band gap even if the fitness does not read them.
+    pub modes: bool,
+    /// Run a perturbed twin with this displacement.
+    pub twin: Option<f64>,
+    /// Keep the signals in [`Evaluation::traces`].
+    pub keep_traces: bool,
+    /// Receives every frame of every case.
+    pub observer: Option<&'a mut dyn Observer>,
+}
+
+/// An evaluation up to its runs (see `Evaluator::setup`).
+struct Setup {
+    t0: Instant,
+    sys: System,
+    relaxed: Arc<Relaxed>,
+    modes: Option<Modes>,
+    cases: Vec<Case>,
+    cfg: RunConfig,
+    est: EstimatorSettings,
+    work: Work,
+}
+
+/// What the runs of an evaluation gave.
+struct Simulated {
+    gains: Gains,
+    extremes: BTreeMap<String, Extremes>,
+    twin: Option<Twin>,
+    adaptive: Option<Adaptive>,
+    traces: Option<Traces>,
+}
+
+/// Evaluates genomes in one scene, sharing what does not depend on the genome.
+pub struct Evaluator {
+    /// The scene and its origin.
+    pub loaded: LoadedScene,
+    shared: OnceLock<Arc<Relaxed>>,
+    /// The drive table of the scene's fixed time step and length, with the
+    /// time step it was made for.
+    drive: OnceLock<(f64, Arc<[f64]>)>,
+    /// The inputs' amplitudes where they do not depend on the genome (see
+    /// `Evaluator::input_amplitudes`).
+    inputs: OnceLock<[f64; 2]>,
+    relaxations: AtomicUsize,
+    eigensolves: AtomicUsize,
+}
+
+impl Evaluator {
+    /// An evaluator for a loaded scene.
+    pub fn new(loaded: LoadedScene) -> Evaluator {
+        Evaluator {
+            loaded,
+            shared: OnceLock::new(),
+            drive: OnceLock::new(),
+            inputs: OnceLock::new(),
+            relaxations: AtomicUsize::new(0),
+            eigensolves: AtomicUsize::new(0),
+        }
+    }
+
+    /// The scene.
+    pub fn scene(&self) -> &Scene {
+        &self.loaded.scene
+    }
+
+    /// Relaxations run by this evaluator so far.
+    pub fn relaxations(&self) -> usize {
+        self.relaxations.load(Ordering::Relaxed)
+    }
+
+    /// Eigensolves run by this evaluator so far.
+    pub fn eigensolves(&self) -> usize {
+        self.eigensolves.load(Ordering::Relaxed)
+    }
+
+    /// Parse a genome for this scene, or a clear error.
+    pub fn genome(&self, s: &str) -> Result<Genome, Error> {
+        Genome::parse(s, self.scene())
+    }
+
+    fn relaxed(&self, sys: &System, work: &mut Work) -> Arc<Relaxed> {
+        let scene = self.scene();
+        let run = || {
+            self.relaxations.fetch_add(1, Ordering::Relaxed);
+            Arc::new(relax::relax(sys, &scene.relaxation, System::min_pair_k(scene), scene.integration.neighbor_list))
+        };
+        if scene.genome_moves_equilibrium() {
+            work.relaxations += 1;
+            return run();
+        }
+        let mut ran = false;
+        let r = self.shared.get_or_init(|| {
+            ran = true;
+            run()
+        });
+        if ran {
+            work.relaxations += 1;
+        }
+        r.clone()
+    }
+
+    /// [`Evaluator::relaxed`] for each of `systems`, with the work each
+    /// counts. Where the genome moves the equilibrium they relax four at a
+    /// time as the lanes of one run, each with the result it has alone.
+    fn relaxed_many(&self, systems: &[&System]) -> Vec<(Arc<Relaxed>, Work)> {
+        let alone = |s: &System| {
+            let mut work = Work::default();
+            (self.relaxed(s, &mut work), work)
+        };
+        let scene = self.scene();
+        if !scene.genome_moves_equilibrium() {
+            return systems.iter().map(|s| alone(s)).collect();
+        }
+        let (k, list) = (System::min_pair_k(scene), scene.integration.neighbor_list);
+        let mut out = Vec::with_capacity(systems.len());
+        for chunk in systems.chunks(LANES) {
+            // A short chunk fills its idle lanes with its first system.
+            let lanes: [&System; LANES] = std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]));
+            match (chunk.len() > 1).then(|| relax::relax_together(lanes, &scene.relaxation, k, list)).flatten() {
+                Some(relaxed) => {
+                    self.relaxations.fetch_add(chunk.len(), Ordering::Relaxed);
+                    let work = Work { relaxations: 1, ..Work::default() };
+                    out.extend(relaxed.into_iter().take(chunk.len()).map(|r| (Arc::new(r), work)));
+                }
+                None => out.extend(chunk.iter().map(|s| alone(s))),
+            }
+        }
+        out
+    }
+
+    fn modes(
+        &self,
+        sys: &System,
+        x: &[f64],
+        y: &[f64],
+        which: crate::scene::EffectSet,
+        keep: bool,
+        work: &mut Work,
+    ) -> Result<Modes, Error> {
+        work.eigensolves += 1;
+        self.eigensolves.fetch_add(1, Ordering::Relaxed);
+        modes::modes(sys, x, y, which, keep)
+    }
+
+    /// Evaluate a genome.
+    pub fn evaluate(&self, genome: &Genome, opts: Options<'_>) -> Result<Evaluation, Error> {
+        if let Some(eps) = opts.twin.filter(|e| !(e.is_finite() && *e > 0.0)) {
+            return Err(Error::Invalid(format!(
+                "the twin's displacement (--twin) must be a positive length, got {eps}"
+            )));
+        }
+        let setup = self.setup(genome, opts.modes, opts.keep_traces)?;
+        self.complete(genome, setup, opts)
+    }
+
+    /// Evaluate genomes of this scene together, in their order, each with
+    /// default [`Options`]: the input cases of all of them are integrated as
+    /// the lanes of as few runs as possible (four lanes each, where one
+    /// evaluation of three cases leaves a lane idle), and where the genome
+    /// moves the equilibrium they relax four at a time in the same way
+    /// ([`relax::relax_together`]). Every result is the
+    /// one [`Evaluator::evaluate`] gives, bit for bit, except `seconds`,
+    /// which is the whole call's time divided by the number of genomes.
+    pub fn evaluate_many(&self, genomes: &[Genome]) -> Vec<Result<Evaluation, Error>> {
+        let t0 = Instant::now();
+        let mut out: Vec<Option<Result<Evaluation, Error>>> = genomes.iter().map(|_| None).collect();
+        // The evaluations that can share runs: cases to simulate, the
+        // scene's fixed-length run, the same time step.
+        let mut batch: Vec<(usize, Setup)> = Vec::new();
+        let mut systems = Vec::new();
+        for (k, g) in genomes.iter().enumerate() {
+            match self.system(g) {
+                Err(e) => out[k] = Some(Err(e)),
+                Ok(sys) => systems.push((k, sys)),
+            }
+        }
+        let relaxed = self.relaxed_many(&systems.iter().map(|(_, s)| s).collect::<Vec<_>>());
+        for ((k, sys), (relaxed, work)) in systems.into_iter().zip(relaxed) {
+            let g = &genomes[k];
+            match self.setup_relaxed(t0, sys, relaxed, work, false, false) {
+                Err(e) => out[k] = Some(Err(e)),
+                Ok(s) => {
+                    let joins = |first: &Setup| first.cfg.dt.to_bits() == s.cfg.dt.to_bits();
+                    let fits = !s.cases.is_empty()
+                        && self.scene().integration.tolerance.is_none()
+                        && batch.first().is_none_or(|(_, f)| joins(f));
+                    if fits {
+                        batch.push((k, s));
+                    } else {
+                        out[k] = Some(self.complete(g, s, Options::default()));
+                    }
+                }
+            }
+        }
+        let jobs: Vec<(usize, usize)> =
+            batch.iter().enumerate().flat_map(|(b, (_, s))| (0..s.cases.len()).map(move |c| (b, c))).collect();
+        let mut lanes: Vec<Vec<Option<dynamics::LaneResult>>> =
+            batch.iter().map(|(_, s)| vec![None; s.cases.len()]).collect();
+        let amplitude = self.scene().drive.amplitude;
+        for chunk in jobs.chunks(LANES) {
+            let spec = |&(b, c): &(usize, usize)| {
+                let s: &Setup = &batch[b].1;
+                dynamics::LaneSpec {
+                    sys: &s.sys,
+                    x0: &s.relaxed.x,
+                    y0: &s.relaxed.y,
+                    amps: case_amplitudes(s.cases[c], amplitude),
+                    label: s.cases[c].label(),
+                }
+            };
+            // A short last run fills its idle lanes with its first packing
+            // at rest, which never rebuilds a neighbour list.
+            let specs: [dynamics::LaneSpec<'_>; LANES] =
+                std::array::from_fn(|l| chunk.get(l).map(spec).unwrap_or_else(|| spec(&chunk[0]).at_rest()));
+            // A failed run leaves its evaluations to be repeated alone below,
+            // which reports the error of the one that fails.
+            if let Ok(mut run) = dynamics::run_lanes(specs, &batch[chunk[0].0].1.cfg, None) {
+                for (l, &(b, c)) in chunk.iter().enumerate() {
+                    lanes[b][c] = Some(std::mem::take(&mut run.lanes[l]));
+                }
+            }
+        }
+        for ((k, mut s), lanes) in batch.into_iter().zip(lanes) {
+            let g = &genomes[k];
+            let result = match lanes.into_iter().collect::<Option<Vec<_>>>() {
+                Some(lanes) => {
+                    s.work.cases += s.cases.len();
+                    s.work.steps += s.cases.len() * s.cfg.steps;
+                    self.measure(&s.relaxed, &s.cfg, &s.cases, &s.est, &lanes).and_then(|(gains, extremes)| {
+                        self.conclude(g, s, Simulated { gains, extremes, twin: None, adaptive: None, traces: None })
+                    })
+                }
+                None => self.complete(g, s, Options::default()),
+            };
+            out[k] = Some(result);
+        }
+        let share = t0.elapsed().as_secs_f64() / genomes.len().max(1) as f64;
+        out.into_iter()
+            .map(|r| {
+                let mut r = r.expect("every genome has a result");
+                if let Ok(e) = r.as_mut() {
+                    e.seconds = share;
+                }
+                r
+            })
+            .collect()
+    }
+
+    /// An evaluation up to its dynamics: the system, its relaxation, the
+    /// modes asked for, the run's configuration.
+    fn setup(&self, genome: &Genome, modes_asked: bool, keep: bool) -> Result<Setup, Error> {
+        let t0 = Instant::now();
+        let sys = self.system(genome)?;
+        let mut work = Work::default();
+        let relaxed = self.relaxed(&sys, &mut work);
+        self.setup_relaxed(t0, sys, relaxed, work, modes_asked, keep)
+    }
+
+    /// A genome's system, or why the genome does not fit the scene.
+    fn system(&self, genome: &Genome) -> Result<System, Error> {
+        let scene = self.scene();
+        genome.check(scene)?;
+        Ok(System::new(scene, genome))
+    }
+
+    /// [`Evaluator::setup`] from the system's relaxation.
+    fn setup_relaxed(
+        &self,
+        t0: Instant,
+        mut sys: System,
+        relaxed: Arc<Relaxed>,
+        mut work: Work,
+        modes_asked: bool,
+        keep: bool,
+    ) -> Result<Setup, Error> {
+        let scene = self.scene();
+        if !relaxed.residual.is_finite() {
+            let r = &scene.relaxation;
+            let (key, value) = match r.method {
+                RelaxMethod::SteepestDescent => ("sd_step", r.sd_step),
+                RelaxMethod::Fire => ("fire_dt0", r.fire_dt0),
+            };
+            return Err(Error::Numerical {
+                context: format!("relaxation ({})", relaxed.method.name()),
+                message: format!(
+                    "the residual force left the finite numbers at step {} ({}); the step \
+                     (relaxation.{key} = {value}) is likely too large for the stiffest contact",
+                    relaxed.steps, relaxed.residual
+                ),
+            });
+        }
+        sys.set_anchors(&relaxed.x, &relaxed.y);
+
+        let kind = scene.fitness.kind;
+        let want_modes = modes_asked || kind.reads_modes();
+        let mode_effects = scene.mode_effects();
+        let mut modes = None;
+        if want_modes {
+            modes = Some(self.modes(&sys, &relaxed.x, &relaxed.y, mode_effects, keep, &mut work)?);
+        }
+        let cases = scene.simulated_cases();
+        let dt = if cases.is_empty() {
+            0.0
+        } else {
+            match (scene.integration.dt, scene.integration.tolerance) {
+                (TimeStep::Fraction(f), None) => f * sys.diameter,
+                _ => {
+                    let dyn_effects = sys.dynamic_effects();
+                    let w_max = match &modes {
+                        Some(m) if mode_effects == dyn_effects => m.frequencies.last().copied(),
+                        _ => self
+                            .modes(&sys, &relaxed.x, &relaxed.y, dyn_effects, false, &mut work)?
+                            .frequencies
+                            .last()
+                            .copied(),
+                    }
+                    .unwrap_or(1.0);
+                    scene.integration.auto_safety * 2.0 / w_max
+                }
+            }
+        };
+        let mut cfg = RunConfig {
+            dt,
+            steps: scene.integration.steps,
+            scheme: scene.integration.scheme,
+            neighbor_list: scene.integration.neighbor_list,
+            omega: scene.drive.omega,
+            inputs: scene.ports.inputs,
+            output: scene.ports.output,
+            direction: scene.ports.direction,
+            initial_velocity: None,
+            drive: None,
+        };
+        // A time step set by the scene (not from the modes) and a fixed length:
+        // check that the step is stable, and use the scene's one drive table,
+        // the same for every genome.
+        let fixed = matches!(scene.integration.dt, TimeStep::Fraction(_)) && scene.integration.tolerance.is_none();
+        if fixed && !cases.is_empty() {
+            modes::check_stability(&sys, &relaxed.x, &relaxed.y, dt)?;
+            let (made_for, table) =
+                self.drive.get_or_init(|| (dt, crate::physics::dynamics::drive_table(cfg.omega, dt, cfg.steps)));
+            cfg.drive = (made_for.to_bits() == dt.to_bits() && table.len() == cfg.steps).then(|| table.clone());
+        }
+        let est = self.estimator_settings(dt);
+        Ok(Setup { t0, sys, relaxed, modes, cases, cfg, est, work })
+    }
+
+    /// An evaluation from its setup: the runs, the gains, the twin.
+    fn complete(&self, genome: &Genome, setup: Setup, mut opts: Options<'_>) -> Result<Evaluation, Error> {
+        let Setup { ref sys, ref relaxed, ref cases, mut cfg, mut est, mut work, .. } = setup;
+        let scene = self.scene();
+        let dt = cfg.dt;
+        let mut gains = Gains::new();
+        let mut extremes = BTreeMap::new();
+        let mut traces = opts.keep_traces.then(Traces::default);
+        let mut adaptive = None;
+        if !cases.is_empty() {
+            let mut last = None;
+            if let Some(tol) = scene.integration.tolerance {
+                // Adaptive: double the run until the lock-in gains agree to `tol`.
+                let mut previous: Option<Gains> = None;
+                loop {
+                    est = self.settings_for(dt, cfg.steps, Some(Estimator::LockIn));
+                    let this = self.simulate(sys, relaxed, &cfg, cases, &est, None, &mut work)?;
+                    let g = this.0;
+                    last = Some(this);
+                    let change = previous.as_ref().map(|p| {
+                        g.iter().map(|(c, v)| ((v - p.get(c).unwrap_or(f64::NAN)) / v).abs()).fold(0.0, f64::max)
+                    });
+                    let done = change.is_some_and(|c| c < tol) || cfg.steps * 2 > scene.integration.max_steps;
+                    previous = Some(g);
+                    if done {
+                        adaptive = Some(Adaptive {
+                            tolerance: tol,
+                            error_estimate: change.unwrap_or(f64::INFINITY),
+                            converged: change.is_some_and(|c| c < tol),
+                            steps: cfg.steps,
+                        });
+                        break;
+                    }
+                    cfg.steps *= 2;
+                }
+            }
+            // The adaptive loop's last run is the result, unless an observer
+            // has to see it happen.
+            let (g, ex, run) = match (last, opts.observer.take()) {
+                (Some(done), None) => done,
+                (_, observer) => self.simulate(sys, relaxed, &cfg, cases, &est, observer, &mut work)?,
+            };
+            gains = g;
+            extremes = ex;
+            if let Some(t) = traces.as_mut() {
+                for (c, lane) in cases.iter().zip(run.lanes) {
+                    t.output.insert(*c, lane.output);
+                }
+            }
+        }
+        let twin = match opts.twin {
+            Some(eps) if !cases.is_empty() => {
+                // The inputs are not moved, so their drive is the same.
+                let (x, y) = perturbed(relaxed, eps, &scene.ports.inputs);
+                let moved = Relaxed { x, y, ..(**relaxed).clone() };
+                let (g, _, _) = self.simulate(sys, &moved, &cfg, cases, &est, None, &mut work)?;
+                let worst = g
+                    .iter()
+                    .map(|(c, v)| {
+                        let g0 = gains.get(c).unwrap_or(f64::NAN);
+                        if g0 != 0.0 {
+                            ((v - g0) / g0).abs()
+                        } else {
+                            (v - g0).abs()
+                        }
+                    })
+                    .fold(0.0, f64::max);
+                let amplification = worst / (eps / sys.diameter);
+                Some(Twin {
+                    eps,
+                    max_relative_change: worst,
+                    amplification,
+                    chaotic: amplification > CHAOS_AMPLIFICATION,
+                })
+            }
+            _ => None,
+        };
+        let setup = Setup { cfg, est, work, ..setup };
+        self.conclude(genome, setup, Simulated { gains, extremes, twin, adaptive, traces })
+    }
+
+    /// The evaluation of a setup whose cases have been simulated.
+    fn conclude(&self, genome: &Genome, setup: Setup, sim: Simulated) -> Result<Evaluation, Error> {
+        let scene = self.scene();
+        let Setup { t0, sys: _, relaxed, modes, cases, cfg, est, work } = setup;
+        let Simulated { gains, extremes, twin, adaptive, mut traces } = sim;
+        let kind = scene.fitness.kind;
+        let value = fitness::value(kind, &gains, modes.as_ref().and_then(|m| m.band_gap))?;
+        if let (Some(t), Some(m)) = (traces.as_mut(), modes.as_ref()) {
+            t.modes = Some(m.clone());
+        }
+        Ok(Evaluation {
+            scene: scene.name.clone(),
+            preset: self.loaded.preset.clone(),
+            genome: genome.to_string(),
+            omega: scene.drive.omega,
+            estimator: est.estimator.name(),
+            gains,
+            fitness: FitnessValue { name: kind.name(), value },
+            band_gap: modes.as_ref().and_then(|m| m.band_gap),
+            eigenfrequencies: modes.as_ref().map(|m| m.frequencies.clone()),
+            relaxed: Positions { x: relaxed.x.clone(), y: relaxed.y.clone() },
+            relaxation: RelaxInfo {
+                method: relaxed.method.name(),
+                steps: relaxed.steps,
+                residual: relaxed.residual,
+                converged: relaxed.converged,
+            },
+            dt: cfg.dt,
+            steps: if cases.is_empty() { 0 } else { cfg.steps },
+            extremes,
+            twin,
+            adaptive,
+            work,
+            seconds: t0.elapsed().as_secs_f64(),
+            traces,
+        })
+    }
+
+    /// Simulate the cases and measure their gains.
+    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+    fn simulate(
+        &self,
+        sys: &System,
+        relaxed: &Relaxed,
+        cfg: &RunConfig,
+        cases: &[Case],
+        est: &EstimatorSettings,
+        observer: Option<&mut dyn Observer>,
+        work: &mut Work,
+    ) -> Result<(Gains, BTreeMap<String, Extremes>, RunResult), Error> {
+        let scene = self.scene();
+        let run = run_cases(sys, &relaxed.x, &relaxed.y, cfg, scene.drive.amplitude, cases, observer)?;
+        work.cases += cases.len();
+        work.steps += cases.len() * cfg.steps;
+        let (gains, extremes) = self.measure(relaxed, cfg, cases, est, &run.lanes)?;
+        Ok((gains, extremes, run))
+    }
+
+    /// The gains and extremes of simulated cases (`lanes[k]` is `cases[k]`).
+    #[allow(clippy::type_complexity)]
+    fn measure(
+        &self,
+        relaxed: &Relaxed,
+        cfg: &RunConfig,
+        cases: &[Case],
+        est: &EstimatorSettings,
+        lanes: &[dynamics::LaneResult],
+    ) -> Result<(Gains, BTreeMap<String, Extremes>), Error> {
+        let inputs = self.input_amplitudes(relaxed, cfg, est)?;
+        let mut gains = Gains::new();
+        let mut extremes = BTreeMap::new();
+        for (c, lane) in cases.iter().zip(lanes) {
+            gains.insert(*c, case_gain(est, &lane.output, *c, inputs)?);
+            extremes.insert(
+                c.label().to_string(),
+                Extremes {
+                    max_overlap: lane.max_overlap.0,
+                    max_overlap_step: lane.max_overlap.1,
+                    max_overlap_pair: lane.max_overlap.2,
+                    min_wall_gap: lane.min_wall_gap.0,
+                    min_wall_gap_step: lane.min_wall_gap.1,
+                    min_wall_gap_disk: lane.min_wall_gap.2,
+                },
+            );
+        }
+        Ok((gains, extremes))
+    }
+
+    /// The inputs' amplitudes ([`input_amplitudes`]), computed once where
+    /// they cannot depend on the genome: the scene's one packing driven by
+    /// its one drive table for the whole run, read with the scene's
+    /// estimator settings.
+    fn input_amplitudes(&self, relaxed: &Relaxed, cfg: &RunConfig, est: &EstimatorSettings) -> Result<[f64; 2], Error> {
+        let a = self.scene().drive.amplitude;
+        let shared_packing = self.shared.get().is_some_and(|s| std::ptr::eq(&**s, relaxed));
+        let shared_drive = match (self.drive.get(), &cfg.drive) {
+            (Some((dt, table)), Some(t)) => {
+                Arc::ptr_eq(table, t) && table.len() == cfg.steps && *est == self.estimator_settings(*dt)
+            }
+            _ => false,
+        };
+        if !(shared_packing && shared_drive) {
+            return input_amplitudes(relaxed, cfg, a, est);
+        }
+        if let Some(v) = self.inputs.get() {
+            return Ok(*v);
+        }
+        let v = input_amplitudes(relaxed, cfg, a, est)?;
+        Ok(*self.inputs.get_or_init(|| v))
+    }
+
+    /// The estimator settings of this scene at time step `dt`.
+    pub fn estimator_settings(&self, dt: f64) -> EstimatorSettings {
+        self.settings_for(dt, self.scene().integration.steps, None)
+    }
+
+    /// The estimator settings for a run of `steps` steps of `dt`, with the
+    /// scene's estimator unless another is given.
+    pub fn settings_for(&self, dt: f64, steps: usize, estimator: Option<Estimator>) -> EstimatorSettings {
+        let s = self.scene();
+        let total = steps as f64 * dt;
+        EstimatorSettings {
+            estimator: estimator.unwrap_or(s.measurement.estimator),
+            dt,
+            omega: s.drive.omega,
+            window: s.measurement.window,
+            settle: s.measurement.settle.unwrap_or(0.5 * total),
+        }
+    }
+}
+
+/// The drive signal of an input at `base` driven with amplitude `a`: its
+/// coordinate at each step of the drive's table
+/// ([`dynamics::drive_table`]), as the run sets it.
+pub fn drive_signal(base: f64, a: f64, table: &[f64]) -> Vec<f64> {
+    table.iter().map(|s| a * s + base).collect()
+}
+
+/// The estimated amplitude of each input when driven.
+fn input_amplitudes(relaxed: &Relaxed, cfg: &RunConfig, a: f64, est: &EstimatorSettings) -> Result<[f64; 2], Error> {
+    let table = cfg.drive_table();
+    let mut out = [0.0; 2];
+    for (k, &i) in cfg.inputs.iter().enumerate() {
+        let base = match cfg.direction {
+            Direction::X => relaxed.x[i],
+            Direction::Y => relaxed.y[i],
+        };
+        out[k] = est.amplitude(&drive_signal(base, a, &table))?;
+    }
+    Ok(out)
+}
+
+/// The gain of one case ([`gains::gain`]) from its output signal and the
+/// amplitudes of the two inputs when driven.
+pub fn case_gain(est: &EstimatorSettings, output: &[f64], case: Case, inputs: [f64; 2]) -> Result<f64, Error> {
+    let bits = case.bits();
+    let out = est.amplitude(output)?;
+    Ok(gains::gain(out, (0..2).filter(|&k| bits[k]).map(|k| inputs[k])))
+}
+
+/// The relaxed packing with every non-input particle moved by `eps` in a
+/// fixed pseudo-random direction (deterministic).
+fn perturbed(r: &Relaxed, eps: f64, inputs: &[usize; 2]) -> (Vec<f64>, Vec<f64>) {
+    let (mut x, mut y) = (r.x.clone(), r.y.clone());
+    for i in 0..x.len() {
+        if inputs.contains(&i) {
+            continue;
+        }
+        let angle = 2.399963229728653 * i as f64; // golden angle
+        x[i] += eps * angle.cos();
+        y[i] += eps * angle.sin();
+    }
+    (x, y)
+}
+
+/// The two inputs' amplitudes in a case: `amplitude` where its bit is 1.
+pub fn case_amplitudes(c: Case, amplitude: f64) -> [f64; 2] {
+    c.bits().map(|on| if on { amplitude } else { 0.0 })
+}
+
+/// Run the given cases as lanes of one run.
+pub fn run_cases(
+    sys: &System,
+    x0: &[f64],
+    y0: &[f64],
+    cfg: &RunConfig,
+    amplitude: f64,
+    cases: &[Case],
+    observer: Option<&mut dyn Observer>,
+) -> Result<RunResult, Error> {
+    let amp = |c: Case| case_amplitudes(c, amplitude);
+    let label = |c: Case| c.label();
+    let mut res = match cases {
+        [a] => dynamics::run::<1>(sys, x0, y0, cfg, [amp(*a)], [label(*a)], observer)?,
+        [a, b] => dynamics::run::<2>(sys, x0, y0, cfg, [amp(*a), amp(*b)], [label(*a), label(*b)], observer)?,
+        [a, b, c] => {
+            // Three cases run as four lanes, which vectorises better than
+            // three; the fourth holds the packing at rest (no input
+            // driven), which costs no neighbour-list rebuilds.
+            let mut wrapped = observer.map(|o| SkipLane { inner: o, skip: 3 });
+            let obs = wrapped.as_mut().map(|w| w as &mut dyn Observer);
+            let spec = |c: Case| dynamics::LaneSpec { sys, x0, y0, amps: amp(c), label: label(c) };
+            dynamics::run_lanes([spec(*a), spec(*b), spec(*c), spec(*a).at_rest()], cfg, obs)?
+        }
+        _ => return Err(Error::Invalid(format!("cannot run {} cases at once", cases.len()))),
+    };
+    res.lanes.truncate(cases.len());
+    Ok(res)
+}
+
+struct SkipLane<'a> {
+    inner: &'a mut dyn Observer,
+    skip: usize,
+}
+
+impl Observer for SkipLane<'_> {
+    fn start(&mut self, info: &crate::physics::dynamics::RunInfo) {
+        let mut info = info.clone();
+        info.labels.truncate(self.skip);
+        info.amplitudes.truncate(self.skip);
+        self.inner.start(&info);
+    }
+
+    fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
+        if lane != self.skip {
+            self.inner.frame(lane, step, x, y);
+        }
+    }
+
+    fn wants(&self, step: usize) -> bool {
+        self.inner.wants(step)
+    }
+}

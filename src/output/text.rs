@@ -1,0 +1,278 @@
+//! Text renderings of results for people.
+
+use crate::evaluate::Evaluation;
+use crate::io::csv_field;
+use crate::recording::rescore::Scored;
+use crate::scene::Case;
+use crate::search::{EvolveSummary, RandomSummary, BATCH};
+use crate::studies::bench::{RecordingBench, Throughput, ViewerBench};
+use std::fmt::Write;
+use std::path::Path;
+
+/// A human-readable summary of an evaluation.
+pub fn evaluation(e: &Evaluation) -> String {
+    let mut s = String::new();
+    let _ =
+        writeln!(s, "scene     {}{}", e.scene, e.preset.as_ref().map(|p| format!(" (preset {p})")).unwrap_or_default());
+    let _ = writeln!(s, "genome    {}", e.genome);
+    if !e.gains.is_empty() {
+        let _ = writeln!(
+            s,
+            "drive     omega = {}, dt = {:.6e}, {} steps per case, estimator {}",
+            e.omega, e.dt, e.steps, e.estimator
+        );
+        for (c, g) in e.gains.iter() {
+            let _ = writeln!(s, "gain      {} = {g:.9}", c.gain_key());
+        }
+    }
+    let _ = writeln!(s, "fitness   {} = {:.9}", e.fitness.name, e.fitness.value);
+    if let Some(b) = &e.band_gap {
+        let _ = writeln!(s, "band gap  {:.9} (from {:.6} to {:.6})", b.width, b.low, b.high);
+    }
+    if let Some(t) = &e.twin {
+        let _ = writeln!(
+            s,
+            "twin      eps = {:.1e}: largest relative gain change {:.3e}, amplification {:.3e}{}",
+            t.eps,
+            t.max_relative_change,
+            t.amplification,
+            if t.chaotic { "  CHAOTIC: gains not trustworthy" } else { "  (regular)" }
+        );
+    }
+    if let Some(a) = &e.adaptive {
+        let _ = writeln!(
+            s,
+            "adaptive  {} steps per case: gains change by {:.2e} (relative) from the run half as long, tolerance {:.1e}{}",
+            a.steps,
+            a.error_estimate,
+            a.tolerance,
+            if a.converged { "" } else { "  NOT converged (max_steps reached)" }
+        );
+    }
+    for (case, x) in &e.extremes {
+        if x.min_wall_gap < 0.0 {
+            let _ = writeln!(
+                s,
+                "warning   disk {} crossed a wall by step {} in case {case} (its centre {:.3} radii beyond it)",
+                x.min_wall_gap_disk, x.min_wall_gap_step, -x.min_wall_gap
+            );
+        }
+        if x.max_overlap >= 0.5 {
+            let [i, j] = x.max_overlap_pair;
+            let _ = writeln!(
+                s,
+                "warning   disks {i} and {j} overlap by {:.0}% of a diameter by step {} in case {case}",
+                100.0 * x.max_overlap,
+                x.max_overlap_step
+            );
+        }
+    }
+    let r = &e.relaxation;
+    let _ = writeln!(
+        s,
+        "relaxed   {} in {} steps, residual {:.2e}{}",
+        r.method,
+        r.steps,
+        r.residual,
+        if r.converged { "" } else { " (NOT converged)" }
+    );
+    let w = &e.work;
+    let _ = writeln!(
+        s,
+        "work      {} relaxation(s), {} case(s), {} eigensolve(s), {} steps in {:.2} ms",
+        w.relaxations,
+        w.cases,
+        w.eigensolves,
+        w.steps,
+        e.seconds * 1e3
+    );
+    s
+}
+
+/// `rescore --format csv`: a header line, then one line per ranked recording.
+pub fn rescore_csv(rows: &[Scored]) -> String {
+    let mut s = String::from("rank,value,recorded_fitness,G11,G10,G01,genome,scene,file\n");
+    for r in rows {
+        let g = |c: Case| r.gains.get(c).map(|v| v.to_string()).unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{}",
+            r.rank,
+            r.value,
+            r.recorded_fitness,
+            g(Case::C11),
+            g(Case::C10),
+            g(Case::C01),
+            r.genome,
+            csv_field(&r.scene),
+            csv_field(&r.file)
+        );
+    }
+    s
+}
+
+/// `rescore`'s table: the ranked recordings, then how many were ranked of
+/// `ranked` by which expression.
+pub fn rescore_table(rows: &[Scored], ranked: usize, expression: &str) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:>4}  {:>12}  {:>12}  {:<30}  {:<14}  file",
+        "rank", "new fitness", "recorded", "genome", "scene"
+    );
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "{:>4}  {:>12.6}  {:>12.6}  {:<30}  {:<14}  {}",
+            r.rank, r.value, r.recorded_fitness, r.genome, r.scene, r.file
+        );
+    }
+    let _ = writeln!(s, "{} shown of {} recordings ranked by {}", rows.len(), ranked, expression);
+    s
+}
+
+/// A random search's summary, with the folder its files are in.
+pub fn random_search(summary: &RandomSummary, out: &Path) -> String {
+    let mut t = String::new();
+    let s = &summary.stats;
+    let _ = writeln!(t, "scene     {} ({} samples, seed {})", summary.scene, s.count, summary.seed);
+    let _ = writeln!(
+        t,
+        "{:<9} mean {:.4} ± {:.4}, median {:.4}, quartiles {:.4} / {:.4}",
+        summary.fitness, s.mean, s.standard_error, s.median, s.q1, s.q3
+    );
+    let _ = writeln!(t, "best      {:.4}  {}", summary.best.fitness, summary.best.genome);
+    let _ = writeln!(t, "failures  {}", summary.failures);
+    let _ = writeln!(
+        t,
+        "files     {}/samples.jsonl, summary.json, histogram.svg, histogram.png ({:.1} s)",
+        out.display(),
+        summary.seconds
+    );
+    t
+}
+
+/// An evolution's outcome: each replicate's best, the best design with its
+/// gains, and where its files are.
+pub fn evolution(summary: &EvolveSummary, out: &Path) -> String {
+    let mut t = String::new();
+    for r in &summary.replicates {
+        let _ = writeln!(
+            t,
+            "replicate {} (seed {}): best {} = {:.4}  {}  ({} evaluations, {} cache hits, {:.1} s)",
+            r.replicate, r.seed, summary.fitness, r.best.fitness, r.best.genome, r.evaluations, r.cache_hits, r.seconds
+        );
+    }
+    let b = &summary.best;
+    let _ = writeln!(t, "best design {}", b.genome);
+    let _ = writeln!(t, "  {} = {:.6}", summary.fitness, b.fitness);
+    for (c, g) in b.gains.iter() {
+        let _ = writeln!(t, "  {} = {g:.6}", c.gain_key());
+    }
+    if let Some(gap) = &b.band_gap {
+        let _ = writeln!(t, "  band gap {:.6} ({:.4} to {:.4})", gap.width, gap.low, gap.high);
+    }
+    let _ = writeln!(t, "files: {}/summary.json, replicate-*/log.jsonl, population.json, best.json", out.display());
+    let _ = writeln!(t, "figures: grainlogic report {}", out.display());
+    t
+}
+
+/// CPU time added, percent of the plain CPU time ("-" where it was not measured).
+fn cpu_overhead(plain: Option<f64>, with: Option<f64>) -> String {
+    match (plain, with) {
+        (Some(p), Some(c)) => format!("{:.0}%", (c - p) / p * 100.0),
+        _ => "-".into(),
+    }
+}
+
+/// `bench recording`'s table.
+pub fn recording_bench(rows: &[RecordingBench]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<15} {:>6} {:>5} {:>9} {:>11} {:>9} {:>12} {:>11} {:>11} {:>9}",
+        "scene",
+        "every",
+        "zstd",
+        "ms plain",
+        "ms recorded",
+        "overhead",
+        "cpu overhead",
+        "bytes",
+        "ms analyse",
+        "speedup"
+    );
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "{:<15} {:>6} {:>5} {:>9.2} {:>11.2} {:>8.0}% {:>12} {:>11} {:>11.2} {:>8.1}x",
+            r.scene,
+            r.record_every,
+            r.zstd_level.map_or("none".to_string(), |l| l.to_string()),
+            r.ms_plain,
+            r.ms_recorded,
+            r.overhead_percent,
+            cpu_overhead(r.cpu_ms_plain, r.cpu_ms_recorded),
+            r.bytes,
+            r.ms_analyse,
+            r.analyse_speedup
+        );
+    }
+    s
+}
+
+/// `bench viewer`'s table.
+pub fn viewer_bench(rows: &[ViewerBench]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<15} {:>8} {:>9} {:>10} {:>9} {:>12} {:>11}",
+        "scene", "every", "ms plain", "ms logged", "overhead", "cpu overhead", "bytes"
+    );
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "{:<15} {:>8} {:>9.2} {:>10.2} {:>8.0}% {:>12} {:>11}",
+            r.scene,
+            r.rerun_every.map_or("default".to_string(), |k| k.to_string()),
+            r.ms_plain,
+            r.ms_logged,
+            r.overhead_percent,
+            cpu_overhead(r.cpu_ms_plain, r.cpu_ms_logged),
+            r.bytes
+        );
+    }
+    s
+}
+
+/// `bench throughput`'s table: one genome at a time and batched.
+pub fn throughput(rows: &[Throughput]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "one genome at a time (as evaluate) | {BATCH} genomes at a time, their cases sharing runs (as searches)"
+    );
+    let _ = writeln!(
+        s,
+        "{:<24} {:>8} {:>12} {:>12} {:>14} | {:>12} {:>12} {:>14}",
+        "scene", "steps", "ms/eval (1)", "evals/s (1)", "evals/s (all)", "ms/eval (1)", "evals/s (1)", "evals/s (all)"
+    );
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "{:<24} {:>8} {:>12.3} {:>12.1} {:>14.1} | {:>12.3} {:>12.1} {:>14.1}",
+            r.scene,
+            r.steps_per_eval,
+            r.ms_per_eval_1_thread,
+            r.evals_per_s_1_thread,
+            r.evals_per_s_all_threads,
+            r.ms_per_eval_batched_1_thread,
+            r.evals_per_s_batched_1_thread,
+            r.evals_per_s_batched_all_threads,
+        );
+    }
+    if let Some(r) = rows.first() {
+        let _ = writeln!(s, "all threads: {}", r.threads);
+    }
+    s
+}

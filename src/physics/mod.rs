@@ -1,0 +1,21 @@
+//! The physics: the system a scene describes, the definition of each
+//! effect, and what is computed from them (the driven dynamics, the
+//! relaxation, the modes).
+//!
+//! [`effects`] holds each effect's energy, force and Hessian once;
+//! [`system`] builds the disks and the box and sums the effects over them
+//! (the all-pairs reference); the force loop ([`kernel`]) and its vector
+//! arithmetic ([`simd`]) run the same definitions fast for the integrator
+//! ([`dynamics`]) and the relaxers ([`relax`]); [`modes`] solves the
+//! Hessian's eigenproblem.
+
+pub mod dynamics;
+pub mod effects;
+pub(crate) mod kernel;
+pub mod modes;
+pub mod relax;
+pub(crate) mod simd;
+pub mod system;
+
+#[cfg(test)]
+mod tests;

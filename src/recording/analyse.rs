@@ -1,0 +1,206 @@
+//! The offline analyser: gains, fitness and band gap recomputed from a
+//! recording alone (no simulation), and re-scoring of recordings under new
+//! fitness expressions.
+
+use crate::error::Error;
+use crate::evaluate::measure::EstimatorSettings;
+use crate::evaluate::{fitness, gains, Evaluation, FitnessValue, Gains, Positions, RelaxInfo, Work};
+use crate::physics::modes::BandGap;
+use crate::recording::{proto, Recording};
+use crate::scene::{Case, Estimator, FitnessKind, Named};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What to change from the recording's own settings.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AnalyseOptions {
+    /// Measure the output at this angular frequency instead of the drive's.
+    pub omega: Option<f64>,
+    /// Use this estimator instead of the recording's.
+    pub estimator: Option<Estimator>,
+}
+
+/// A recording's signals, ready to measure.
+#[derive(Debug, Clone)]
+pub struct Signals {
+    /// Output coordinate by case label.
+    pub output: BTreeMap<String, Vec<f64>>,
+    /// Each input's coordinate and amplitude by case label.
+    pub inputs: BTreeMap<String, Vec<(Vec<f64>, f64)>>,
+    /// Sample spacing (dt times the recording's decimation).
+    pub dt: f64,
+    /// The drive frequency.
+    pub omega: f64,
+    /// Estimator settings as recorded.
+    pub estimator: Estimator,
+    /// Paper estimator window.
+    pub window: f64,
+    /// Lock-in settling time.
+    pub settle: f64,
+}
+
+fn missing(path: &Path, what: &str) -> Error {
+    Error::Invalid(format!("{}: the recording has no {what}", path.display()))
+}
+
+impl Signals {
+    /// Extract the signals of a recording.
+    pub fn of(rec: &Recording) -> Result<Signals, Error> {
+        let e = rec.evaluation.as_ref().ok_or_else(|| missing(&rec.path, "/evaluation message"))?;
+        let p = rec.packing.as_ref().ok_or_else(|| missing(&rec.path, "/packing message"))?;
+        let mut output = BTreeMap::new();
+        for (label, s) in &rec.outputs {
+            if s.iter().any(|v| v.is_nan()) {
+                return Err(Error::Invalid(format!(
+                    "{}: a frame of case {label} lacks the output particle {}",
+                    rec.path.display(),
+                    p.output
+                )));
+            }
+            output.insert(label.clone(), s.clone());
+        }
+        let mut inputs = BTreeMap::new();
+        for (label, series) in &rec.inputs {
+            let amps = rec.amplitudes.get(label);
+            let per: Vec<(Vec<f64>, f64)> = series
+                .iter()
+                .enumerate()
+                .map(|(i, s)| (s.clone(), amps.and_then(|a| a.get(i)).copied().unwrap_or(0.0)))
+                .collect();
+            inputs.insert(label.clone(), per);
+        }
+        let estimator = Estimator::from_name(&e.estimator).ok_or_else(|| {
+            Error::Invalid(format!("{}: unknown estimator {:?} in /evaluation", rec.path.display(), e.estimator))
+        })?;
+        Ok(Signals {
+            output,
+            inputs,
+            dt: e.dt * e.record_every.max(1) as f64,
+            omega: e.omega,
+            estimator,
+            window: e.window,
+            settle: e.settle,
+        })
+    }
+
+    fn settings(&self, omega: f64, estimator: Option<Estimator>) -> EstimatorSettings {
+        EstimatorSettings {
+            estimator: estimator.unwrap_or(self.estimator),
+            dt: self.dt,
+            omega,
+            window: self.window,
+            settle: self.settle,
+        }
+    }
+
+    /// The gain of a case measured at `omega`: the output's amplitude there
+    /// over the sum of the driven inputs' amplitudes at the drive frequency.
+    pub fn gain(&self, case: &str, omega: f64, estimator: Option<Estimator>) -> Result<f64, Error> {
+        let out = self.output.get(case).ok_or_else(|| Error::Invalid(format!("no case {case} in the recording")))?;
+        let inputs =
+            self.inputs.get(case).ok_or_else(|| Error::Invalid(format!("no drive of case {case} in the recording")))?;
+        let at_drive = self.settings(self.omega, estimator);
+        let mut driven = Vec::with_capacity(inputs.len());
+        for (s, amp) in inputs {
+            if *amp > 0.0 {
+                driven.push(at_drive.amplitude(s)?);
+            }
+        }
+        Ok(gains::gain(self.settings(omega, estimator).amplitude(out)?, driven))
+    }
+}
+
+fn band_gap(m: &proto::BandGap) -> BandGap {
+    BandGap { width: m.width, low: m.low, high: m.high }
+}
+
+/// Recompute an evaluation from a recording: the same JSON keys as
+/// `evaluate`, with `work` all zero (nothing was simulated).
+pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Error> {
+    let t0 = Instant::now();
+    let sig = Signals::of(rec)?;
+    let e = rec.evaluation.as_ref().expect("checked by Signals::of");
+    let scene = rec.scene.as_ref().expect("a recording has a scene");
+    let omega = opts.omega.unwrap_or(sig.omega);
+    let mut gains = Gains::new();
+    for case in Case::ALL {
+        if sig.output.contains_key(case.label()) {
+            gains.insert(case, sig.gain(case.label(), omega, opts.estimator)?);
+        }
+    }
+    let gap = rec.modes.as_ref().and_then(|m| m.band_gap.as_ref()).map(band_gap);
+    let kind = FitnessKind::from_name(&e.fitness_name).ok_or_else(|| {
+        Error::Invalid(format!("{}: unknown fitness {:?} in /evaluation", rec.path.display(), e.fitness_name))
+    })?;
+    let value = fitness::value(kind, &gains, gap)
+        .map_err(|err| Error::Invalid(format!("{}: {} of the recording: {err}", rec.path.display(), kind.name())))?;
+    let live: Option<Evaluation> = serde_json::from_str(&e.result_json).ok();
+    let p = rec.packing.as_ref().expect("checked by Signals::of");
+    Ok(Evaluation {
+        scene: live.as_ref().map(|l| l.scene.clone()).unwrap_or_else(|| scene.preset.clone()),
+        preset: (!scene.preset.is_empty()).then(|| scene.preset.clone()),
+        genome: scene.genome.clone(),
+        omega,
+        estimator: opts.estimator.unwrap_or(sig.estimator).name().to_string(),
+        gains,
+        fitness: FitnessValue { name: e.fitness_name.clone(), value },
+        band_gap: gap,
+        eigenfrequencies: rec.modes.as_ref().map(|m| m.frequencies.clone()),
+        relaxed: Positions { x: p.x.clone(), y: p.y.clone() },
+        relaxation: live.as_ref().map(|l| l.relaxation.clone()).unwrap_or(RelaxInfo {
+            method: String::new(),
+            steps: 0,
+            residual: 0.0,
+            converged: true,
+        }),
+        dt: sig.dt,
+        steps: sig.output.values().map(Vec::len).max().unwrap_or(0),
+        extremes: live.as_ref().map(|l| l.extremes.clone()).unwrap_or_default(),
+        twin: None,
+        adaptive: live.as_ref().and_then(|l| l.adaptive.clone()),
+        work: Work::default(),
+        seconds: t0.elapsed().as_secs_f64(),
+        traces: None,
+    })
+}
+
+/// Every `.mcap` file named, or found (recursively) in a named folder, sorted.
+pub fn recording_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, Error> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), Error> {
+        let rd = std::fs::read_dir(dir).map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?;
+        for entry in rd.flatten() {
+            let p = entry.path();
+            if p.is_dir() {
+                walk(&p, out)?;
+            } else if p.extension().is_some_and(|x| x == "mcap") {
+                out.push(p);
+            }
+        }
+        Ok(())
+    }
+    let mut files = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            walk(p, &mut files)?;
+        } else if p.exists() {
+            files.push(p.clone());
+        } else {
+            return Err(Error::Invalid(format!("{}: no such file or folder", p.display())));
+        }
+    }
+    files.sort();
+    files.dedup();
+    Ok(files)
+}
+
+/// The recordings named, and those found in the folders named; an error
+/// when there are none.
+pub fn recordings_in(paths: &[PathBuf]) -> Result<Vec<PathBuf>, Error> {
+    let files = recording_files(paths)?;
+    if files.is_empty() {
+        let named: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+        return Err(Error::Invalid(format!("no .mcap recordings found in {}", named.join(", "))));
+    }
+    Ok(files)
+}

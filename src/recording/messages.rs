@@ -1,0 +1,212 @@
+//! The messages of a recording, built from an evaluation; and the frames
+//! of a case as the viewer draws them.
+
+use super::{proto, Recording, SCHEMA_VERSION};
+use crate::error::Error;
+use crate::evaluate::{Evaluation, Evaluator};
+use crate::physics::dynamics::{Observer, RunInfo};
+use crate::physics::modes::Modes;
+use crate::physics::system::System;
+use crate::scene::genome::Genome;
+use crate::scene::{Direction, LoadedScene, Named};
+use std::path::PathBuf;
+
+/// The `/scene` message of `genome` in `scene`.
+pub fn scene_message(scene: &LoadedScene, genome: &Genome) -> proto::Scene {
+    proto::Scene {
+        toml: scene.source.clone(),
+        preset: scene.preset.clone().unwrap_or_default(),
+        genome: genome.to_string(),
+        tool_version: crate::VERSION.to_string(),
+        origin: scene.origin.clone(),
+        schema_version: SCHEMA_VERSION,
+    }
+}
+
+/// The `/packing` message of the run starting at `(x, y)`.
+pub fn packing_message(loaded: &LoadedScene, genome: &Genome, x: &[f64], y: &[f64]) -> proto::Packing {
+    let scene = &loaded.scene;
+    let sys = System::new(scene, genome);
+    proto::Packing {
+        x: x.to_vec(),
+        y: y.to_vec(),
+        radius: sys.radius.clone(),
+        mass: sys.mass.clone(),
+        stiffness: sys.stiffness.clone(),
+        lx: sys.boundary.lx,
+        ly: sys.boundary.ly,
+        periodic_x: sys.boundary.periodic_x,
+        contrast: scene.material.contrast.name(),
+        inputs: scene.ports.inputs.iter().map(|&i| i as u32).collect(),
+        output: scene.ports.output as u32,
+        direction: scene.ports.direction.name(),
+        mode_effects: scene.mode_effects().iter().map(|m| m.name()).collect(),
+        tether_k: sys.tether().unwrap_or(0.0),
+        damping_b: sys.damping().unwrap_or(0.0),
+        pair_rule: scene.material.pair_rule.name(),
+    }
+}
+
+fn gap_message(g: Option<crate::physics::modes::BandGap>) -> Option<proto::BandGap> {
+    g.map(|b| proto::BandGap { width: b.width, low: b.low, high: b.high })
+}
+
+/// The `/modes` message.
+pub fn modes_message(m: &Modes) -> proto::Modes {
+    let (shapes, rows) = match &m.shapes {
+        Some(s) => (s.as_slice().to_vec(), s.nrows() as u32),
+        None => (Vec::new(), 0),
+    };
+    proto::Modes { frequencies: m.frequencies.clone(), band_gap: gap_message(m.band_gap), shapes, rows }
+}
+
+/// The `/evaluation` message of an evaluation recorded every `every` steps.
+pub fn evaluation_message(ev: &Evaluator, e: &Evaluation, every: usize) -> proto::Evaluation {
+    let est = ev.estimator_settings(e.dt);
+    proto::Evaluation {
+        gains: e.gains.iter().map(|(c, v)| (c.gain_key().to_string(), v)).collect(),
+        fitness_name: e.fitness.name.clone(),
+        fitness_value: e.fitness.value,
+        estimator: e.estimator.clone(),
+        window: est.window,
+        settle: est.settle,
+        omega: e.omega,
+        amplitude: ev.scene().drive.amplitude,
+        dt: e.dt,
+        steps: e.steps as u64,
+        record_every: every as u64,
+        relaxations: e.work.relaxations as u64,
+        cases: e.work.cases as u64,
+        eigensolves: e.work.eigensolves as u64,
+        work_steps: e.work.steps as u64,
+        seconds: e.seconds,
+        band_gap: gap_message(e.band_gap),
+        result_json: serde_json::to_string(e).expect("serializable"),
+    }
+}
+
+/// Evaluate `genome` and gather, in memory, what a full-rate recording of
+/// it would hold, with the evaluation: the messages, except the frames,
+/// which are handed to `tap` (the viewer's live logger), if any.
+pub fn in_memory(
+    ev: &Evaluator,
+    genome: &Genome,
+    modes: bool,
+    mut tap: Option<&mut dyn Observer>,
+) -> Result<(Evaluation, Recording), Error> {
+    /// Passes the tap the frames it wants and keeps the run's description;
+    /// the signals come from the evaluation's traces afterwards.
+    struct Collect<'t> {
+        info: Option<RunInfo>,
+        tap: Option<&'t mut dyn Observer>,
+    }
+    impl Observer for Collect<'_> {
+        fn start(&mut self, info: &RunInfo) {
+            self.info = Some(info.clone());
+            if let Some(t) = self.tap.as_deref_mut() {
+                t.start(info);
+            }
+        }
+        fn wants(&self, step: usize) -> bool {
+            self.tap.as_deref().is_some_and(|t| t.wants(step))
+        }
+        fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
+            if let Some(t) = self.tap.as_deref_mut() {
+                t.frame(lane, step, x, y);
+            }
+        }
+    }
+    let mut c = Collect { info: None, tap: tap.take() };
+    let mut e = ev.evaluate(
+        genome,
+        crate::evaluate::Options { modes, keep_traces: true, observer: Some(&mut c), ..Default::default() },
+    )?;
+    let mut rec = Recording::default();
+    let traces = e.traces.take().unwrap_or_default();
+    if let Some(info) = &c.info {
+        // What the frames would hold: the output as the run sampled it, and
+        // the inputs where the drive put them (the same expression).
+        let table = crate::physics::dynamics::drive_table(info.omega, info.dt, info.steps);
+        for (k, label) in info.labels.iter().enumerate() {
+            let output = traces.output.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone());
+            rec.outputs.insert(label.clone(), output.unwrap_or_default());
+            let inputs = info
+                .inputs
+                .iter()
+                .zip(info.amplitudes[k])
+                .map(|(&i, a)| {
+                    let base = if info.direction == Direction::Y { info.y0[i] } else { info.x0[i] };
+                    crate::evaluate::drive_signal(base, a, &table)
+                })
+                .collect();
+            rec.inputs.insert(label.clone(), inputs);
+            rec.amplitudes.insert(label.clone(), info.amplitudes[k].to_vec());
+        }
+        rec.packing = Some(packing_message(&ev.loaded, genome, &info.x0, &info.y0));
+    }
+    rec.scene = Some(scene_message(&ev.loaded, genome));
+    let m = traces.modes;
+    if rec.packing.is_none() {
+        rec.packing = Some(packing_message(&ev.loaded, genome, &e.relaxed.x, &e.relaxed.y));
+    }
+    rec.modes = m.as_ref().map(modes_message);
+    rec.evaluation = Some(evaluation_message(ev, &e, 1));
+    rec.path = PathBuf::from(format!("(live evaluation of {genome})"));
+    Ok((e, rec))
+}
+
+/// The frames of one case as the viewer draws them: steps, times and
+/// every particle's position in f32, frame after frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Track {
+    /// Step of each frame.
+    pub steps: Vec<u64>,
+    /// Simulated time of each frame.
+    pub times: Vec<f64>,
+    /// `particles` positions per frame.
+    pub positions: Vec<[f32; 2]>,
+    /// Particles per frame.
+    pub particles: usize,
+}
+
+impl Track {
+    /// No frames yet, of `particles` particles each.
+    pub fn new(particles: usize) -> Track {
+        Track { particles, ..Track::default() }
+    }
+
+    /// Add a frame.
+    pub fn push(&mut self, step: u64, time: f64, x: &[f64], y: &[f64]) {
+        self.steps.push(step);
+        self.times.push(time);
+        self.positions.extend(x.iter().zip(y).map(|(&a, &b)| [a as f32, b as f32]));
+    }
+
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// Whether there are no frames.
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+
+    /// Frames `a..b`.
+    pub fn range(&self, a: usize, b: usize) -> Track {
+        let n = self.particles;
+        Track {
+            steps: self.steps[a..b].to_vec(),
+            times: self.times[a..b].to_vec(),
+            positions: self.positions[a * n..b * n].to_vec(),
+            particles: n,
+        }
+    }
+
+    /// Drop every frame.
+    pub fn clear(&mut self) {
+        self.steps.clear();
+        self.times.clear();
+        self.positions.clear();
+    }
+}

@@ -1,0 +1,151 @@
+//! Re-scoring: recordings ranked under a fitness expression over their
+//! gains, band gap and `gain(case, omega)`, with no simulation.
+
+use super::analyse::{analyse, AnalyseOptions, Signals};
+use super::Recording;
+use crate::error::Error;
+use crate::evaluate::Gains;
+use crate::scene::Case;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// The names a fitness expression may read.
+pub const EXPRESSION_NAMES: [&str; 6] = ["G11", "G10", "G01", "band_gap", "gap_low", "gap_high"];
+
+/// A fitness expression, checked once and evaluated per recording.
+pub struct FitnessExpr {
+    text: String,
+    tree: evalexpr::Node,
+}
+
+impl FitnessExpr {
+    /// Parse an expression over [`EXPRESSION_NAMES`] and `gain(case, omega)`
+    /// (e.g. `gain("11", 14)`: the gain of case 11 at omega = 14). An
+    /// unknown name or a syntax error is a clear error.
+    pub fn parse(text: &str) -> Result<FitnessExpr, Error> {
+        let tree = evalexpr::build_operator_tree::<evalexpr::DefaultNumericTypes>(text)
+            .map_err(|e| Error::Invalid(format!("--fitness {text:?}: syntax error: {e}")))?;
+        for v in tree.iter_read_variable_identifiers() {
+            if !EXPRESSION_NAMES.contains(&v) {
+                return Err(Error::Invalid(format!(
+                    "--fitness {text:?}: unknown name {v:?}; the names are {} and the function gain(case, omega)",
+                    EXPRESSION_NAMES.join(", ")
+                )));
+            }
+        }
+        for f in tree.iter_function_identifiers() {
+            let builtin = f.starts_with("math::") || ["min", "max", "floor", "ceil", "round", "if"].contains(&f);
+            if f != "gain" && !builtin {
+                return Err(Error::Invalid(format!(
+                    "--fitness {text:?}: unknown function {f:?}; use gain(case, omega) or the math:: functions"
+                )));
+            }
+        }
+        Ok(FitnessExpr { text: text.to_string(), tree })
+    }
+
+    /// Evaluate on one recording.
+    pub fn eval(&self, rec: &Recording) -> Result<f64, Error> {
+        use evalexpr::{ContextWithMutableFunctions, ContextWithMutableVariables, Function, HashMapContext, Value};
+        let sig = Arc::new(Signals::of(rec)?);
+        let mut ctx = HashMapContext::<evalexpr::DefaultNumericTypes>::new();
+        let base = analyse(rec, AnalyseOptions::default())?;
+        let g = |c: Case| base.gains.get(c).unwrap_or(f64::NAN);
+        let gap = base.band_gap;
+        let values = [
+            ("G11", g(Case::C11)),
+            ("G10", g(Case::C10)),
+            ("G01", g(Case::C01)),
+            ("band_gap", gap.map(|b| b.width).unwrap_or(f64::NAN)),
+            ("gap_low", gap.map(|b| b.low).unwrap_or(f64::NAN)),
+            ("gap_high", gap.map(|b| b.high).unwrap_or(f64::NAN)),
+        ];
+        for (k, v) in values {
+            ctx.set_value(k.into(), Value::Float(v)).expect("settable");
+        }
+        let s = sig.clone();
+        ctx.set_function(
+            "gain".into(),
+            Function::new(move |arg: &Value<evalexpr::DefaultNumericTypes>| {
+                let t = arg.as_fixed_len_tuple(2)?;
+                let case = match &t[0] {
+                    Value::String(s) => s.clone(),
+                    Value::Int(i) => format!("{i:02}"),
+                    other => {
+                        return Err(evalexpr::EvalexprError::CustomMessage(format!(
+                            "gain: the case must be \"11\", \"10\" or \"01\", got {other}"
+                        )))
+                    }
+                };
+                let w = t[1].as_number()?;
+                s.gain(&case, w, None)
+                    .map(Value::Float)
+                    .map_err(|e| evalexpr::EvalexprError::CustomMessage(format!("gain({case}, {w}): {e}")))
+            }),
+        )
+        .expect("settable");
+        let v = self
+            .tree
+            .eval_with_context(&ctx)
+            .map_err(|e| Error::Invalid(format!("{}: --fitness {:?}: {e}", rec.path.display(), self.text)))?;
+        v.as_number().map_err(|e| {
+            Error::Invalid(format!("{}: --fitness {:?} is not a number: {e}", rec.path.display(), self.text))
+        })
+    }
+}
+
+/// One recording's new score.
+#[derive(Debug, Clone, Serialize)]
+pub struct Scored {
+    /// Rank (1 is best).
+    pub rank: usize,
+    /// The new fitness.
+    pub value: f64,
+    /// The genome.
+    pub genome: String,
+    /// The scene.
+    pub scene: String,
+    /// The recorded fitness.
+    pub recorded_fitness: f64,
+    /// Gains as recorded (recomputed).
+    pub gains: Gains,
+    /// The file.
+    pub file: String,
+}
+
+/// Score every recording (read in parallel) and rank them, best first; the
+/// second list holds files that could not be scored and why.
+pub fn rescore(files: &[PathBuf], expr: &FitnessExpr) -> (Vec<Scored>, Vec<String>) {
+    let results: Vec<Result<Scored, Error>> = files
+        .par_iter()
+        .map(|f| {
+            let rec = Recording::read_signals(f)?;
+            let value = expr.eval(&rec)?;
+            let base = analyse(&rec, AnalyseOptions::default())?;
+            Ok(Scored {
+                rank: 0,
+                value,
+                genome: base.genome,
+                scene: base.scene,
+                recorded_fitness: base.fitness.value,
+                gains: base.gains,
+                file: f.display().to_string(),
+            })
+        })
+        .collect();
+    let mut ok = Vec::new();
+    let mut bad = Vec::new();
+    for r in results {
+        match r {
+            Ok(s) => ok.push(s),
+            Err(e) => bad.push(e.to_string()),
+        }
+    }
+    ok.sort_by(|a, b| b.value.total_cmp(&a.value).then(a.file.cmp(&b.file)));
+    for (i, s) in ok.iter_mut().enumerate() {
+        s.rank = i + 1;
+    }
+    (ok, bad)
+}

@@ -1,0 +1,1025 @@
+//! Scenes: everything one evaluation needs, read from TOML.
+//!
+//! Every struct here derives `Default`, and `Default` is the only place a
+//! default value lives. Every field is documented with its meaning, its unit
+//! and its default. Unknown keys are rejected. Units are those of `docs/model.md`: lengths
+//! in units where the lattice spacing is 0.1, masses in units of the light
+//! mass, time in the units these imply.
+
+pub mod genome;
+
+use crate::error::Error;
+use serde::de::{DeserializeOwned, IntoDeserializer};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A complete scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Scene {
+    /// Short name shown in results. Default: "custom".
+    pub name: String,
+    /// One line for people. Default: empty.
+    pub description: String,
+    /// The lattice the disks start on.
+    pub lattice: Lattice,
+    /// The box and its boundaries.
+    pub boundary: Boundary,
+    /// Which property the genome switches, and its two values.
+    pub material: Material,
+    /// The physical effects present in the scene.
+    pub effects: Effects,
+    /// Input and output particles.
+    pub ports: Ports,
+    /// The prescribed drive of the inputs.
+    pub drive: Drive,
+    /// Input cases to simulate. Default: empty, meaning exactly the cases the
+    /// fitness reads. Listing a case here simulates it even when the fitness
+    /// does not read it (for example to record it).
+    pub cases: Vec<Case>,
+    /// Time integration of the driven dynamics.
+    pub integration: Integration,
+    /// Relaxation to a statically stable packing before probing.
+    pub relaxation: Relaxation,
+    /// How gains are measured from the output signal.
+    pub measurement: Measurement,
+    /// What a genome is scored by.
+    pub fitness: Fitness,
+    /// Rules a genome must obey, and an example genome.
+    pub genome: GenomeRules,
+    /// Search settings (evolution and random search).
+    pub search: Search,
+}
+
+impl Default for Scene {
+    fn default() -> Self {
+        Scene {
+            name: "custom".into(),
+            description: String::new(),
+            lattice: Lattice::default(),
+            boundary: Boundary::default(),
+            material: Material::default(),
+            effects: Effects::default(),
+            ports: Ports::default(),
+            drive: Drive::default(),
+            cases: Vec::new(),
+            integration: Integration::default(),
+            relaxation: Relaxation::default(),
+            measurement: Measurement::default(),
+            fitness: Fitness::default(),
+            genome: GenomeRules::default(),
+            search: Search::default(),
+        }
+    }
+}
+
+/// A scene value that is out of range or inconsistent with the others.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{message}")]
+pub struct InvalidValue {
+    /// The key at fault, dotted as in the TOML (`integration.steps`).
+    pub key: String,
+    /// What is wrong, naming the key and the value.
+    pub message: String,
+}
+
+impl InvalidValue {
+    /// `key` is at fault: `message`.
+    pub fn new(key: &str, message: String) -> InvalidValue {
+        InvalidValue { key: key.to_string(), message }
+    }
+}
+
+/// A closed set of values named in scene files and results: an enum of
+/// unit variants whose names are their serde names, so that each name is
+/// written once, in the enum's `#[serde(rename...)]`.
+pub trait Named: Serialize + DeserializeOwned + Copy {
+    /// The name, as scene files and results write it.
+    fn name(self) -> String {
+        match serde_json::to_value(self) {
+            Ok(serde_json::Value::String(s)) => s,
+            other => unreachable!("a unit variant serialises as its name, not {other:?}"),
+        }
+    }
+
+    /// The value of a name, if it is one.
+    fn from_name(name: &str) -> Option<Self> {
+        Self::deserialize(IntoDeserializer::<serde::de::value::Error>::into_deserializer(name)).ok()
+    }
+}
+
+/// The hexagonal lattice the packing is built on (`docs/model.md` §1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Lattice {
+    /// Number of rows (row 0 at the bottom). Default: 5.
+    pub rows: usize,
+    /// Number of columns; odd rows are shifted by half a spacing. Default: 6.
+    pub columns: usize,
+    /// Lattice spacing `d0` (length). Default: 0.1.
+    pub spacing: f64,
+    /// Packing-fraction excess `dphi` that sets the disk diameter
+    /// `D = d0*sqrt(1 + dphi/phi0)` (dimensionless). Default: 0.1.
+    pub compression: f64,
+}
+
+impl Default for Lattice {
+    fn default() -> Self {
+        Lattice { rows: 5, columns: 6, spacing: 0.1, compression: 0.1 }
+    }
+}
+
+/// Box boundaries. The box is `columns*d0` wide and
+/// `(rows-1)*sqrt(3)/2*d0 + d0` high.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Boundary {
+    /// Periodic in x with the minimum-image convention. Default: true.
+    pub periodic_x: bool,
+}
+
+impl Default for Boundary {
+    fn default() -> Self {
+        Boundary { periodic_x: true }
+    }
+}
+
+/// The property a genome bit switches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Contrast {
+    /// Bit 0/1 selects the disk's mass; all stiffnesses are 1.
+    Mass,
+    /// Bit 0/1 selects the disk's stiffness; all masses are 1.
+    Stiffness,
+}
+
+/// How two disks' stiffnesses combine into the stiffness of their contact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PairRule {
+    /// Springs in series: `k1*k2/(k1+k2)` for unlike disks, the common value
+    /// for like disks (as the published code does).
+    Series,
+    /// Arithmetic mean `(k1+k2)/2`.
+    Mean,
+}
+
+impl PairRule {
+    /// The contact stiffness of two disks with stiffnesses `a` and `b`.
+    pub fn combine(self, a: f64, b: f64) -> f64 {
+        if a == b {
+            return a;
+        }
+        match self {
+            PairRule::Series => a * b / (a + b),
+            PairRule::Mean => 0.5 * (a + b),
+        }
+    }
+}
+
+/// The material contrast.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Material {
+    /// Which property the genome switches. Default: "mass".
+    pub contrast: Contrast,
+    /// The property's value for bit 0 and bit 1 (mass or stiffness units).
+    /// Default: [1.0, 10.0].
+    pub values: [f64; 2],
+    /// Pair rule for contact stiffness. Default: "series".
+    pub pair_rule: PairRule,
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Material { contrast: Contrast::Mass, values: [1.0, 10.0], pair_rule: PairRule::Series }
+    }
+}
+
+/// A tether tying each disk to its relaxed position.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Tether {
+    /// Tether stiffness `kt` in `V = kt/2 (|p - p0|/R)^2` (energy). Default: 1.0.
+    pub k: f64,
+}
+
+impl Default for Tether {
+    fn default() -> Self {
+        Tether { k: 1.0 }
+    }
+}
+
+/// Viscous damping on every disk.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Damping {
+    /// Damping coefficient `B` in `F = -B v` (mass/time). Default: 1.0.
+    pub b: f64,
+}
+
+impl Default for Damping {
+    fn default() -> Self {
+        Damping { b: 1.0 }
+    }
+}
+
+/// A physical effect. Each is defined once, in `physics::effects`; a
+/// scene says which it uses ([`Effects`]), and only those are computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Effect {
+    /// Disk-disk contacts (conservative).
+    Contact,
+    /// Disk-wall contacts (conservative).
+    Walls,
+    /// Tethers to the relaxed positions (conservative).
+    Tether,
+    /// Viscous damping (dissipative: it enters the dynamics, not the
+    /// energy, the relaxation or the modes).
+    Damping,
+}
+
+impl Effect {
+    /// Every effect, in the order sets of them are listed.
+    pub const ALL: [Effect; 4] = [Effect::Contact, Effect::Walls, Effect::Tether, Effect::Damping];
+
+    /// Whether the effect has an energy (and so a force and a Hessian).
+    pub fn conservative(self) -> bool {
+        self != Effect::Damping
+    }
+}
+
+/// A set of effects: those a system uses, or those an energy, its forces or
+/// its Hessian are summed over.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub struct EffectSet(u8);
+
+impl EffectSet {
+    /// No effect.
+    pub const NONE: EffectSet = EffectSet(0);
+    /// Every conservative effect.
+    pub const CONSERVATIVE: EffectSet = EffectSet(0b0111);
+
+    fn bit(e: Effect) -> u8 {
+        1 << (e as u8)
+    }
+
+    /// The set of `effects`.
+    pub fn of(effects: &[Effect]) -> EffectSet {
+        effects.iter().fold(EffectSet::NONE, |s, &e| s.with(e))
+    }
+
+    /// This set and `e`.
+    pub fn with(self, e: Effect) -> EffectSet {
+        EffectSet(self.0 | EffectSet::bit(e))
+    }
+
+    /// This set without `e`.
+    pub fn without(self, e: Effect) -> EffectSet {
+        EffectSet(self.0 & !EffectSet::bit(e))
+    }
+
+    /// Whether `e` is in the set.
+    pub fn contains(self, e: Effect) -> bool {
+        self.0 & EffectSet::bit(e) != 0
+    }
+
+    /// The conservative effects of the set.
+    pub fn conservative(self) -> EffectSet {
+        EffectSet(self.0 & EffectSet::CONSERVATIVE.0)
+    }
+
+    /// The effects in the set, in the order of [`Effect::ALL`].
+    pub fn iter(self) -> impl Iterator<Item = Effect> {
+        Effect::ALL.into_iter().filter(move |&e| self.contains(e))
+    }
+}
+
+/// The effects a scene uses; only these are computed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Effects {
+    /// One-sided harmonic disk-disk contacts. Default: true.
+    pub contact: bool,
+    /// Flat walls at `y = 0` and `y = Ly` acting on disks. Default: true.
+    pub walls: bool,
+    /// Tethers; absent means no tether. Default: none.
+    pub tether: Option<Tether>,
+    /// Viscous damping. Default: B = 1 (as in both published scene
+    /// families); `b = 0` turns it off.
+    pub damping: Option<Damping>,
+    /// Which conservative effects build the Hessian for the modes. Default:
+    /// empty, meaning every conservative effect the scene uses.
+    pub modes_from: Vec<Effect>,
+}
+
+impl Default for Effects {
+    fn default() -> Self {
+        Effects { contact: true, walls: true, tether: None, damping: Some(Damping::default()), modes_from: Vec::new() }
+    }
+}
+
+/// The direction the inputs are driven in and the output is read in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Direction {
+    /// Along x (parallel to the walls).
+    X,
+    /// Along y (normal to the walls).
+    Y,
+}
+
+/// Input and output particles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Ports {
+    /// Indices of the two driven input particles. Default: [2, 4].
+    pub inputs: [usize; 2],
+    /// Index of the output particle. Default: 27.
+    pub output: usize,
+    /// Drive and read-out direction. Default: "x".
+    pub direction: Direction,
+}
+
+impl Default for Ports {
+    fn default() -> Self {
+        Ports { inputs: [2, 4], output: 27, direction: Direction::X }
+    }
+}
+
+/// The prescribed sinusoidal displacement of an active input.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Drive {
+    /// Amplitude `A` of an input whose bit is 1 (length). Default: 0.01.
+    pub amplitude: f64,
+    /// Angular frequency `omega` (1/time). Default: 7.0.
+    pub omega: f64,
+}
+
+impl Default for Drive {
+    fn default() -> Self {
+        Drive { amplitude: 0.01, omega: 7.0 }
+    }
+}
+
+/// An input case: which of the two inputs is driven.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Case {
+    /// Both inputs driven.
+    #[serde(rename = "11")]
+    C11,
+    /// Only the first input driven.
+    #[serde(rename = "10")]
+    C10,
+    /// Only the second input driven.
+    #[serde(rename = "01")]
+    C01,
+}
+
+impl Case {
+    /// All cases in their canonical order.
+    pub const ALL: [Case; 3] = [Case::C11, Case::C10, Case::C01];
+
+    /// The label used in output keys, e.g. "11".
+    pub fn label(self) -> &'static str {
+        match self {
+            Case::C11 => "11",
+            Case::C10 => "10",
+            Case::C01 => "01",
+        }
+    }
+
+    /// The gain's key, e.g. "G11".
+    pub fn gain_key(self) -> &'static str {
+        match self {
+            Case::C11 => "G11",
+            Case::C10 => "G10",
+            Case::C01 => "G01",
+        }
+    }
+
+    /// Whether input 1 and input 2 are driven.
+    pub fn bits(self) -> [bool; 2] {
+        match self {
+            Case::C11 => [true, true],
+            Case::C10 => [true, false],
+            Case::C01 => [false, true],
+        }
+    }
+
+    /// Parse "11", "10" or "01".
+    pub fn from_label(s: &str) -> Option<Case> {
+        Case::ALL.into_iter().find(|c| c.label() == s)
+    }
+
+    /// Parse a gain's key, "G11", "G10" or "G01".
+    pub fn from_gain_key(s: &str) -> Option<Case> {
+        Case::ALL.into_iter().find(|c| c.gain_key() == s)
+    }
+
+    /// The case's position in [`Case::ALL`].
+    pub fn index(self) -> usize {
+        match self {
+            Case::C11 => 0,
+            Case::C10 => 1,
+            Case::C01 => 2,
+        }
+    }
+}
+
+/// The time step: a multiple of the disk diameter, or chosen automatically.
+/// In a scene file: a number (the multiple of D) or the string "auto".
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TimeStep {
+    /// `dt = value * D` (time, in units where D is a length and the contact
+    /// stiffness and light mass are 1).
+    Fraction(f64),
+    /// From the largest eigenfrequency, `dt = safety * 2 / w_max`.
+    Auto,
+}
+
+impl Serialize for TimeStep {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            TimeStep::Fraction(f) => s.serialize_f64(*f),
+            TimeStep::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for TimeStep {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = TimeStep;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number (the time step as a multiple of D) or \"auto\"")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<TimeStep, E> {
+                Ok(TimeStep::Fraction(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<TimeStep, E> {
+                Ok(TimeStep::Fraction(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<TimeStep, E> {
+                Ok(TimeStep::Fraction(v as f64))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<TimeStep, E> {
+                if v == "auto" {
+                    Ok(TimeStep::Auto)
+                } else {
+                    Err(E::invalid_value(serde::de::Unexpected::Str(v), &self))
+                }
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// The integration scheme of the driven dynamics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scheme {
+    /// Velocity Verlet with damping from the previous step's velocity, exactly
+    /// as the published code (`docs/model.md` §5); first order in dt.
+    Paper,
+    /// Velocity Verlet with trapezoidal (implicit) damping; second order.
+    SecondOrder,
+}
+
+/// How disk-disk contacts are found during dynamics and relaxation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NeighborList {
+    /// A Verlet list rebuilt at half its skin: never misses a contact.
+    Exact,
+    /// The published code's list (cut-off 1.2 D, rebuilt only after a move of
+    /// 0.2 D), which can miss contacts (`docs/model.md` §5, §10).
+    Published,
+}
+
+/// Integration of the driven dynamics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Integration {
+    /// Time step as a multiple of the diameter D, or "auto". Default: 0.025
+    /// (D/40, the published value).
+    pub dt: TimeStep,
+    /// Safety factor of the automatic step, a fraction of the Verlet
+    /// stability limit `2/w_max` (dimensionless). Default: 0.1.
+    pub auto_safety: f64,
+    /// Number of time steps per case. Default: 10000.
+    pub steps: usize,
+    /// Integration scheme. Default: "paper".
+    pub scheme: Scheme,
+    /// Contact search. Default: "exact".
+    pub neighbor_list: NeighborList,
+    /// Adaptive mode: if set, the time step is "auto" (whatever `dt` says) and the run is doubled
+    /// until the lock-in gains change by less than this (relative) between
+    /// a run and one half as long; the gains come with that error estimate.
+    /// Default: none.
+    pub tolerance: Option<f64>,
+    /// Adaptive mode: the longest run (steps per case). Default: 4194304.
+    pub max_steps: usize,
+}
+
+impl Default for Integration {
+    fn default() -> Self {
+        Integration {
+            dt: TimeStep::Fraction(0.025),
+            auto_safety: 0.1,
+            steps: 10_000,
+            scheme: Scheme::Paper,
+            neighbor_list: NeighborList::Exact,
+            tolerance: None,
+            max_steps: 1 << 22,
+        }
+    }
+}
+
+/// The relaxation method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RelaxMethod {
+    /// Steepest descent `p += step * D * F` with unit masses.
+    SteepestDescent,
+    /// FIRE with unit masses (Bitzek et al. 2006, as the published code).
+    Fire,
+}
+
+/// Relaxation to a force-balanced packing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Relaxation {
+    /// Method. Default: "steepest-descent".
+    pub method: RelaxMethod,
+    /// Stop when `sum_i (|Fx_i| + |Fy_i|)` is below this (force). Default: 1e-11.
+    pub tolerance: f64,
+    /// Step cap. Default: 100000.
+    pub max_steps: usize,
+    /// Steepest-descent step per unit force, in units of D (the published
+    /// code's `0.1 * dt` with `dt = D/40`). Default: 0.0025.
+    pub sd_step: f64,
+    /// FIRE initial step as a multiple of `D*sqrt(k_min)`, with `k_min` the
+    /// smallest contact stiffness the material can have. Default: 0.01.
+    pub fire_dt0: f64,
+    /// FIRE: steps of downhill motion before the step may grow. Default: 20.
+    pub fire_n_delay: usize,
+    /// FIRE: stop after this many consecutive uphill steps. Default: 2000.
+    pub fire_max_uphill: usize,
+    /// FIRE: step growth factor. Default: 1.1.
+    pub fire_f_inc: f64,
+    /// FIRE: step shrink factor. Default: 0.5.
+    pub fire_f_dec: f64,
+    /// FIRE: initial mixing parameter. Default: 0.15.
+    pub fire_alpha_start: f64,
+    /// FIRE: mixing decay factor. Default: 0.99.
+    pub fire_f_alpha: f64,
+    /// FIRE: largest step, a multiple of the initial step. Default: 10.
+    pub fire_dt_max: f64,
+    /// FIRE: smallest step, a multiple of the initial step. Default: 0.05.
+    pub fire_dt_min: f64,
+}
+
+impl Default for Relaxation {
+    fn default() -> Self {
+        Relaxation {
+            method: RelaxMethod::SteepestDescent,
+            tolerance: 1e-11,
+            max_steps: 100_000,
+            sd_step: 0.0025,
+            fire_dt0: 0.01,
+            fire_n_delay: 20,
+            fire_max_uphill: 2000,
+            fire_f_inc: 1.1,
+            fire_f_dec: 0.5,
+            fire_alpha_start: 0.15,
+            fire_f_alpha: 0.99,
+            fire_dt_max: 10.0,
+            fire_dt_min: 0.05,
+        }
+    }
+}
+
+/// How a gain is read from a signal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Estimator {
+    /// The published code's FFT interpolation over the last part of the run
+    /// (`docs/model.md` §6).
+    Paper,
+    /// Least-squares lock-in at the exact drive frequency over whole periods
+    /// after the settling time.
+    LockIn,
+}
+
+/// Measurement of gains.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Measurement {
+    /// Estimator. Default: "paper".
+    pub estimator: Estimator,
+    /// Paper estimator: the fraction of the run, at its end, that is
+    /// transformed (dimensionless). Default: 0.5 (the second half).
+    pub window: f64,
+    /// Lock-in: simulated time to wait before measuring (time). Default:
+    /// none, meaning half the run.
+    pub settle: Option<f64>,
+}
+
+impl Default for Measurement {
+    fn default() -> Self {
+        Measurement { estimator: Estimator::Paper, window: 0.5, settle: None }
+    }
+}
+
+/// The built-in fitness functions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FitnessKind {
+    /// `G11 / ((G10 + G01)/2)`.
+    AndNess,
+    /// `((G10 + G01)/2) / G11`.
+    XorNess,
+    /// Width of the widest gap between consecutive eigenfrequencies.
+    BandGap,
+    /// The gain of case 11 alone (reads one case).
+    G11,
+}
+
+impl FitnessKind {
+    /// The cases the fitness reads.
+    pub fn cases_read(self) -> Vec<Case> {
+        match self {
+            FitnessKind::AndNess | FitnessKind::XorNess => Case::ALL.to_vec(),
+            FitnessKind::G11 => vec![Case::C11],
+            FitnessKind::BandGap => Vec::new(),
+        }
+    }
+
+    /// Whether the fitness reads the modes.
+    pub fn reads_modes(self) -> bool {
+        self == FitnessKind::BandGap
+    }
+}
+
+/// The fitness a genome is scored by (higher is better).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Fitness {
+    /// Which fitness. Default: "and-ness".
+    pub kind: FitnessKind,
+}
+
+impl Default for Fitness {
+    fn default() -> Self {
+        Fitness { kind: FitnessKind::AndNess }
+    }
+}
+
+/// Rules for genomes.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GenomeRules {
+    /// If set, a genome must have exactly this many 0 bits. Default: none.
+    pub zeros: Option<usize>,
+    /// A genome to evaluate when none is given. Default: none (all zeros, or
+    /// the first `zeros` particles light when `zeros` is set).
+    pub example: Option<String>,
+}
+
+/// Search settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Search {
+    /// AFPO population size. Default: 50.
+    pub population: usize,
+    /// AFPO generations. Default: 200.
+    pub generations: usize,
+    /// Independent AFPO replicates. Default: 3.
+    pub replicates: usize,
+    /// Per-bit mutation probability (dimensionless). Default: 0.05.
+    pub mutation_rate: f64,
+    /// Random-search samples. Default: 5000.
+    pub samples: usize,
+}
+
+impl Default for Search {
+    fn default() -> Self {
+        Search { population: 50, generations: 200, replicates: 3, mutation_rate: 0.05, samples: 5000 }
+    }
+}
+
+/// The presets embedded in the binary: (name, TOML).
+pub const PRESETS: [(&str, &str); 5] = [
+    ("and-mass", include_str!("presets/and-mass.toml")),
+    ("and-stiffness", include_str!("presets/and-stiffness.toml")),
+    ("xor-mass", include_str!("presets/xor-mass.toml")),
+    ("xor-stiffness", include_str!("presets/xor-stiffness.toml")),
+    ("bandgap-mass", include_str!("presets/bandgap-mass.toml")),
+];
+
+/// The preset `cargo run --release` uses.
+pub const DEFAULT_PRESET: &str = "and-mass";
+
+/// A scene together with where it came from.
+#[derive(Debug, Clone)]
+pub struct LoadedScene {
+    /// The parsed, validated scene.
+    pub scene: Scene,
+    /// The TOML text as given.
+    pub source: String,
+    /// The preset name, if it came from one.
+    pub preset: Option<String>,
+    /// Where it came from, for messages: a file path or "preset NAME".
+    pub origin: String,
+}
+
+impl Scene {
+    /// Parse and validate a TOML scene; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Scene, Error> {
+        let scene: Scene = toml::from_str(text).map_err(|e| Error::Scene {
+            origin: origin.to_string(),
+            key: None,
+            message: e.to_string(),
+        })?;
+        scene.validate().map_err(|e| Error::Scene {
+            origin: origin.to_string(),
+            key: Some(e.key),
+            message: e.message,
+        })?;
+        Ok(scene)
+    }
+
+    /// The scene as TOML text; parsing it back gives an identical scene.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a scene always serializes")
+    }
+
+    /// Load a preset by name or a scene file by path.
+    pub fn load(name_or_path: &str) -> Result<LoadedScene, Error> {
+        if let Some((name, text)) = PRESETS.iter().find(|(n, _)| *n == name_or_path) {
+            let origin = format!("preset {name}");
+            let scene = Scene::from_toml(text, &origin)?;
+            return Ok(LoadedScene { scene, source: text.to_string(), preset: Some(name.to_string()), origin });
+        }
+        let path = Path::new(name_or_path);
+        if !path.exists() {
+            let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
+            return Err(Error::Scene {
+                origin: name_or_path.to_string(),
+                key: None,
+                message: format!("no such file, and not a preset name (presets: {})", names.join(", ")),
+            });
+        }
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::Io { path: name_or_path.to_string(), source: e })?;
+        let scene = Scene::from_toml(&text, name_or_path)?;
+        Ok(LoadedScene { scene, source: text, preset: None, origin: name_or_path.to_string() })
+    }
+
+    /// Number of particles.
+    pub fn particles(&self) -> usize {
+        self.lattice.rows * self.lattice.columns
+    }
+
+    /// Check every value; the message names the key and the value.
+    pub fn validate(&self) -> Result<(), InvalidValue> {
+        fn positive(key: &str, v: f64) -> Result<(), InvalidValue> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(InvalidValue::new(key, format!("`{key}` must be a positive number, got {v}")))
+            }
+        }
+        fn non_negative(key: &str, v: f64) -> Result<(), InvalidValue> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(InvalidValue::new(key, format!("`{key}` must be a non-negative number, got {v}")))
+            }
+        }
+        let l = &self.lattice;
+        if l.rows < 1 {
+            return Err(InvalidValue::new(
+                "lattice.rows",
+                format!("`lattice.rows` must be at least 1, got {}", l.rows),
+            ));
+        }
+        if l.columns < 2 {
+            return Err(InvalidValue::new(
+                "lattice.columns",
+                format!("`lattice.columns` must be at least 2, got {}", l.columns),
+            ));
+        }
+        if self.particles() > 4096 {
+            return Err(InvalidValue::new(
+                "lattice.rows",
+                format!(
+                    "`lattice.rows` x `lattice.columns` = {} particles; at most 4096 are supported",
+                    self.particles()
+                ),
+            ));
+        }
+        positive("lattice.spacing", l.spacing)?;
+        non_negative("lattice.compression", l.compression)?;
+        positive("material.values[0]", self.material.values[0])?;
+        positive("material.values[1]", self.material.values[1])?;
+        if let Some(t) = &self.effects.tether {
+            positive("effects.tether.k", t.k)?;
+        }
+        if let Some(d) = &self.effects.damping {
+            non_negative("effects.damping.b", d.b)?;
+        }
+        for &e in &self.effects.modes_from {
+            if !e.conservative() {
+                return Err(InvalidValue::new(
+                    "effects.modes_from",
+                    format!(
+                        "`effects.modes_from` names \"{}\", which has no energy and cannot build the modes",
+                        e.name()
+                    ),
+                ));
+            }
+            if !self.effect_set().contains(e) {
+                return Err(InvalidValue::new(
+                    "effects.modes_from",
+                    format!("`effects.modes_from` names {e:?}, which the scene's effects do not use"),
+                ));
+            }
+        }
+        let n = self.particles();
+        for (k, &i) in self.ports.inputs.iter().enumerate() {
+            if i >= n {
+                return Err(InvalidValue::new(
+                    "ports.inputs",
+                    format!("`ports.inputs[{k}]` = {i} is not a particle (0..{n})"),
+                ));
+            }
+        }
+        if self.ports.inputs[0] == self.ports.inputs[1] {
+            return Err(InvalidValue::new(
+                "ports.inputs",
+                format!("`ports.inputs` names particle {} twice", self.ports.inputs[0]),
+            ));
+        }
+        if self.ports.output >= n {
+            return Err(InvalidValue::new(
+                "ports.output",
+                format!("`ports.output` = {} is not a particle (0..{n})", self.ports.output),
+            ));
+        }
+        if self.ports.inputs.contains(&self.ports.output) {
+            return Err(InvalidValue::new(
+                "ports.output",
+                format!("`ports.output` = {} is also an input", self.ports.output),
+            ));
+        }
+        non_negative("drive.amplitude", self.drive.amplitude)?;
+        positive("drive.omega", self.drive.omega)?;
+        match self.integration.dt {
+            TimeStep::Fraction(f) => positive("integration.dt", f)?,
+            TimeStep::Auto => {}
+        }
+        positive("integration.auto_safety", self.integration.auto_safety)?;
+        if let Some(t) = self.integration.tolerance {
+            positive("integration.tolerance", t)?;
+        }
+        if self.integration.auto_safety >= 1.0 {
+            return Err(InvalidValue::new(
+                "integration.auto_safety",
+                format!(
+                    "`integration.auto_safety` must be below 1 (a fraction of the stability limit), got {}",
+                    self.integration.auto_safety
+                ),
+            ));
+        }
+        if self.needs_dynamics() && self.integration.steps < 16 {
+            return Err(InvalidValue::new(
+                "integration.steps",
+                format!("`integration.steps` must be at least 16, got {}", self.integration.steps),
+            ));
+        }
+        let r = &self.relaxation;
+        positive("relaxation.tolerance", r.tolerance)?;
+        positive("relaxation.sd_step", r.sd_step)?;
+        positive("relaxation.fire_dt0", r.fire_dt0)?;
+        positive("relaxation.fire_f_inc", r.fire_f_inc)?;
+        positive("relaxation.fire_f_dec", r.fire_f_dec)?;
+        positive("relaxation.fire_alpha_start", r.fire_alpha_start)?;
+        positive("relaxation.fire_f_alpha", r.fire_f_alpha)?;
+        positive("relaxation.fire_dt_max", r.fire_dt_max)?;
+        positive("relaxation.fire_dt_min", r.fire_dt_min)?;
+        let m = &self.measurement;
+        if !(m.window > 0.0 && m.window <= 1.0) {
+            return Err(InvalidValue::new(
+                "measurement.window",
+                format!("`measurement.window` must be in (0, 1], got {}", m.window),
+            ));
+        }
+        if let Some(s) = m.settle {
+            non_negative("measurement.settle", s)?;
+        }
+        if let Some(z) = self.genome.zeros {
+            if z > n {
+                return Err(InvalidValue::new(
+                    "genome.zeros",
+                    format!("`genome.zeros` = {z} exceeds the {n} particles"),
+                ));
+            }
+        }
+        if let Some(ex) = &self.genome.example {
+            crate::scene::genome::Genome::problems(ex, self)
+                .map_err(|e| InvalidValue::new("genome.example", format!("`genome.example`: {e}")))?;
+        }
+        if self.search.population < 2 {
+            return Err(InvalidValue::new(
+                "search.population",
+                format!("`search.population` must be at least 2, got {}", self.search.population),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.search.mutation_rate) {
+            return Err(InvalidValue::new(
+                "search.mutation_rate",
+                format!("`search.mutation_rate` must be in [0, 1], got {}", self.search.mutation_rate),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The cases this scene simulates: those the fitness reads plus any the
+    /// scene lists, in canonical order.
+    pub fn simulated_cases(&self) -> Vec<Case> {
+        let read = self.fitness.kind.cases_read();
+        Case::ALL.into_iter().filter(|c| read.contains(c) || self.cases.contains(c)).collect()
+    }
+
+    /// Whether any driven dynamics is run.
+    pub fn needs_dynamics(&self) -> bool {
+        !self.simulated_cases().is_empty()
+    }
+
+    /// Whether the equilibrium can depend on the genome. With a mass contrast
+    /// it cannot: forces do not depend on masses.
+    pub fn genome_moves_equilibrium(&self) -> bool {
+        self.material.contrast == Contrast::Stiffness
+            && (self.effects.contact || self.effects.walls)
+            && self.material.values[0] != self.material.values[1]
+    }
+
+    /// The effects the scene uses (damping only with `b > 0`).
+    pub fn effect_set(&self) -> EffectSet {
+        let e = &self.effects;
+        let mut s = EffectSet::NONE;
+        for (used, effect) in [
+            (e.contact, Effect::Contact),
+            (e.walls, Effect::Walls),
+            (e.tether.is_some(), Effect::Tether),
+            (e.damping.as_ref().is_some_and(|d| d.b > 0.0), Effect::Damping),
+        ] {
+            if used {
+                s = s.with(effect);
+            }
+        }
+        s
+    }
+
+    /// The effects that build the modes: `effects.modes_from`, or every
+    /// conservative effect the scene uses.
+    pub fn mode_effects(&self) -> EffectSet {
+        if self.effects.modes_from.is_empty() {
+            self.effect_set().conservative()
+        } else {
+            EffectSet::of(&self.effects.modes_from)
+        }
+    }
+}
+
+impl Named for Contrast {}
+impl Named for PairRule {}
+impl Named for Effect {}
+impl Named for Direction {}
+impl Named for Scheme {}
+impl Named for NeighborList {}
+impl Named for RelaxMethod {}
+impl Named for Estimator {}
+impl Named for FitnessKind {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_the_serde_names_both_ways() {
+        assert_eq!(Estimator::LockIn.name(), "lock-in");
+        assert_eq!(FitnessKind::from_name("and-ness"), Some(FitnessKind::AndNess));
+        assert_eq!(RelaxMethod::SteepestDescent.name(), "steepest-descent");
+        assert_eq!(Scheme::from_name("second_order"), None);
+        for k in [FitnessKind::AndNess, FitnessKind::XorNess, FitnessKind::BandGap, FitnessKind::G11] {
+            assert_eq!(FitnessKind::from_name(&k.name()), Some(k));
+        }
+    }
+}

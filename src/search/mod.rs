@@ -1,0 +1,740 @@
+//! Search: random search and AFPO (age-fitness Pareto optimisation).
+//!
+//! The search loop ([`Evolution`]) owns termination, caching, parallel
+//! evaluation, logging, checkpoints and observers; an [`Algorithm`] only says
+//! how to make the next generation's candidates and how to cut them back.
+//! All random numbers are drawn on the calling thread in a fixed order and
+//! evaluations are deterministic, so results do not depend on the number of
+//! threads.
+
+use crate::error::Error;
+use crate::evaluate::{Evaluation, Evaluator, Gains, Options};
+use crate::io;
+use crate::physics::modes::BandGap;
+use crate::scene::genome::Genome;
+use crate::scene::{Named, Scene};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What a search keeps of one evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    /// The genome.
+    pub genome: String,
+    /// Fitness (0 when the evaluation failed).
+    pub fitness: f64,
+    /// Gains of the simulated cases.
+    pub gains: Gains,
+    /// Band gap, when computed.
+    pub band_gap: Option<BandGap>,
+    /// Why the evaluation failed, if it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failed: Option<String>,
+}
+
+impl Record {
+    fn from_result(genome: &Genome, r: Result<Evaluation, Error>) -> Record {
+        match r {
+            Ok(e) => Record {
+                genome: e.genome,
+                fitness: e.fitness.value,
+                gains: e.gains,
+                band_gap: e.band_gap,
+                failed: None,
+            },
+            Err(err) => Record {
+                genome: genome.to_string(),
+                fitness: 0.0,
+                gains: Gains::new(),
+                band_gap: None,
+                failed: Some(err.to_string()),
+            },
+        }
+    }
+}
+
+/// Genomes evaluated together ([`Evaluator::evaluate_many`]) by one thread:
+/// four evaluations of three cases fill three four-lane runs.
+pub const BATCH: usize = 4;
+
+/// Evaluate genomes in parallel, [`BATCH`] at a time, keeping their order.
+/// A failed evaluation gets fitness 0 and its error in [`Record::failed`].
+/// The results do not depend on the batching or the number of threads.
+pub fn evaluate_all(ev: &Evaluator, genomes: &[Genome]) -> Vec<Record> {
+    genomes
+        .par_chunks(BATCH)
+        .flat_map_iter(|batch| batch.iter().zip(ev.evaluate_many(batch)).map(|(g, r)| Record::from_result(g, r)))
+        .collect()
+}
+
+/// Receives progress; every method has an empty default.
+pub trait Observer {
+    /// `done` of `total` random samples evaluated.
+    fn samples(&mut self, _done: usize, _total: usize) {}
+    /// A generation of a replicate finished.
+    fn generation(&mut self, _replicate: usize, _log: &GenerationLog, _total: usize) {}
+}
+
+/// An observer that does nothing.
+pub struct Quiet;
+impl Observer for Quiet {}
+
+/// Summary statistics of a set of fitness values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stats {
+    /// Number of values.
+    pub count: usize,
+    /// Mean.
+    pub mean: f64,
+    /// Standard error of the mean.
+    pub standard_error: f64,
+    /// Median.
+    pub median: f64,
+    /// First quartile.
+    pub q1: f64,
+    /// Third quartile.
+    pub q3: f64,
+    /// Smallest.
+    pub min: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Stats {
+    /// Statistics of `values` (linear interpolation between order statistics).
+    pub fn of(values: &[f64]) -> Stats {
+        let mut v: Vec<f64> = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let q = |p: f64| {
+            if n == 0 {
+                return 0.0;
+            }
+            let h = p * (n - 1) as f64;
+            let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+            v[lo] + (h - lo as f64) * (v[hi] - v[lo])
+        };
+        let mean = if n > 0 { v.iter().sum::<f64>() / n as f64 } else { 0.0 };
+        let var = if n > 1 { v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64 } else { 0.0 };
+        Stats {
+            count: n,
+            mean,
+            standard_error: (var / n.max(1) as f64).sqrt(),
+            median: q(0.5),
+            q1: q(0.25),
+            q3: q(0.75),
+            min: v.first().copied().unwrap_or(0.0),
+            max: v.last().copied().unwrap_or(0.0),
+        }
+    }
+}
+
+/// The summary of a random search (`summary.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RandomSummary {
+    /// Scene name.
+    pub scene: String,
+    /// Seed of the genomes.
+    pub seed: u64,
+    /// Fitness name.
+    pub fitness: String,
+    /// Fitness statistics.
+    pub stats: Stats,
+    /// The best sample.
+    pub best: Record,
+    /// Failed evaluations.
+    pub failures: usize,
+    /// Wall time (seconds).
+    pub seconds: f64,
+}
+
+/// Random search: `samples` genomes drawn from `seed`, evaluated in parallel.
+pub fn random_search(
+    ev: &Evaluator,
+    samples: usize,
+    seed: u64,
+    obs: &mut dyn Observer,
+) -> (Vec<Record>, RandomSummary) {
+    let t0 = Instant::now();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let genomes: Vec<Genome> = (0..samples).map(|_| Genome::random(ev.scene(), &mut rng)).collect();
+    let mut records = Vec::with_capacity(samples);
+    for chunk in genomes.chunks(256) {
+        records.extend(evaluate_all(ev, chunk));
+        obs.samples(records.len(), samples);
+    }
+    let summary = summarize(ev.scene(), seed, &records, t0.elapsed().as_secs_f64());
+    (records, summary)
+}
+
+/// Summarise random-search records.
+pub fn summarize(scene: &Scene, seed: u64, records: &[Record], seconds: f64) -> RandomSummary {
+    let fit: Vec<f64> = records.iter().map(|r| r.fitness).collect();
+    let best = records.iter().max_by(|a, b| a.fitness.total_cmp(&b.fitness)).cloned().unwrap_or(Record {
+        genome: String::new(),
+        fitness: 0.0,
+        gains: Gains::new(),
+        band_gap: None,
+        failed: None,
+    });
+    RandomSummary {
+        scene: scene.name.clone(),
+        seed,
+        fitness: scene.fitness.kind.name(),
+        stats: Stats::of(&fit),
+        best,
+        failures: records.iter().filter(|r| r.failed.is_some()).count(),
+        seconds,
+    }
+}
+
+/// A member of an AFPO population.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Member {
+    /// The genome.
+    pub genome: String,
+    /// Age in generations (inherited by offspring).
+    pub age: u32,
+    /// Birth order, unique within a replicate.
+    pub id: u64,
+    /// Fitness, once evaluated.
+    pub fitness: f64,
+}
+
+/// Whether `a` dominates `b` on (fitness higher, age lower). Members equal
+/// on both count the newer one (larger id) as dominating, so that a
+/// contraction always makes progress.
+pub fn dominates(a: &Member, b: &Member) -> bool {
+    let no_worse = a.fitness >= b.fitness && a.age <= b.age;
+    let better = a.fitness > b.fitness || a.age < b.age;
+    (no_worse && better) || (a.fitness == b.fitness && a.age == b.age && a.id > b.id)
+}
+
+/// How a search makes its next generation.
+pub trait Algorithm {
+    /// The first population.
+    fn initial(&self, scene: &Scene, rng: &mut ChaCha8Rng, next_id: &mut u64) -> Vec<Member>;
+    /// The candidates of the next generation (unevaluated where new).
+    fn expand(&self, scene: &Scene, pop: &[Member], rng: &mut ChaCha8Rng, next_id: &mut u64) -> Vec<Member>;
+    /// Cut the evaluated candidates back to the next population.
+    fn contract(&self, candidates: Vec<Member>, rng: &mut ChaCha8Rng) -> Vec<Member>;
+}
+
+/// AFPO as the published code runs it (`docs/model.md` §9): P-1 mutated copies
+/// of uniformly chosen members (keeping their parent's age), every member one
+/// generation older, one fresh random genome of age 0 in the last offspring
+/// slot, then random pairwise tournaments remove dominated members until P
+/// remain. No crossover.
+#[derive(Debug, Clone)]
+pub struct Afpo {
+    /// Population size P.
+    pub population: usize,
+    /// Per-bit mutation probability.
+    pub mutation_rate: f64,
+}
+
+impl Afpo {
+    /// Mutate a genome: flip each bit with the mutation probability or, when
+    /// the scene fixes the number of zeros, swap each 0 with a random 1 with
+    /// that probability (the count never changes).
+    pub fn mutate(&self, scene: &Scene, g: &Genome, rng: &mut ChaCha8Rng) -> Genome {
+        let mut bits = g.bits.clone();
+        if scene.genome.zeros.is_some() {
+            for i in 0..bits.len() {
+                if bits[i] == 0 && rng.random::<f64>() < self.mutation_rate {
+                    let ones: Vec<usize> = (0..bits.len()).filter(|&j| bits[j] == 1).collect();
+                    if let Some(&j) = ones.get(rng.random_range(0..ones.len().max(1))) {
+                        bits.swap(i, j);
+                    }
+                }
+            }
+        } else {
+            for b in bits.iter_mut() {
+                if rng.random::<f64>() < self.mutation_rate {
+                    *b = 1 - *b;
+                }
+            }
+        }
+        Genome { bits }
+    }
+}
+
+/// Draws before a contraction gives up on tournaments (see [`Afpo::contract`]).
+const MAX_TOURNAMENT_DRAWS: usize = 100_000;
+
+impl Algorithm for Afpo {
+    fn initial(&self, scene: &Scene, rng: &mut ChaCha8Rng, next_id: &mut u64) -> Vec<Member> {
+        (0..self.population)
+            .map(|_| {
+                let m =
+                    Member { genome: Genome::random(scene, rng).to_string(), age: 0, id: *next_id, fitness: f64::NAN };
+                *next_id += 1;
+                m
+            })
+            .collect()
+    }
+
+    fn expand(&self, scene: &Scene, pop: &[Member], rng: &mut ChaCha8Rng, next_id: &mut u64) -> Vec<Member> {
+        let mut all = pop.to_vec();
+        for _ in 0..self.population - 1 {
+            let parent = &pop[rng.random_range(0..pop.len())];
+            let g = Genome::parse(&parent.genome, scene).expect("population genomes are valid");
+            let child = self.mutate(scene, &g, rng).to_string();
+            all.push(Member { genome: child, age: parent.age, id: *next_id, fitness: f64::NAN });
+            *next_id += 1;
+        }
+        for m in all.iter_mut() {
+            m.age += 1;
+        }
+        let last = all.len() - 1;
+        all[last] = Member { genome: Genome::random(scene, rng).to_string(), age: 0, id: *next_id, fitness: f64::NAN };
+        *next_id += 1;
+        all
+    }
+
+    /// Random pairwise tournaments: two distinct members drawn uniformly,
+    /// the dominated one removed. Should the survivors be mutually
+    /// non-dominated (a front larger than P) for many draws, the least fit
+    /// (then the oldest) is removed instead, so contraction always ends.
+    fn contract(&self, mut c: Vec<Member>, rng: &mut ChaCha8Rng) -> Vec<Member> {
+        let mut draws = 0;
+        while c.len() > self.population {
+            let a = rng.random_range(0..c.len());
+            let mut b = rng.random_range(0..c.len() - 1);
+            if b >= a {
+                b += 1;
+            }
+            draws += 1;
+            if dominates(&c[a], &c[b]) {
+                c.remove(b);
+            } else if draws > MAX_TOURNAMENT_DRAWS {
+                let worst = (0..c.len())
+                    .min_by(|&i, &j| c[i].fitness.total_cmp(&c[j].fitness).then(c[j].age.cmp(&c[i].age)))
+                    .unwrap();
+                c.remove(worst);
+            }
+        }
+        c
+    }
+}
+
+/// One line of a replicate's `log.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GenerationLog {
+    /// Generation (0 is the initial population).
+    pub generation: usize,
+    /// Best fitness in the population.
+    pub best_fitness: f64,
+    /// Mean fitness of the population.
+    pub mean_fitness: f64,
+    /// The best member's genome.
+    pub best_genome: String,
+    /// The best member's age.
+    pub best_age: u32,
+    /// Every member's age.
+    pub ages: Vec<u32>,
+    /// Every member's fitness (same order as `ages`).
+    pub fitnesses: Vec<f64>,
+    /// New evaluations this generation.
+    pub evaluations: usize,
+    /// Candidates whose genome was already evaluated.
+    pub cache_hits: usize,
+    /// Failed evaluations this generation.
+    pub failures: usize,
+}
+
+/// Everything needed to continue a replicate exactly (`checkpoint.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Format version.
+    pub version: u32,
+    /// Scene name.
+    pub scene: String,
+    /// The replicate's seed.
+    pub seed: u64,
+    /// Generations asked for.
+    pub generations: usize,
+    /// The last completed generation.
+    pub generation: usize,
+    /// The population after it.
+    pub population: Vec<Member>,
+    /// Next birth id.
+    pub next_id: u64,
+    /// Generator seed (hex).
+    pub rng_seed: String,
+    /// Generator position (decimal, a u128).
+    pub rng_word_pos: String,
+    /// Every generation's log so far.
+    pub log: Vec<GenerationLog>,
+    /// How many lines of `evaluations.jsonl` (every evaluation so far, in
+    /// order: the cache) belong to this checkpoint; later lines are from an
+    /// interrupted generation and are dropped on resume.
+    pub evaluated: usize,
+    /// Wall time spent so far (seconds).
+    pub seconds: f64,
+}
+
+fn rng_state(rng: &ChaCha8Rng) -> (String, String) {
+    let seed: String = rng.get_seed().iter().map(|b| format!("{b:02x}")).collect();
+    (seed, rng.get_word_pos().to_string())
+}
+
+fn rng_restore(seed: &str, pos: &str) -> Result<ChaCha8Rng, Error> {
+    let bad = || Error::Invalid(format!("checkpoint: bad generator state {seed:?} / {pos:?}"));
+    if seed.len() != 64 {
+        return Err(bad());
+    }
+    let mut s = [0u8; 32];
+    for (i, b) in s.iter_mut().enumerate() {
+        *b = u8::from_str_radix(&seed[2 * i..2 * i + 2], 16).map_err(|_| bad())?;
+    }
+    let mut rng = ChaCha8Rng::from_seed(s);
+    rng.set_word_pos(pos.parse::<u128>().map_err(|_| bad())?);
+    Ok(rng)
+}
+
+/// The outcome of a replicate.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ReplicateResult {
+    /// Replicate index.
+    pub replicate: usize,
+    /// Its seed.
+    pub seed: u64,
+    /// The best member of the final population.
+    pub best: Record,
+    /// Generations run.
+    pub generations: usize,
+    /// New evaluations over the run.
+    pub evaluations: usize,
+    /// Cache hits over the run.
+    pub cache_hits: usize,
+    /// Wall time (seconds, resumed runs included).
+    pub seconds: f64,
+    /// Its folder.
+    pub dir: PathBuf,
+}
+
+/// Settings of an evolution run.
+#[derive(Debug, Clone)]
+pub struct EvolveConfig {
+    /// Population size.
+    pub population: usize,
+    /// Generations (the initial population counts as generation 0).
+    pub generations: usize,
+    /// Replicates.
+    pub replicates: usize,
+    /// Seed; replicate r uses `seed + r`.
+    pub seed: u64,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Continue from checkpoints where they exist.
+    pub resume: bool,
+    /// Stop after this many generations in this process (for tests of
+    /// resumption); `None` runs to the end.
+    pub stop_after: Option<usize>,
+    /// Which designs to archive as MCAP recordings at the end.
+    pub record: RecordPolicy,
+}
+
+/// Which designs an evolution archives as recordings.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum RecordPolicy {
+    /// None.
+    #[default]
+    None,
+    /// Each replicate's best design (`replicate-r/best.mcap`).
+    Best,
+    /// Every member of each replicate's final population
+    /// (`replicate-r/population/RANK-GENOME.mcap`).
+    All,
+}
+
+/// The search loop for one replicate.
+pub struct Evolution<'a, A: Algorithm> {
+    ev: &'a Evaluator,
+    algo: A,
+    cache: HashMap<String, Record>,
+    /// Genomes in the order they were first evaluated.
+    order: Vec<String>,
+}
+
+impl<'a, A: Algorithm> Evolution<'a, A> {
+    /// A search loop over an evaluator with an algorithm.
+    pub fn new(ev: &'a Evaluator, algo: A) -> Self {
+        Evolution { ev, algo, cache: HashMap::new(), order: Vec::new() }
+    }
+
+    /// Evaluate the members without a fitness, through the cache. Returns
+    /// (new evaluations, cache hits, failures).
+    fn evaluate(&mut self, members: &mut [Member]) -> (usize, usize, usize) {
+        let mut todo: Vec<String> = Vec::new();
+        let mut hits = 0;
+        for m in members.iter() {
+            if self.cache.contains_key(&m.genome) || todo.contains(&m.genome) {
+                hits += 1;
+            } else {
+                todo.push(m.genome.clone());
+            }
+        }
+        let scene = self.ev.scene();
+        let genomes: Vec<Genome> = todo.iter().map(|s| Genome::parse(s, scene).expect("valid")).collect();
+        let records = evaluate_all(self.ev, &genomes);
+        let failures = records.iter().filter(|r| r.failed.is_some()).count();
+        for r in records {
+            self.order.push(r.genome.clone());
+            self.cache.insert(r.genome.clone(), r);
+        }
+        for m in members.iter_mut() {
+            m.fitness = self.cache[&m.genome].fitness;
+        }
+        (todo.len(), hits, failures)
+    }
+
+    fn log(&self, generation: usize, pop: &[Member], counts: (usize, usize, usize)) -> GenerationLog {
+        let best = pop.iter().max_by(|a, b| a.fitness.total_cmp(&b.fitness).then(b.id.cmp(&a.id))).unwrap();
+        GenerationLog {
+            generation,
+            best_fitness: best.fitness,
+            mean_fitness: pop.iter().map(|m| m.fitness).sum::<f64>() / pop.len() as f64,
+            best_genome: best.genome.clone(),
+            best_age: best.age,
+            ages: pop.iter().map(|m| m.age).collect(),
+            fitnesses: pop.iter().map(|m| m.fitness).collect(),
+            evaluations: counts.0,
+            cache_hits: counts.1,
+            failures: counts.2,
+        }
+    }
+
+    /// Run (or resume) replicate `r` of `cfg` in `cfg.out/replicate-r`,
+    /// checkpointing after every generation.
+    pub fn run(&mut self, cfg: &EvolveConfig, r: usize, obs: &mut dyn Observer) -> Result<ReplicateResult, Error> {
+        let dir = cfg.out.join(format!("replicate-{r}"));
+        let ckpt_path = dir.join("checkpoint.json");
+        let seed = cfg.seed.wrapping_add(r as u64);
+        let scene = self.ev.scene().clone();
+        let t0 = Instant::now();
+        let mut prior = 0.0;
+        let mut state = if cfg.resume && ckpt_path.exists() {
+            let c: Checkpoint = io::read_json(&ckpt_path)?;
+            if c.seed != seed || c.scene != scene.name || c.population.len() != cfg.population {
+                return Err(Error::Invalid(format!(
+                    "{}: this checkpoint is of another run (scene {}, seed {}, population {}); use another --out or drop --resume",
+                    ckpt_path.display(),
+                    c.scene,
+                    c.seed,
+                    c.population.len()
+                )));
+            }
+            let path = dir.join("evaluations.jsonl");
+            let mut done: Vec<Record> = io::read_jsonl(&path)?;
+            if done.len() < c.evaluated {
+                return Err(Error::Invalid(format!(
+                    "{}: holds {} evaluations, the checkpoint expects {}",
+                    path.display(),
+                    done.len(),
+                    c.evaluated
+                )));
+            }
+            done.truncate(c.evaluated);
+            io::write_jsonl(&path, &done)?;
+            for rec in done {
+                self.order.push(rec.genome.clone());
+                self.cache.insert(rec.genome.clone(), rec);
+            }
+            prior = c.seconds;
+            c
+        } else {
+            // A fresh run: forget any earlier run's evaluations in this folder.
+            let _ = std::fs::remove_file(dir.join("evaluations.jsonl"));
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut next_id = 0;
+            let mut pop = self.algo.initial(&scene, &mut rng, &mut next_id);
+            let counts = self.evaluate(&mut pop);
+            let log = self.log(0, &pop, counts);
+            obs.generation(r, &log, cfg.generations);
+            let (rs, rp) = rng_state(&rng);
+            let c = Checkpoint {
+                version: 1,
+                scene: scene.name.clone(),
+                seed,
+                generations: cfg.generations,
+                generation: 0,
+                population: pop,
+                next_id,
+                rng_seed: rs,
+                rng_word_pos: rp,
+                log: vec![log],
+                evaluated: 0,
+                seconds: 0.0,
+            };
+            self.save(&dir, c, prior, t0)?
+        };
+        let mut rng = rng_restore(&state.rng_seed, &state.rng_word_pos)?;
+        let mut ran = 0;
+        while state.generation + 1 < cfg.generations {
+            if cfg.stop_after.is_some_and(|s| ran >= s) {
+                break;
+            }
+            let mut next_id = state.next_id;
+            let mut cand = self.algo.expand(&scene, &state.population, &mut rng, &mut next_id);
+            let counts = self.evaluate(&mut cand);
+            let pop = self.algo.contract(cand, &mut rng);
+            let generation = state.generation + 1;
+            let log = self.log(generation, &pop, counts);
+            obs.generation(r, &log, cfg.generations);
+            let (rs, rp) = rng_state(&rng);
+            state.log.push(log);
+            state = Checkpoint { generation, population: pop, next_id, rng_seed: rs, rng_word_pos: rp, ..state };
+            state = self.save(&dir, state, prior, t0)?;
+            ran += 1;
+        }
+        let best_member =
+            state.population.iter().max_by(|a, b| a.fitness.total_cmp(&b.fitness).then(b.id.cmp(&a.id))).unwrap();
+        let best = self.cache[&best_member.genome].clone();
+        let mut sorted = state.population.clone();
+        sorted.sort_by(|a, b| b.fitness.total_cmp(&a.fitness).then(a.id.cmp(&b.id)));
+        io::write_json(&dir.join("population.json"), &sorted)?;
+        Ok(ReplicateResult {
+            replicate: r,
+            seed,
+            best,
+            generations: state.generation + 1,
+            evaluations: state.log.iter().map(|l| l.evaluations).sum(),
+            cache_hits: state.log.iter().map(|l| l.cache_hits).sum(),
+            seconds: state.seconds,
+            dir,
+        })
+    }
+
+    fn save(&self, dir: &Path, mut c: Checkpoint, prior: f64, t0: Instant) -> Result<Checkpoint, Error> {
+        c.seconds = prior + t0.elapsed().as_secs_f64();
+        // Append the new evaluations (flushed) before the checkpoint that counts them.
+        let fresh: Vec<&Record> =
+            self.order[c.evaluated.min(self.order.len())..].iter().map(|g| &self.cache[g]).collect();
+        io::append_jsonl(&dir.join("evaluations.jsonl"), &fresh)?;
+        c.evaluated = self.order.len();
+        io::write_jsonl(&dir.join("log.jsonl"), &c.log)?;
+        io::write_json(&dir.join("checkpoint.json"), &c)?;
+        Ok(c)
+    }
+}
+
+/// The summary of an evolution run (`summary.json` in its folder).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EvolveSummary {
+    /// Scene name.
+    pub scene: String,
+    /// Fitness name.
+    pub fitness: String,
+    /// Population size.
+    pub population: usize,
+    /// Generations.
+    pub generations: usize,
+    /// Base seed.
+    pub seed: u64,
+    /// Every replicate.
+    pub replicates: Vec<ReplicateResult>,
+    /// The best over all replicates.
+    pub best: Record,
+}
+
+/// Run every replicate of an evolution, write `summary.json` and each
+/// replicate's best design in full (`best.json`, with its signals).
+pub fn evolve(ev: &Evaluator, cfg: &EvolveConfig, obs: &mut dyn Observer) -> Result<EvolveSummary, Error> {
+    let algo = Afpo { population: cfg.population, mutation_rate: ev.scene().search.mutation_rate };
+    let mut results = Vec::new();
+    for r in 0..cfg.replicates {
+        let mut evo = Evolution::new(ev, algo.clone());
+        let res = evo.run(cfg, r, obs)?;
+        if cfg.stop_after.is_none() {
+            write_best_design(ev, &res.best.genome, &res.dir.join("best.json"))?;
+            let scene = ev.scene();
+            match cfg.record {
+                RecordPolicy::None => {}
+                RecordPolicy::Best => {
+                    let g = Genome::parse(&res.best.genome, scene)?;
+                    crate::recording::record_design(ev, &g, &res.dir.join("best.mcap"), 1)?;
+                }
+                RecordPolicy::All => {
+                    let pop: Vec<Member> = io::read_json(&res.dir.join("population.json"))?;
+                    let mut seen = std::collections::BTreeSet::new();
+                    for (rank, m) in pop.iter().enumerate() {
+                        if seen.insert(m.genome.clone()) {
+                            let g = Genome::parse(&m.genome, scene)?;
+                            let path = res.dir.join("population").join(format!("{:02}-{}.mcap", rank + 1, m.genome));
+                            crate::recording::record_design(ev, &g, &path, 1)?;
+                        }
+                    }
+                }
+            }
+        }
+        results.push(res);
+    }
+    let best = results.iter().map(|r| &r.best).max_by(|a, b| a.fitness.total_cmp(&b.fitness)).cloned().unwrap();
+    let summary = EvolveSummary {
+        scene: ev.scene().name.clone(),
+        fitness: ev.scene().fitness.kind.name(),
+        population: cfg.population,
+        generations: cfg.generations,
+        seed: cfg.seed,
+        replicates: results,
+        best,
+    };
+    io::write_json(&cfg.out.join("summary.json"), &summary)?;
+    Ok(summary)
+}
+
+/// A design in full for figures: its evaluation with modes and the output
+/// signal of every case.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct DesignFile {
+    /// The evaluation (with modes).
+    pub evaluation: Evaluation,
+    /// Masses by particle.
+    pub mass: Vec<f64>,
+    /// Stiffnesses by particle.
+    pub stiffness: Vec<f64>,
+    /// Radii by particle.
+    pub radius: Vec<f64>,
+    /// Box width and height.
+    pub lx: f64,
+    /// Box height.
+    pub ly: f64,
+    /// Input particles.
+    pub inputs: [usize; 2],
+    /// Output particle.
+    pub output: usize,
+    /// Output coordinate per step, by case label.
+    pub output_signal: BTreeMap<String, Vec<f64>>,
+    /// Contrast of the material ("mass" or "stiffness").
+    pub contrast: String,
+}
+
+/// Evaluate a design once more with modes and signals and write it.
+pub fn write_best_design(ev: &Evaluator, genome: &str, path: &Path) -> Result<DesignFile, Error> {
+    let g = ev.genome(genome)?;
+    let mut e = ev.evaluate(&g, Options { modes: true, keep_traces: true, ..Options::default() })?;
+    let traces = e.traces.take().unwrap_or_default();
+    let scene = ev.scene();
+    let sys = crate::physics::system::System::new(scene, &g);
+    let d = DesignFile {
+        evaluation: e,
+        mass: sys.mass.clone(),
+        stiffness: sys.stiffness.clone(),
+        radius: sys.radius.clone(),
+        lx: sys.boundary.lx,
+        ly: sys.boundary.ly,
+        inputs: scene.ports.inputs,
+        output: scene.ports.output,
+        output_signal: traces.output.into_iter().map(|(c, v)| (c.label().to_string(), v)).collect(),
+        contrast: scene.material.contrast.name(),
+    };
+    io::write_json(path, &d)?;
+    Ok(d)
+}

@@ -1,0 +1,360 @@
+//! Benchmarks: `grainlogic bench ...`. Speed is measured here, never in tests.
+
+use crate::error::Error;
+use crate::evaluate::{Evaluator, Options};
+use crate::scene::genome::Genome;
+use crate::scene::{Scene, PRESETS};
+use rand::SeedableRng;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::time::Instant;
+
+/// [`recording`] at the settings `bench recording` compares: at full rate
+/// with the default and three other zstd levels (or none), and decimated
+/// to every 10th and 100th step.
+pub fn recordings(ev: &Evaluator, count: usize, seed: u64, repeats: usize) -> Result<Vec<RecordingBench>, Error> {
+    let fast = Some(crate::recording::DEFAULT_ZSTD_LEVEL);
+    [(1, fast), (1, Some(-1)), (1, Some(1)), (1, None), (10, fast), (100, fast)]
+        .into_iter()
+        .map(|(every, level)| recording(ev, count, every, level, seed, repeats))
+        .collect()
+}
+
+/// [`viewer`] at the default frame rate and at every step.
+pub fn viewers(ev: &Evaluator, count: usize, seed: u64, repeats: usize) -> Result<Vec<ViewerBench>, Error> {
+    [None, Some(1)].into_iter().map(|every| viewer(ev, count, every, seed, repeats)).collect()
+}
+
+/// Throughput of one scene.
+#[derive(Debug, Clone, Serialize)]
+pub struct Throughput {
+    /// Scene (preset) name.
+    pub scene: String,
+    /// Evaluations timed per measurement.
+    pub evaluations: usize,
+    /// Timed passes over those evaluations; each figure is the fastest
+    /// pass (other load on the machine only ever slows a pass down).
+    pub repeats: usize,
+    /// Milliseconds per evaluation on one thread, one genome at a time
+    /// ([`Evaluator::evaluate`], as `grainlogic evaluate` runs it).
+    pub ms_per_eval_1_thread: f64,
+    /// Evaluations per second on one thread, one genome at a time.
+    pub evals_per_s_1_thread: f64,
+    /// Evaluations per second on all threads, one genome at a time.
+    pub evals_per_s_all_threads: f64,
+    /// Milliseconds per evaluation on one thread, genomes evaluated
+    /// [`crate::search::BATCH`] at a time ([`Evaluator::evaluate_many`],
+    /// as searches run them).
+    pub ms_per_eval_batched_1_thread: f64,
+    /// Evaluations per second on one thread, batched.
+    pub evals_per_s_batched_1_thread: f64,
+    /// Evaluations per second on all threads, batched
+    /// ([`crate::search::evaluate_all`]).
+    pub evals_per_s_batched_all_threads: f64,
+    /// Threads used for the parallel figure.
+    pub threads: usize,
+    /// Time steps per evaluation.
+    pub steps_per_eval: usize,
+}
+
+/// Random genomes for a scene from a seed.
+pub fn genomes(scene: &Scene, count: usize, seed: u64) -> Vec<Genome> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..count).map(|_| Genome::random(scene, &mut rng)).collect()
+}
+
+/// Time evaluations of `count` random genomes in a loaded scene, the
+/// fastest of `repeats` passes (at least one).
+pub fn throughput(ev: &Evaluator, count: usize, seed: u64, repeats: usize) -> Result<Throughput, Error> {
+    let gs = genomes(ev.scene(), count, seed);
+    // Warm up: the shared relaxation, FFT plans, page faults.
+    ev.evaluate(first(&gs)?, Options::default())?;
+    let mut steps = 0;
+    let mut best = [f64::INFINITY; 4];
+    let mut time = |k: usize, f: &mut dyn FnMut() -> Result<(), Error>| -> Result<(), Error> {
+        let t = Instant::now();
+        f()?;
+        best[k] = best[k].min(t.elapsed().as_secs_f64());
+        Ok(())
+    };
+    let batch = crate::search::BATCH;
+    for _ in 0..repeats.max(1) {
+        time(0, &mut || {
+            for g in &gs {
+                steps = ev.evaluate(g, Options::default())?.work.steps;
+            }
+            Ok(())
+        })?;
+        time(1, &mut || gs.par_iter().try_for_each(|g| ev.evaluate(g, Options::default()).map(|_| ())))?;
+        time(2, &mut || {
+            for c in gs.chunks(batch) {
+                for r in ev.evaluate_many(c) {
+                    r?;
+                }
+            }
+            Ok(())
+        })?;
+        time(3, &mut || match crate::search::evaluate_all(ev, &gs).into_iter().find_map(|r| r.failed) {
+            Some(e) => Err(Error::Invalid(format!("an evaluation failed: {e}"))),
+            None => Ok(()),
+        })?;
+    }
+    let [single, parallel, batched, batched_parallel] = best;
+    Ok(Throughput {
+        scene: ev.loaded.scene.name.clone(),
+        evaluations: count,
+        repeats: repeats.max(1),
+        ms_per_eval_1_thread: single / count as f64 * 1e3,
+        evals_per_s_1_thread: count as f64 / single,
+        evals_per_s_all_threads: count as f64 / parallel,
+        ms_per_eval_batched_1_thread: batched / count as f64 * 1e3,
+        evals_per_s_batched_1_thread: count as f64 / batched,
+        evals_per_s_batched_all_threads: count as f64 / batched_parallel,
+        threads: rayon::current_num_threads(),
+        steps_per_eval: steps,
+    })
+}
+
+/// Throughput of every preset, then of the default preset with each
+/// effect switched off in turn (what each effect costs); see [`throughput`].
+pub fn throughput_presets(count: usize, seed: u64, repeats: usize) -> Result<Vec<Throughput>, Error> {
+    let mut rows: Vec<Throughput> = PRESETS
+        .iter()
+        .map(|(name, _)| {
+            let ev = Evaluator::new(Scene::load(name)?);
+            let n = if ev.scene().needs_dynamics() { count } else { count * 20 };
+            throughput(&ev, n, seed, repeats)
+        })
+        .collect::<Result<_, _>>()?;
+    let base = Scene::load(crate::scene::DEFAULT_PRESET)?;
+    type Change = fn(&mut Scene);
+    let variants: [(&str, Change); 4] = [
+        ("no tether", |s| s.effects.tether = None),
+        ("no damping", |s| s.effects.damping = None),
+        ("no walls", |s| s.effects.walls = false),
+        ("contacts only", |s| {
+            s.effects.tether = None;
+            s.effects.damping = None;
+            s.effects.walls = false;
+        }),
+    ];
+    for (label, change) in variants {
+        let mut l = base.clone();
+        change(&mut l.scene);
+        l.scene.effects.modes_from.retain(|e| *e == crate::scene::Effect::Contact);
+        l.scene.name = format!("{} {label}", base.scene.name);
+        rows.push(throughput(&Evaluator::new(l), count, seed, repeats)?);
+    }
+    Ok(rows)
+}
+
+/// Cost of recording and speed of the analyser.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingBench {
+    /// Scene.
+    pub scene: String,
+    /// Decimation (record every K steps).
+    pub record_every: usize,
+    /// zstd level (null: no compression; negative: zstd's fast levels).
+    pub zstd_level: Option<i32>,
+    /// Timed passes; each time is the fastest pass's.
+    pub repeats: usize,
+    /// Milliseconds per evaluation without recording.
+    pub ms_plain: f64,
+    /// Milliseconds per evaluation with recording (wall time: the writer
+    /// thread runs beside the simulation).
+    pub ms_recorded: f64,
+    /// CPU milliseconds per evaluation without recording, all threads.
+    pub cpu_ms_plain: Option<f64>,
+    /// CPU milliseconds per evaluation with recording, all threads (the
+    /// simulation and the writer thread).
+    pub cpu_ms_recorded: Option<f64>,
+    /// Recording overhead, percent of the plain evaluation.
+    pub overhead_percent: f64,
+    /// Bytes per recording.
+    pub bytes: u64,
+    /// Milliseconds to analyse one recording (read and recompute).
+    pub ms_analyse: f64,
+    /// Analysis speed relative to re-simulating.
+    pub analyse_speedup: f64,
+}
+
+/// Time `count` evaluations with and without a recording, and their
+/// analysis; each figure is the fastest of `repeats` passes (at least one).
+pub fn recording(
+    ev: &Evaluator,
+    count: usize,
+    every: usize,
+    zstd_level: Option<i32>,
+    seed: u64,
+    repeats: usize,
+) -> Result<RecordingBench, Error> {
+    let gs = genomes(ev.scene(), count, seed);
+    let dir = scratch_dir("recording")?;
+    let (plain, cpu_plain) = fastest(repeats, || plain_cost(ev, &gs))?;
+    let mut bytes = 0;
+    let files: Vec<_> = (0..gs.len()).map(|k| dir.join(format!("{k}.mcap"))).collect();
+    let (recorded, cpu_recorded) = fastest(repeats, || {
+        bytes = 0;
+        let (t, c) = (Instant::now(), cpu_seconds());
+        for (g, path) in gs.iter().zip(&files) {
+            let mut rec = crate::recording::Recorder::create_with_level(path, every, &ev.loaded, g, zstd_level)?;
+            let mut e =
+                ev.evaluate(g, Options { keep_traces: true, observer: Some(&mut rec), ..Options::default() })?;
+            let modes = e.traces.take().and_then(|t| t.modes);
+            rec.finish(ev, &e, modes.as_ref())?;
+            bytes += std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        }
+        Ok((t.elapsed().as_secs_f64() / count as f64, per_evaluation(c, cpu_seconds(), count)))
+    })?;
+    // The recordings are analysed as archived files: written back to disk
+    // first (not timed), so that the kernel's writeback of the fresh files
+    // does not compete with the reader (the files stay in the page cache).
+    for f in &files {
+        std::fs::File::open(f)
+            .and_then(|f| f.sync_all())
+            .map_err(|e| Error::Io { path: f.display().to_string(), source: e })?;
+    }
+    let (analyse, _) = fastest(repeats, || {
+        let t = Instant::now();
+        for f in &files {
+            let r = crate::recording::Recording::read_signals(f)?;
+            crate::recording::analyse::analyse(&r, crate::recording::analyse::AnalyseOptions::default())?;
+        }
+        Ok((t.elapsed().as_secs_f64() / count as f64, None))
+    })?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(RecordingBench {
+        scene: ev.scene().name.clone(),
+        record_every: every,
+        zstd_level,
+        repeats: repeats.max(1),
+        ms_plain: plain * 1e3,
+        ms_recorded: recorded * 1e3,
+        cpu_ms_plain: cpu_plain,
+        cpu_ms_recorded: cpu_recorded,
+        overhead_percent: (recorded - plain) / plain * 100.0,
+        bytes: bytes / count as u64,
+        ms_analyse: analyse * 1e3,
+        analyse_speedup: plain / analyse,
+    })
+}
+
+/// The fastest of `repeats` timed passes (at least one), each giving its
+/// seconds and CPU milliseconds per evaluation; the machine's other load
+/// only ever slows a pass down.
+fn fastest(
+    repeats: usize,
+    mut pass: impl FnMut() -> Result<(f64, Option<f64>), Error>,
+) -> Result<(f64, Option<f64>), Error> {
+    let mut best = (f64::INFINITY, None);
+    for _ in 0..repeats.max(1) {
+        let p = pass()?;
+        if p.0 < best.0 {
+            best = p;
+        }
+    }
+    Ok(best)
+}
+
+/// A fresh folder for a benchmark's files.
+fn scratch_dir(name: &str) -> Result<std::path::PathBuf, Error> {
+    let dir = std::env::temp_dir().join(format!("grainlogic-bench-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?;
+    Ok(dir)
+}
+
+/// The first genome of a benchmark's set, which must not be empty.
+fn first(gs: &[Genome]) -> Result<&Genome, Error> {
+    gs.first().ok_or_else(|| Error::Invalid("a benchmark needs at least one evaluation".into()))
+}
+
+/// Seconds and CPU milliseconds per plain evaluation of `gs` (after one to warm up).
+fn plain_cost(ev: &Evaluator, gs: &[Genome]) -> Result<(f64, Option<f64>), Error> {
+    ev.evaluate(first(gs)?, Options::default())?;
+    let (t, c) = (Instant::now(), cpu_seconds());
+    for g in gs {
+        ev.evaluate(g, Options::default())?;
+    }
+    Ok((t.elapsed().as_secs_f64() / gs.len() as f64, per_evaluation(c, cpu_seconds(), gs.len())))
+}
+
+/// CPU time this process has used, all threads, in seconds.
+#[cfg(unix)]
+pub fn cpu_seconds() -> Option<f64> {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    (rc == 0).then_some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
+}
+
+/// CPU time this process has used (not available on this platform).
+#[cfg(not(unix))]
+pub fn cpu_seconds() -> Option<f64> {
+    None
+}
+
+fn per_evaluation(start: Option<f64>, end: Option<f64>, count: usize) -> Option<f64> {
+    Some((end? - start?) / count as f64 * 1e3)
+}
+
+/// Cost of showing an evaluation in the viewer (logging to a `.rrd` file).
+#[derive(Debug, Clone, Serialize)]
+pub struct ViewerBench {
+    /// Scene.
+    pub scene: String,
+    /// Steps between logged samples (null: the default, about 30 per drive period).
+    pub rerun_every: Option<u64>,
+    /// Timed passes; each time is the fastest pass's.
+    pub repeats: usize,
+    /// Milliseconds per evaluation without the viewer.
+    pub ms_plain: f64,
+    /// Milliseconds per evaluation gathered and logged to a `.rrd` file.
+    pub ms_logged: f64,
+    /// Logging overhead, percent of the plain evaluation.
+    pub overhead_percent: f64,
+    /// CPU milliseconds per evaluation without the viewer, all threads.
+    pub cpu_ms_plain: Option<f64>,
+    /// CPU milliseconds per evaluation with logging, all threads.
+    pub cpu_ms_logged: Option<f64>,
+    /// Bytes per `.rrd` file.
+    pub bytes: u64,
+}
+
+/// Time `count` evaluations with and without logging them to `.rrd` files,
+/// drawn every `every` steps (`None`: the default); each figure is the
+/// fastest of `repeats` passes (at least one).
+pub fn viewer(
+    ev: &Evaluator,
+    count: usize,
+    every: Option<u64>,
+    seed: u64,
+    repeats: usize,
+) -> Result<ViewerBench, Error> {
+    let gs = genomes(ev.scene(), count, seed);
+    let dir = scratch_dir("viewer")?;
+    let (plain, cpu_plain) = fastest(repeats, || plain_cost(ev, &gs))?;
+    let mut bytes = 0;
+    let (logged, cpu_logged) = fastest(repeats, || {
+        bytes = 0;
+        let (t, c) = (Instant::now(), cpu_seconds());
+        for (k, g) in gs.iter().enumerate() {
+            let path = dir.join(format!("{k}.rrd"));
+            crate::viewer::show_live(&crate::viewer::Target::Save(path.clone()), ev, g, false, every)?;
+            bytes += std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        }
+        Ok((t.elapsed().as_secs_f64() / count as f64, per_evaluation(c, cpu_seconds(), count)))
+    })?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(ViewerBench {
+        scene: ev.scene().name.clone(),
+        rerun_every: every,
+        repeats: repeats.max(1),
+        ms_plain: plain * 1e3,
+        ms_logged: logged * 1e3,
+        overhead_percent: (logged - plain) / plain * 100.0,
+        cpu_ms_plain: cpu_plain,
+        cpu_ms_logged: cpu_logged,
+        bytes: bytes / count as u64,
+    })
+}

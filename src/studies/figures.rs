@@ -1,0 +1,91 @@
+//! `grainlogic report RUN_DIR`: the paper's kinds of figures, redrawn from a
+//! run's files alone.
+
+use crate::error::Error;
+use crate::io;
+use crate::output::plot;
+use crate::search::{DesignFile, EvolveSummary, GenerationLog, RandomSummary, Record};
+use std::path::{Path, PathBuf};
+
+/// Write a random search's files: `samples.jsonl`, `summary.json` and the
+/// histogram (`histogram.svg`, `histogram.png`).
+pub fn write_random_search(dir: &Path, records: &[Record], summary: &RandomSummary) -> Result<(), Error> {
+    io::write_jsonl(&dir.join("samples.jsonl"), records)?;
+    io::write_json(&dir.join("summary.json"), summary)?;
+    plot::random_histogram(dir, records, summary)
+}
+
+/// Redraw every figure of a run folder (a random search, an evolution, or a
+/// `paper` folder holding both); returns the files written.
+pub fn report(dir: &Path) -> Result<Vec<PathBuf>, Error> {
+    if !dir.is_dir() {
+        return Err(Error::Invalid(format!("{}: not a folder", dir.display())));
+    }
+    let written = collect(dir)?;
+    if written.is_empty() {
+        return Err(Error::Invalid(format!(
+            "{}: no run found (expected summary.json with samples.jsonl, or with replicate-*/ folders)",
+            dir.display()
+        )));
+    }
+    Ok(written)
+}
+
+fn collect(dir: &Path) -> Result<Vec<PathBuf>, Error> {
+    let mut written = Vec::new();
+    let accuracy = dir.join("accuracy.json");
+    if accuracy.exists() {
+        let r: crate::studies::accuracy::Report = io::read_json(&accuracy)?;
+        plot::save(dir, "accuracy", &super::accuracy::plot(&r)?)?;
+        written.extend(["accuracy.svg", "accuracy.png"].map(|f| dir.join(f)));
+    }
+    let summary = dir.join("summary.json");
+    if dir.join("samples.jsonl").exists() && summary.exists() {
+        let s: RandomSummary = io::read_json(&summary)?;
+        let records: Vec<Record> = io::read_jsonl(&dir.join("samples.jsonl"))?;
+        plot::random_histogram(dir, &records, &s)?;
+        written.extend(["histogram.svg", "histogram.png"].map(|f| dir.join(f)));
+    } else if summary.exists() {
+        let s: EvolveSummary = io::read_json(&summary)?;
+        written.extend(evolution_figures(dir, &s)?);
+    }
+    let mut subdirs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir() && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("replicate-")))
+        .collect();
+    subdirs.sort();
+    for sub in subdirs {
+        written.extend(collect(&sub)?);
+    }
+    Ok(written)
+}
+
+fn evolution_figures(dir: &Path, s: &EvolveSummary) -> Result<Vec<PathBuf>, Error> {
+    let mut written = Vec::new();
+    let mut logs: Vec<Vec<GenerationLog>> = Vec::new();
+    for r in &s.replicates {
+        let rdir = dir.join(format!("replicate-{}", r.replicate));
+        logs.push(io::read_jsonl(&rdir.join("log.jsonl"))?);
+    }
+    let title = format!("{}: AFPO, {} replicates of P = {}", s.scene, s.replicates.len(), s.population);
+    plot::save(dir, "fitness", &plot::fitness_curves(&logs, &title, &s.fitness)?)?;
+    written.extend(["fitness.svg", "fitness.png"].map(|f| dir.join(f)));
+    for r in &s.replicates {
+        let rdir = dir.join(format!("replicate-{}", r.replicate));
+        let best = rdir.join("best.json");
+        if !best.exists() {
+            continue;
+        }
+        let d: DesignFile = io::read_json(&best)?;
+        let name = format!("{} replicate {} best", s.scene, r.replicate);
+        plot::save(&rdir, "packing", &plot::packing(&d, &format!("{name}: {}", d.evaluation.genome))?)?;
+        plot::save(&rdir, "spectrum", &plot::spectrum(&d, &format!("{name}: vibrational spectrum"))?)?;
+        written.extend(["packing.svg", "packing.png", "spectrum.svg", "spectrum.png"].map(|f| rdir.join(f)));
+        if !d.output_signal.is_empty() {
+            plot::save(&rdir, "response", &plot::response(&d, &format!("{name}: output response"))?)?;
+            written.extend(["response.svg", "response.png"].map(|f| rdir.join(f)));
+        }
+    }
+    Ok(written)
+}

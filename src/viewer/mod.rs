@@ -1,0 +1,389 @@
+//! The Rerun viewer: live logging, `.rrd` files and replays.
+//!
+//! An evaluation is first gathered into an [`EvaluationView`], from a live
+//! run or from an archived recording alike, and only then logged, so that a
+//! replay and a live evaluation of the same genome log the same data.
+//! Trajectories and time series go out column by column (`send_columns`).
+
+use crate::error::Error;
+use crate::recording::{Recording, Track};
+use crate::scene::Case;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// Where the data goes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Target {
+    /// A `.rrd` file.
+    Save(PathBuf),
+    /// A viewer started for this run.
+    Spawn,
+    /// A running viewer, at its default address or the one given.
+    Connect(Option<String>),
+}
+
+impl Target {
+    /// Parse `save:FILE.rrd`, `spawn`, `connect` or `connect:URL`.
+    pub fn parse(s: &str) -> Result<Target, Error> {
+        if let Some(f) = s.strip_prefix("save:") {
+            if f.is_empty() {
+                return Err(Error::Invalid("--rerun save: needs a file name, e.g. save:run.rrd".into()));
+            }
+            return Ok(Target::Save(PathBuf::from(f)));
+        }
+        match s {
+            "spawn" => Ok(Target::Spawn),
+            "connect" => Ok(Target::Connect(None)),
+            _ => match s.strip_prefix("connect:") {
+                Some(url) => Ok(Target::Connect(Some(url.to_string()))),
+                None => {
+                    Err(Error::Invalid(format!("--rerun {s:?}: expected save:FILE.rrd, spawn, connect or connect:URL")))
+                }
+            },
+        }
+    }
+}
+
+/// Frames drawn per drive period: the disks' trajectories and the time
+/// series are logged every [`frame_every`] steps (about 30 frames a period:
+/// in the paper scenes every 11th step, which the viewer plays at about 36
+/// frames per second of simulated time). The spectrum and the gains shown
+/// are computed from every step.
+pub const FRAMES_PER_PERIOD: f64 = 30.0;
+
+/// The steps between drawn frames of a run with time step `dt` at drive
+/// frequency `omega`, recorded every `record_every` steps: a multiple of
+/// `record_every`, so that a replay draws the frames a live run draws.
+pub fn frame_every(dt: f64, omega: f64, record_every: u64) -> u64 {
+    let period = 2.0 * std::f64::consts::PI / omega;
+    let k = (period / (FRAMES_PER_PERIOD * dt)).floor();
+    let k = if k.is_finite() && k >= 1.0 { k as u64 } else { 1 };
+    let r = record_every.max(1);
+    r * k.div_ceil(r)
+}
+
+/// Drawn frames logged in one go: a live run logs its frames in blocks of
+/// this many as it goes, and a replay in the same blocks.
+pub const BLOCK_FRAMES: usize = 512;
+
+/// Drawn frames of a case, with their samples of the time series.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Block {
+    /// The frames.
+    pub frames: Track,
+    /// Each input's displacement from its rest position, per frame.
+    pub drive: Vec<Vec<f64>>,
+    /// The output's displacement along the drive, per frame.
+    pub output: Vec<f64>,
+}
+
+impl Block {
+    fn clear(&mut self) {
+        self.frames.clear();
+        for d in &mut self.drive {
+            d.clear();
+        }
+        self.output.clear();
+    }
+}
+
+/// One case of an evaluation, as shown.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CaseView {
+    /// Step of each drawn sample of the time series (those of the frames).
+    pub steps: Vec<u64>,
+    /// Simulated time of each drawn sample.
+    pub times: Vec<f64>,
+    /// The packing's frames as drawn (every [`frame_every`] steps).
+    pub frames: Track,
+    /// Each input's displacement from its rest position, per drawn sample.
+    pub drive: Vec<Vec<f64>>,
+    /// The output's displacement along the drive, per drawn sample.
+    pub output: Vec<f64>,
+    /// Magnitude spectrum of the output's second half, from every sample: (omega, |X|).
+    pub spectrum: (Vec<f64>, Vec<f64>),
+    /// The gain of this case.
+    pub gain: f64,
+}
+
+/// Everything an evaluation shows.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EvaluationView {
+    /// Scene name.
+    pub scene: String,
+    /// The labels of the cases shown.
+    pub labels: Vec<String>,
+    /// Genome.
+    pub genome: String,
+    /// Relaxed positions.
+    pub x0: Vec<f64>,
+    /// Relaxed positions.
+    pub y0: Vec<f64>,
+    /// Radii.
+    pub radius: Vec<f64>,
+    /// Bit per particle (material).
+    pub bits: Vec<u8>,
+    /// "mass" or "stiffness".
+    pub contrast: String,
+    /// Input particles.
+    pub inputs: Vec<usize>,
+    /// Output particle.
+    pub output: usize,
+    /// Box.
+    pub lx: f64,
+    /// Box height.
+    pub ly: f64,
+    /// Drive frequency.
+    pub omega: f64,
+    /// Cases by label.
+    pub cases: BTreeMap<String, CaseView>,
+    /// Eigenfrequencies, when computed.
+    pub eigenfrequencies: Option<Vec<f64>>,
+    /// Band gap (width, low, high), when computed.
+    pub band_gap: Option<(f64, f64, f64)>,
+    /// Fitness name and value.
+    pub fitness: (String, f64),
+}
+
+impl CaseView {
+    /// The drawn frames in blocks of [`BLOCK_FRAMES`], as a live run logs them.
+    pub fn blocks(&self) -> Vec<Block> {
+        let f = &self.frames;
+        (0..f.len())
+            .step_by(BLOCK_FRAMES)
+            .map(|a| {
+                let b = (a + BLOCK_FRAMES).min(f.len());
+                Block {
+                    frames: f.range(a, b),
+                    drive: self.drive.iter().map(|d| d[a..b].to_vec()).collect(),
+                    output: self.output[a..b].to_vec(),
+                }
+            })
+            .collect()
+    }
+}
+
+impl EvaluationView {
+    /// The input particles, then the output.
+    pub fn ports(&self) -> Vec<usize> {
+        self.inputs.iter().copied().chain([self.output]).collect()
+    }
+
+    /// The view of a recording, archived or gathered live (no simulation):
+    /// what is drawn every `every` steps (by default [`frame_every`]; a
+    /// multiple of the recording's own decimation), the spectrum and gains
+    /// from every sample.
+    pub fn from_recording(mut rec: Recording, every_asked: Option<u64>) -> Result<EvaluationView, Error> {
+        let bad = |what: &str| Error::Invalid(format!("{}: the recording has no {what}", rec.path.display()));
+        let scene = rec.scene.clone().ok_or_else(|| bad("/scene"))?;
+        let p = rec.packing.clone().ok_or_else(|| bad("/packing"))?;
+        let e = rec.evaluation.clone().ok_or_else(|| bad("/evaluation"))?;
+        let analysed = crate::recording::analyse::analyse(&rec, Default::default())?;
+        let along_y = p.direction == "y";
+        let inputs: Vec<usize> = p.inputs.iter().map(|&i| i as usize).collect();
+        let out = p.output as usize;
+        let rest = |i: usize| if along_y { p.y[i] } else { p.x[i] };
+        let every = e.record_every.max(1);
+        let dt = e.dt * every as f64;
+        let drawn = match every_asked {
+            Some(k) => every * k.max(1).div_ceil(every),
+            None => frame_every(e.dt, e.omega, every),
+        };
+        // Samples of the time series that are drawn: every `stride`-th.
+        let stride = (drawn / every) as usize;
+        let mut cases = BTreeMap::new();
+        for (label, series) in std::mem::take(&mut rec.outputs) {
+            let output: Vec<f64> = series.iter().map(|v| v - rest(out)).collect();
+            let drive: Vec<Vec<f64>> = match rec.inputs.get(&label) {
+                Some(s) => s.iter().zip(&inputs).map(|(s, &i)| s.iter().map(|v| v - rest(i)).collect()).collect(),
+                None => Vec::new(),
+            };
+            let spectrum = spectrum(&output, dt, e.omega);
+            let thin = |s: &[f64]| s.iter().step_by(stride).copied().collect::<Vec<f64>>();
+            // Sample k was taken at step k * every, as the recorder writes it.
+            let steps: Vec<u64> = (0..output.len() as u64).step_by(stride).map(|k| k * every).collect();
+            let times = steps.iter().map(|&s| s as f64 * e.dt).collect();
+            let frames = rec.track(&label, p.x.len(), drawn).unwrap_or_default();
+            let gain = Case::from_label(&label).and_then(|c| analysed.gains.get(c)).unwrap_or(0.0);
+            let (drive, output) = (drive.iter().map(|d| thin(d)).collect(), thin(&output));
+            cases.insert(label, CaseView { steps, times, frames, spectrum, drive, output, gain });
+        }
+        let bits = scene.genome.bytes().map(|b| b - b'0').collect();
+        Ok(EvaluationView {
+            scene: analysed.scene.clone(),
+            labels: cases.keys().cloned().collect(),
+            genome: scene.genome.clone(),
+            x0: p.x.clone(),
+            y0: p.y.clone(),
+            radius: p.radius.clone(),
+            bits,
+            contrast: p.contrast.clone(),
+            inputs,
+            output: out,
+            lx: p.lx,
+            ly: p.ly,
+            omega: e.omega,
+            cases,
+            eigenfrequencies: rec.modes.as_ref().map(|m| m.frequencies.clone()),
+            band_gap: rec.modes.as_ref().and_then(|m| m.band_gap.as_ref()).map(|b| (b.width, b.low, b.high)),
+            fitness: (e.fitness_name.clone(), analysed.fitness.value),
+        })
+    }
+}
+
+/// Show a recording (read back or gathered live) at `target`, drawn every
+/// `every` steps (default [`frame_every`]); returns its number of cases.
+pub fn show(target: &Target, rec: Recording, every: Option<u64>) -> Result<usize, Error> {
+    let view = EvaluationView::from_recording(rec, every)?;
+    let viewer = Viewer::open(target, &format!("{} {}", view.scene, view.genome))?;
+    viewer.log_evaluation(&view)?;
+    viewer.close()?;
+    Ok(view.cases.len())
+}
+
+/// The view of a design that an evolution shows per generation: its
+/// relaxed packing and materials (no cases).
+pub fn design_view(ev: &crate::Evaluator, genome: &str) -> Result<EvaluationView, Error> {
+    let g = ev.genome(genome)?;
+    let e = ev.evaluate(&g, crate::Options::default())?;
+    let sys = crate::physics::system::System::new(ev.scene(), &g);
+    Ok(EvaluationView {
+        genome: e.genome,
+        x0: e.relaxed.x,
+        y0: e.relaxed.y,
+        radius: sys.radius,
+        bits: g.bits,
+        ..Default::default()
+    })
+}
+
+/// Logs a run to the viewer while it is simulated: the packing when the
+/// run starts, then the drawn frames in blocks of [`BLOCK_FRAMES`], so that
+/// the viewer's threads encode them while the simulation goes on.
+pub struct LiveLogger<'a> {
+    viewer: &'a Viewer,
+    /// The packing part of the view, completed when the run starts.
+    view: EvaluationView,
+    asked: Option<u64>,
+    every: u64,
+    info: Option<crate::physics::dynamics::RunInfo>,
+    blocks: Vec<Block>,
+    error: Option<Error>,
+}
+
+impl<'a> LiveLogger<'a> {
+    /// A logger of `genome` in `ev`'s scene, drawn every `every` steps
+    /// (default [`frame_every`]).
+    pub fn new(viewer: &'a Viewer, ev: &crate::Evaluator, genome: &crate::Genome, every: Option<u64>) -> Self {
+        let scene = ev.scene();
+        let sys = crate::physics::system::System::new(scene, genome);
+        let view = EvaluationView {
+            scene: scene.name.clone(),
+            genome: genome.to_string(),
+            radius: sys.radius.clone(),
+            bits: genome.bits.clone(),
+            inputs: scene.ports.inputs.to_vec(),
+            output: scene.ports.output,
+            lx: sys.boundary.lx,
+            ly: sys.boundary.ly,
+            ..EvaluationView::default()
+        };
+        LiveLogger { viewer, view, asked: every, every: 1, info: None, blocks: Vec::new(), error: None }
+    }
+
+    fn flush(&mut self, lane: usize) {
+        let label = &self.info.as_ref().expect("started").labels[lane];
+        if self.blocks[lane].frames.is_empty() || self.error.is_some() {
+            return;
+        }
+        if let Err(e) = self.viewer.log_block(&self.view, label, &self.blocks[lane]) {
+            self.error = Some(e);
+        }
+        self.blocks[lane].clear();
+    }
+
+    /// Log what is left of the run; the first error of the run, if any.
+    pub fn finish(mut self) -> Result<(), Error> {
+        for lane in 0..self.blocks.len() {
+            self.flush(lane);
+        }
+        self.error.map_or(Ok(()), Err)
+    }
+}
+
+impl crate::physics::dynamics::Observer for LiveLogger<'_> {
+    fn start(&mut self, info: &crate::physics::dynamics::RunInfo) {
+        self.every = self.asked.unwrap_or_else(|| frame_every(info.dt, info.omega, 1)).max(1);
+        self.view.x0 = info.x0.clone();
+        self.view.y0 = info.y0.clone();
+        self.view.labels = info.labels.clone();
+        let n = info.x0.len();
+        let block = Block {
+            frames: Track::new(n),
+            drive: vec![Vec::with_capacity(BLOCK_FRAMES); info.inputs.len()],
+            ..Block::default()
+        };
+        self.blocks = vec![block; info.labels.len()];
+        self.info = Some(info.clone());
+        if let Err(e) = self.viewer.log_packing(&self.view) {
+            self.error.get_or_insert(e);
+        }
+    }
+
+    fn wants(&self, step: usize) -> bool {
+        (step as u64).is_multiple_of(self.every)
+    }
+
+    fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
+        if !self.wants(step) {
+            return;
+        }
+        let info = self.info.as_ref().expect("start() comes first");
+        let (along, rest) = if info.direction == crate::scene::Direction::Y { (y, &info.y0) } else { (x, &info.x0) };
+        let b = &mut self.blocks[lane];
+        b.frames.push(step as u64, step as f64 * info.dt, x, y);
+        for (d, &i) in b.drive.iter_mut().zip(&info.inputs) {
+            d.push(along[i] - rest[i]);
+        }
+        b.output.push(along[info.output] - rest[info.output]);
+        if b.frames.len() == BLOCK_FRAMES {
+            self.flush(lane);
+        }
+    }
+}
+
+/// Evaluate `genome` and show it at `target` while it runs (drawn every
+/// `every` steps, default [`frame_every`]); the evaluation and its number of cases.
+pub fn show_live(
+    target: &Target,
+    ev: &crate::Evaluator,
+    genome: &crate::Genome,
+    modes: bool,
+    every: Option<u64>,
+) -> Result<(crate::Evaluation, usize), Error> {
+    let viewer = Viewer::open(target, &format!("{} {genome}", ev.scene().name))?;
+    let mut logger = LiveLogger::new(&viewer, ev, genome, every);
+    let (e, rec) = crate::recording::in_memory(ev, genome, modes, Some(&mut logger))?;
+    logger.finish()?;
+    let view = EvaluationView::from_recording(rec, every)?;
+    viewer.log_results(&view)?;
+    viewer.close()?;
+    Ok((e, view.cases.len()))
+}
+
+/// The output's magnitude spectrum (second half of the run), up to four
+/// times the drive frequency.
+fn spectrum(s: &[f64], dt: f64, omega: f64) -> (Vec<f64>, Vec<f64>) {
+    let (w, m) = crate::evaluate::measure::spectrum(&s[s.len() / 2..], dt);
+    let keep: Vec<usize> = (1..w.len()).filter(|&k| w[k] <= 4.0 * omega).collect();
+    (keep.iter().map(|&k| w[k]).collect(), keep.iter().map(|&k| m[k]).collect())
+}
+
+#[cfg(feature = "rerun")]
+#[path = "rerun.rs"]
+mod imp;
+#[cfg(not(feature = "rerun"))]
+#[path = "stub.rs"]
+mod imp;
+
+pub use imp::Viewer;
