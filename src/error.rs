@@ -51,6 +51,14 @@ pub enum Error {
         /// The largest eigenfrequency.
         w_max: f64,
     },
+    /// A file that cannot be read as a grainlogic recording.
+    #[error("{path}: {problem}")]
+    Recording {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        problem: RecordingProblem,
+    },
     /// Invalid input that is not a scene or genome (a flag value, say).
     #[error("{0}")]
     Invalid(String),
@@ -58,3 +66,58 @@ pub enum Error {
 
 /// Shorthand.
 pub type Result<T> = std::result::Result<T, Error>;
+
+/// What is wrong with a file read as a recording.
+#[derive(Debug, Error)]
+pub enum RecordingProblem {
+    /// The file does not start with the MCAP magic.
+    #[error("not an MCAP file (no MCAP magic at the start)")]
+    NotMcap,
+    /// A valid MCAP file that is not a grainlogic recording.
+    #[error("not a grainlogic recording ({0})")]
+    Foreign(String),
+    /// The file ends before its footer.
+    #[error("truncated: the file ends after {messages} intact messages, before its footer")]
+    Truncated {
+        /// Messages read before the end.
+        messages: usize,
+    },
+    /// The mcap crate found the file damaged (a bad CRC, a record that does
+    /// not parse, a size beyond the limits).
+    #[error("corrupt after {messages} intact messages: {cause}")]
+    Corrupt {
+        /// Messages read before the damage.
+        messages: usize,
+        /// The mcap crate's error.
+        #[source]
+        cause: Box<mcap::McapError>,
+    },
+    /// A message whose bytes are not the message its topic carries.
+    #[error("message {message} on {topic} does not decode: {cause}")]
+    Undecodable {
+        /// Its place among the messages read (from 1).
+        message: usize,
+        /// Its topic.
+        topic: String,
+        /// The protobuf error.
+        #[source]
+        cause: prost::DecodeError,
+    },
+    /// A complete file without the message that closes an evaluation.
+    #[error("incomplete: no {0} message")]
+    Incomplete(&'static str),
+    /// Written by a later version with a schema this build does not know.
+    #[error("written with schema version {found} by grainlogic {tool}; this build reads up to {supported}")]
+    NewerSchema {
+        /// The file's schema version.
+        found: u32,
+        /// The version of grainlogic that wrote it.
+        tool: String,
+        /// The newest schema version this build reads.
+        supported: u32,
+    },
+    /// Records that do not make a recording (a message on an unknown
+    /// channel, say).
+    #[error("{0}")]
+    Invalid(String),
+}

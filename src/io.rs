@@ -95,71 +95,9 @@ pub fn csv_field(s: &str) -> std::borrow::Cow<'_, str> {
     }
 }
 
-/// A whole file's bytes for reading: mapped into memory where the system
-/// allows it (no copy of a large recording), read into memory otherwise.
-///
-/// A mapped file must not be truncated by another process while it is
-/// read (the system would stop this process); the recordings this tool
-/// reads are only ever written under a temporary name and renamed whole.
-pub struct FileBytes {
-    #[cfg(unix)]
-    map: Option<(*mut libc::c_void, usize)>,
-    owned: Vec<u8>,
-}
-
-impl FileBytes {
-    /// Open `path` and make its bytes readable.
-    pub fn open(path: &Path) -> std::io::Result<FileBytes> {
-        let file = std::fs::File::open(path)?;
-        let len = usize::try_from(file.metadata()?.len()).map_err(std::io::Error::other)?;
-        #[cfg(unix)]
-        if len > 0 {
-            use std::os::fd::AsRawFd;
-            // Pages are mapped as they are read: a reader of the signals
-            // touches only the chunks it needs.
-            // SAFETY: a read-only private mapping of an open file of `len`
-            // bytes; the result is checked before use, and the mapping lives
-            // until `drop` unmaps it.
-            let p = unsafe {
-                libc::mmap(std::ptr::null_mut(), len, libc::PROT_READ, libc::MAP_PRIVATE, file.as_raw_fd(), 0)
-            };
-            if p != libc::MAP_FAILED {
-                return Ok(FileBytes { map: Some((p, len)), owned: Vec::new() });
-            }
-        }
-        let mut owned = Vec::with_capacity(len);
-        std::io::Read::read_to_end(&mut &file, &mut owned)?;
-        Ok(FileBytes {
-            #[cfg(unix)]
-            map: None,
-            owned,
-        })
-    }
-
-    /// The bytes.
-    pub fn bytes(&self) -> &[u8] {
-        #[cfg(unix)]
-        if let Some((p, len)) = self.map {
-            // SAFETY: `p` is a live read-only mapping of `len` bytes (see `open`).
-            return unsafe { std::slice::from_raw_parts(p as *const u8, len) };
-        }
-        &self.owned
-    }
-}
-
-impl Drop for FileBytes {
-    fn drop(&mut self) {
-        #[cfg(unix)]
-        if let Some((p, len)) = self.map {
-            // SAFETY: unmapping the mapping made in `open`, once.
-            unsafe { libc::munmap(p, len) };
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
-    use super::{csv_field, FileBytes};
+    use super::csv_field;
 
     #[test]
     fn csv_fields_are_quoted_only_when_they_must_be() {
@@ -167,19 +105,5 @@ mod tests {
         assert_eq!(csv_field("paper numerics, exact list"), "\"paper numerics, exact list\"");
         assert_eq!(csv_field("a \"b\""), "\"a \"\"b\"\"\"");
         assert_eq!(csv_field("two\nlines"), "\"two\nlines\"");
-    }
-
-    #[test]
-    fn file_bytes_are_the_files_contents() {
-        let dir = std::env::temp_dir().join(format!("grainlogic-filebytes-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let (full, empty) = (dir.join("full"), dir.join("empty"));
-        let data: Vec<u8> = (0..100_000u32).map(|i| (i * 7 % 251) as u8).collect();
-        std::fs::write(&full, &data).unwrap();
-        std::fs::write(&empty, b"").unwrap();
-        assert_eq!(FileBytes::open(&full).unwrap().bytes(), &data[..]);
-        assert!(FileBytes::open(&empty).unwrap().bytes().is_empty());
-        assert!(FileBytes::open(&dir.join("missing")).is_err());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

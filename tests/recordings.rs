@@ -186,6 +186,55 @@ fn damaged_and_foreign_files_give_clear_errors() {
 }
 
 #[test]
+fn hostile_sizes_trailing_bytes_and_special_files_are_typed_errors() {
+    use grainlogic::error::RecordingProblem;
+    let d = Scratch::new("rec-hostile");
+    let golden = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/golden/golden-v1.mcap")).unwrap();
+    let problem = |path: &Path, signals: bool| {
+        let r = if signals { Recording::read_signals(path) } else { Recording::read(path) };
+        match r.unwrap_err() {
+            grainlogic::Error::Recording { path: p, problem } => {
+                assert!(p.ends_with(path.file_name().unwrap().to_str().unwrap()), "{p}");
+                problem
+            }
+            other => panic!("not a recording error: {other}"),
+        }
+    };
+    // The first chunk claims 64 GiB uncompressed (the u64 at byte 66): refused
+    // by the size limit before anything is allocated for it.
+    let mut huge = golden.clone();
+    huge[66..74].copy_from_slice(&(1u64 << 36).to_le_bytes());
+    let path = d.join("huge.mcap");
+    std::fs::write(&path, &huge).unwrap();
+    for signals in [false, true] {
+        let p = problem(&path, signals);
+        assert!(matches!(p, RecordingProblem::Corrupt { .. }), "{p}");
+        assert!(std::error::Error::source(&p).is_some(), "the mcap error is its source");
+    }
+    // Bytes after the end magic are named, not taken for a cut-short file.
+    let mut trailing = golden.clone();
+    trailing.extend_from_slice(b"garbage");
+    let path = d.join("trailing.mcap");
+    std::fs::write(&path, &trailing).unwrap();
+    let p = problem(&path, false);
+    assert!(p.to_string().contains("after end magic"), "{p}");
+    // A file cut short is truncated.
+    let path = d.join("cut.mcap");
+    std::fs::write(&path, &golden[..golden.len() - 100]).unwrap();
+    assert!(matches!(problem(&path, false), RecordingProblem::Truncated { .. }));
+    // A folder or a FIFO is refused without waiting on it.
+    assert!(matches!(problem(&d, false), RecordingProblem::NotMcap));
+    #[cfg(unix)]
+    {
+        let fifo = d.join("fifo.mcap");
+        let made = Command::new("mkfifo").arg(&fifo).status().map(|s| s.success()).unwrap_or(false);
+        if made {
+            assert!(matches!(problem(&fifo, true), RecordingProblem::NotMcap));
+        }
+    }
+}
+
+#[test]
 fn a_third_party_reader_decodes_a_fresh_recording() {
     let python = std::env::var("GRAINLOGIC_PYTHON").ok();
     let python = match python {
@@ -288,5 +337,5 @@ fn the_signals_are_read_without_the_trajectory_chunks() {
     assert_eq!(signals.outputs["11"].len(), 10_000);
     // ... while reading the frames finds the damage.
     let err = Recording::read(&broken).unwrap_err().to_string();
-    assert!(err.contains("broken.mcap") && err.contains("chunk"), "{err}");
+    assert!(err.contains("broken.mcap") && err.to_lowercase().contains("chunk"), "{err}");
 }

@@ -1,9 +1,15 @@
-//! The reader: a recording read back, whole or only its signals.
+//! The reader: a recording read back, whole or only its signals, with the
+//! mcap crate's readers. The file is read, not mapped; every record and
+//! decompressed chunk is bounded ([`RECORD_LIMIT`]) and every chunk's CRC
+//! checked before its records are read.
 
 use super::{proto, topics, Track, PACKAGE, SCHEMA_VERSION};
-use crate::error::Error;
+use crate::error::{Error, RecordingProblem};
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 use prost::Message as _;
 use std::collections::BTreeMap;
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 /// A recording read back.
@@ -42,7 +48,10 @@ fn decode<M: prost::Message + Default>(path: &Path, topic: &str, n: usize, data:
 }
 
 fn undecodable(path: &Path, topic: &str, n: usize, e: prost::DecodeError) -> Error {
-    Error::Invalid(format!("{}: message {n} on {topic} does not decode: {e}", path.display()))
+    Error::Recording {
+        path: path.display().to_string(),
+        problem: RecordingProblem::Undecodable { message: n, topic: topic.to_string(), cause: e },
+    }
 }
 
 impl Recording {
@@ -72,102 +81,81 @@ impl Recording {
 
     fn read_as(path: &Path, frames: bool) -> Result<Recording, Error> {
         let (rec, problem) = Recording::read_lenient_as(path, frames)?;
-        if let Some(p) = problem {
-            return Err(Error::Invalid(p));
+        match problem {
+            Some(p) => Err(p),
+            None => Ok(rec),
         }
-        Ok(rec)
     }
 
     /// Read as much of a recording as is intact: the messages before any
-    /// damage, and a description of the damage if there is one.
-    pub fn read_lenient(path: &Path) -> Result<(Recording, Option<String>), Error> {
+    /// damage, and the damage (an [`Error::Recording`]) if there is one.
+    pub fn read_lenient(path: &Path) -> Result<(Recording, Option<Error>), Error> {
         Recording::read_lenient_as(path, true)
     }
 
-    fn read_lenient_as(path: &Path, keep_frames: bool) -> Result<(Recording, Option<String>), Error> {
+    fn read_lenient_as(path: &Path, keep_frames: bool) -> Result<(Recording, Option<Error>), Error> {
+        let fail = |problem| Error::Recording { path: path.display().to_string(), problem };
         let io = |e| Error::Io { path: path.display().to_string(), source: e };
-        let file = crate::io::FileBytes::open(path).map_err(io)?;
-        let data = file.bytes();
-        if data.get(..8) != Some(mcap::MAGIC) {
-            return Err(Error::Invalid(format!("{}: not an MCAP file (no MCAP magic at the start)", path.display())));
+        // Not a regular file (a folder, a FIFO that would block the open):
+        // not a recording.
+        if !std::fs::metadata(path).map_err(io)?.is_file() {
+            return Err(fail(RecordingProblem::NotMcap));
         }
-        // Records are decoded in place; only a chunk's records are inflated,
-        // into one buffer that is reused.
+        let mut file = std::fs::File::open(path).map_err(io)?;
+        let mut magic = [0u8; 8];
+        if file.read_exact(&mut magic).is_err() || magic != *mcap::MAGIC {
+            return Err(fail(RecordingProblem::NotMcap));
+        }
+        file.rewind().map_err(io)?;
         let mut reading = Reading::new(path, keep_frames);
-        let mut inflated = Vec::new();
-        let mut unzstd = zstd::bulk::Decompressor::new().map_err(io)?;
-        let (mut offset, mut complete, mut damage) = (8usize, false, None);
-        loop {
-            let Some(head) = data.get(offset..offset + 9) else {
-                damage = Some("the file ends before its footer".to_string());
-                break;
-            };
-            let op = head[0];
-            let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
-            offset += 9;
-            let Some(body) = usize::try_from(len).ok().and_then(|len| data.get(offset..offset.checked_add(len)?))
-            else {
-                damage = Some(format!("a record at byte {} runs past the end of the file", offset - 9));
-                break;
-            };
-            offset += body.len();
-            use mcap::records::op;
-            let step = match op {
-                // A chunk of trajectories alone is not needed for the
-                // signals when the drive messages carry the output: its
-                // message indexes, which follow it, say which channels it
-                // holds. It is then not decompressed (nor its CRC checked).
-                op::CHUNK if reading.skips(&indexed_channels(&data[offset..])) => Ok(()),
-                op::CHUNK => match chunk_records(body, &mut unzstd, &mut inflated) {
-                    Ok(()) => reading.chunk(&inflated),
-                    Err(e) => Err(ReadStop::Damage(e)),
-                },
-                op::MESSAGE if body.len() >= 22 => reading.message(u16::from_le_bytes([body[0], body[1]]), &body[22..]),
-                op::SCHEMA | op::CHANNEL => match mcap::read::parse_record(op, body) {
-                    Ok(r) => reading.record(&r),
-                    Err(e) => Err(ReadStop::Damage(e.to_string())),
-                },
-                op::FOOTER => {
-                    complete = data.get(offset..) == Some(mcap::MAGIC);
-                    break;
+        // The signals alone: only the chunks that hold them, chosen by
+        // topic from the file's own index, go through the reader. A file
+        // without an index (one cut short) is read in full.
+        let index = if keep_frames { None } else { summary(&mut file) };
+        let ended = match index {
+            Some(summary) => {
+                let small = [topics::SCENE, topics::PACKING, topics::MODES, topics::EVALUATION];
+                let first = |topic: &str| small.contains(&topic) || topic.ends_with("/drive");
+                let mut ended = chunks(&mut file, &summary, first, &mut reading)?;
+                // Files written before the drive messages carried the
+                // output have it only in the frames.
+                let need: Vec<String> = reading.frames_needed();
+                if matches!(ended, Ended::Footer) && !need.is_empty() {
+                    ended = chunks(&mut file, &summary, |t| need.iter().any(|n| n == t), &mut reading)?;
                 }
-                // Indexes, statistics and the rest: what they say is in the records read.
-                _ => Ok(()),
-            };
-            match step {
-                Ok(()) => {}
-                Err(ReadStop::Damage(e)) => {
-                    damage = Some(e);
-                    break;
-                }
-                Err(ReadStop::Fatal(e)) => return Err(e),
+                ended
             }
-        }
+            None => {
+                file.rewind().map_err(io)?;
+                pass(true, &mut file, &mut reading)?
+            }
+        };
         let mut rec = reading.finish();
-        let mut problem = damage
-            .map(|e| format!("{}: truncated or corrupt after {} intact messages: {e}", path.display(), rec.messages));
+        let mut problem = match ended {
+            Ended::Footer => None,
+            Ended::Damage(cause) => Some(match cause {
+                mcap::McapError::UnexpectedEof => RecordingProblem::Truncated { messages: rec.messages },
+                cause => RecordingProblem::Corrupt { messages: rec.messages, cause: Box::new(cause) },
+            }),
+            Ended::Broken(detail) => Some(RecordingProblem::Invalid(detail)),
+        };
         if rec.scene.is_none() {
-            return Err(Error::Invalid(format!(
-                "{}: not a grainlogic recording (no {} channel){}",
-                path.display(),
-                topics::SCENE,
-                problem.map(|p| format!("; also {p}")).unwrap_or_default()
-            )));
-        }
-        if problem.is_none() && !complete {
-            problem = Some(format!("{}: truncated: the file does not end with the MCAP magic", path.display()));
+            // Damage before the scene says what the file is: the damage is
+            // the news. An intact file without a scene is someone else's.
+            return Err(fail(
+                problem.unwrap_or_else(|| RecordingProblem::Foreign(format!("no {} channel", topics::SCENE))),
+            ));
         }
         if problem.is_none() && rec.evaluation.is_none() {
-            problem = Some(format!("{}: incomplete: no {} message", path.display(), topics::EVALUATION));
+            problem = Some(RecordingProblem::Incomplete(topics::EVALUATION));
         }
         if let (Some(s), None) = (&rec.scene, &problem) {
             if s.schema_version > SCHEMA_VERSION {
-                problem = Some(format!(
-                    "{}: written with schema version {} by grainlogic {}; this build reads up to {SCHEMA_VERSION}",
-                    path.display(),
-                    s.schema_version,
-                    s.tool_version
-                ));
+                problem = Some(RecordingProblem::NewerSchema {
+                    found: s.schema_version,
+                    tool: s.tool_version.clone(),
+                    supported: SCHEMA_VERSION,
+                });
             }
         }
         for frames in rec.frames.values_mut() {
@@ -176,69 +164,175 @@ impl Recording {
         for d in rec.drives.values_mut() {
             d.sort_by_key(|f| f.step);
         }
-        Ok((rec, problem))
+        Ok((rec, problem.map(fail)))
     }
 }
 
-/// The records of a Chunk record's body, decompressed into `out` and
-/// checked against the chunk's CRC.
-fn chunk_records(body: &[u8], unzstd: &mut zstd::bulk::Decompressor, out: &mut Vec<u8>) -> Result<(), String> {
-    // message start and end time (u64 each), uncompressed size (u64) and CRC
-    // (u32), compression (string), compressed size (u64), records
-    let short = || "a chunk's header is cut short".to_string();
-    let u64_at = |i: usize| body.get(i..i + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")));
-    let size = u64_at(16).ok_or_else(short)?;
-    let crc = u32::from_le_bytes(body.get(24..28).ok_or_else(short)?.try_into().expect("4 bytes"));
-    let name_len = u32::from_le_bytes(body.get(28..32).ok_or_else(short)?.try_into().expect("4 bytes")) as usize;
-    let name = body.get(32..32 + name_len).ok_or_else(short)?;
-    let stored = u64_at(32 + name_len).ok_or_else(short)?;
-    let data = usize::try_from(stored)
-        .ok()
-        .and_then(|n| body.get(40 + name_len..40 + name_len + n))
-        .ok_or_else(|| "a chunk's records run past its end".to_string())?;
-    let size = usize::try_from(size).map_err(|_| "a chunk's size does not fit in memory".to_string())?;
-    out.clear();
-    match name {
-        b"" => out.extend_from_slice(data),
-        b"zstd" => {
-            out.reserve(size);
-            unzstd.decompress_to_buffer(data, out).map_err(|e| format!("a zstd chunk does not decompress: {e}"))?;
-        }
-        other => {
-            return Err(format!(
-                "a chunk uses compression {:?}, which this build does not read",
-                String::from_utf8_lossy(other)
-            ))
-        }
-    }
-    if out.len() != size {
-        return Err(format!("a chunk holds {} bytes, its header says {size}", out.len()));
-    }
-    if crc != 0 && crc32fast::hash(out) != crc {
-        return Err("a chunk's CRC does not match its contents".into());
-    }
-    Ok(())
+/// The largest record, or decompressed chunk, the reader accepts: far above
+/// what the writer makes (chunks of about 1 MB) and a bound on what a
+/// damaged or hostile file can make it allocate.
+const RECORD_LIMIT: usize = 1 << 28;
+
+/// The most bytes asked of the file at once.
+const READ_SIZE: usize = 1 << 20;
+
+/// The mcap crate's linear reader, checking every chunk's CRC before its
+/// records are read; `whole_file` false reads a run of records (chunks cut
+/// out of a file) without the magic at either end.
+fn linear(whole_file: bool) -> LinearReader {
+    LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(!whole_file)
+            .with_skip_end_magic(!whole_file)
+            .with_check_finishes_after_end_magic(whole_file)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(RECORD_LIMIT),
+    )
 }
 
-/// The channels of the Message Index records at the start of `b` (those
-/// that follow a chunk and list its messages by channel).
-fn indexed_channels(mut b: &[u8]) -> Vec<u16> {
-    let mut channels = Vec::new();
-    while let (Some(&op), Some(len)) = (b.first(), b.get(1..9)) {
-        let len = u64::from_le_bytes(len.try_into().expect("8 bytes"));
-        let Some(body) = usize::try_from(len).ok().and_then(|len| b.get(9..9usize.checked_add(len)?)) else { break };
-        if op != mcap::records::op::MESSAGE_INDEX || body.len() < 2 {
-            break;
+/// How a pass over a file's records ended.
+enum Ended {
+    /// At the footer (a whole file) or the end of the chunks fed.
+    Footer,
+    /// Where the mcap crate found the file damaged (cut short, a bad CRC, a
+    /// record that does not parse).
+    Damage(mcap::McapError),
+    /// Where the records stop making sense as a recording.
+    Broken(String),
+}
+
+/// Feed `source` to the [`linear`] reader and every record to `reading`, to
+/// the end, or the damage.
+fn pass(whole_file: bool, source: &mut impl Read, reading: &mut Reading) -> Result<Ended, Error> {
+    let mut reader = linear(whole_file);
+    use mcap::records::{op, Record};
+    let mut footer = false;
+    while let Some(event) = reader.next_event() {
+        let step = match event {
+            Err(e) => return Ok(Ended::Damage(e)),
+            Ok(LinearReadEvent::ReadRequest(n)) => {
+                let buf = reader.insert(n.clamp(1, READ_SIZE));
+                let read = match source.read(buf) {
+                    Ok(k) => k,
+                    Err(e) => return Ok(Ended::Damage(e.into())),
+                };
+                reader.notify_read(read);
+                continue;
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => match opcode {
+                op::MESSAGE if data.len() >= 22 => reading.message(u16::from_le_bytes([data[0], data[1]]), &data[22..]),
+                op::SCHEMA | op::CHANNEL => match mcap::parse_record(opcode, data) {
+                    Ok(r) => reading.record(&r),
+                    Err(e) => return Ok(Ended::Damage(e)),
+                },
+                // The reader goes on past the footer to the end magic, and
+                // finds any bytes after it.
+                op::FOOTER => match mcap::parse_record(opcode, data) {
+                    Ok(Record::Footer(_)) => {
+                        footer = true;
+                        Ok(())
+                    }
+                    Ok(_) => Ok(()),
+                    Err(e) => return Ok(Ended::Damage(e)),
+                },
+                // Indexes, statistics and the rest: what they say is in the records read.
+                _ => Ok(()),
+            },
+        };
+        match step {
+            Ok(()) => {}
+            Err(ReadStop::Damage(e)) => return Ok(Ended::Broken(e)),
+            Err(ReadStop::Fatal(e)) => return Err(e),
         }
-        channels.push(u16::from_le_bytes([body[0], body[1]]));
-        b = &b[9 + body.len()..];
     }
-    channels
+    // A whole file ends after its footer; a run of chunks fed without the
+    // magic, at its last record.
+    Ok(if footer || !whole_file { Ended::Footer } else { Ended::Damage(mcap::McapError::UnexpectedEof) })
+}
+
+/// The file's summary (its index) if it has a whole one, read with the mcap
+/// crate's summary reader; `None` for a file cut short or without an index.
+fn summary(file: &mut std::fs::File) -> Option<mcap::Summary> {
+    let size = file.metadata().ok()?.len();
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default().with_file_size(size).with_record_length_limit(RECORD_LIMIT),
+    );
+    while let Some(event) = reader.next_event() {
+        match event.ok()? {
+            SummaryReadEvent::ReadRequest(n) => {
+                let read = file.read(reader.insert(n.clamp(1, READ_SIZE))).ok()?;
+                reader.notify_read(read);
+            }
+            SummaryReadEvent::SeekRequest(to) => reader.notify_seeked(file.seek(to).ok()?),
+        }
+    }
+    let summary = reader.finish()?;
+    // Every chunk the index names lies inside the file.
+    let inside =
+        |c: &mcap::records::ChunkIndex| c.chunk_start_offset.checked_add(c.chunk_length).is_some_and(|e| e <= size);
+    summary.chunk_indexes.iter().all(inside).then_some(summary)
+}
+
+/// The chunks that hold a message on a topic `wanted` picks, in file order,
+/// read from the file and fed, as one run of records, through the linear
+/// reader (which decompresses them and checks their CRCs). The mcap crate's
+/// indexed reader would pick the same chunks but checks no CRC. The
+/// trajectories' chunks are neither read nor decompressed. Against the
+/// hand-written reader of a mapped file this replaced, `analyse` of 20
+/// full-rate recordings takes 1.21 times as long (10.2 against 8.3 ms per
+/// file, whole process, median of 20 paired runs), the price of the CRC
+/// checks and size limits done by the library and of reading instead of
+/// mapping (a file truncated while it is read is an error, not a crash).
+fn chunks(
+    file: &mut std::fs::File,
+    summary: &mcap::Summary,
+    wanted: impl Fn(&str) -> bool,
+    reading: &mut Reading,
+) -> Result<Ended, Error> {
+    let channels: Vec<u16> = summary.channels.values().filter(|c| wanted(&c.topic)).map(|c| c.id).collect();
+    let mut schemas: Vec<_> = summary.schemas.values().collect();
+    schemas.sort_by_key(|s| s.id);
+    for s in schemas {
+        reading.schema(s.id, &s.name);
+    }
+    let mut all: Vec<_> = summary.channels.values().collect();
+    all.sort_by_key(|c| c.id);
+    for c in all {
+        match reading.channel(c.id, &c.topic, c.schema.as_ref().map_or(0, |s| s.id)) {
+            Ok(()) => {}
+            Err(ReadStop::Damage(e)) => return Ok(Ended::Broken(e)),
+            Err(ReadStop::Fatal(e)) => return Err(e),
+        }
+    }
+    let mut picked: Vec<&mcap::records::ChunkIndex> = summary
+        .chunk_indexes
+        .iter()
+        .filter(|c| c.message_index_offsets.keys().any(|id| channels.contains(id)))
+        .collect();
+    picked.sort_by_key(|c| c.chunk_start_offset);
+    // Their bytes, read once into a buffer of their total length (bounded by
+    // the file's, checked in `summary`).
+    let total: u64 = picked.iter().map(|c| c.chunk_length).sum();
+    let mut run = vec![0u8; usize::try_from(total).unwrap_or(usize::MAX)];
+    let mut at = 0;
+    for c in picked {
+        let io = |e| Error::Io { path: reading.path.display().to_string(), source: e };
+        let len = c.chunk_length as usize;
+        file.seek(SeekFrom::Start(c.chunk_start_offset)).map_err(io)?;
+        file.read_exact(&mut run[at..at + len]).map_err(io)?;
+        at += len;
+    }
+    // The picked chunks may hold other messages too: this pass reads only
+    // those on the channels it picked, so that none is read twice.
+    reading.only = Some(channels);
+    let ended = pass(false, &mut run.as_slice(), reading);
+    reading.only = None;
+    ended
 }
 
 /// Why reading stopped early.
 enum ReadStop {
-    /// The file is damaged here; what came before stays.
+    /// The records stop making sense here; what came before stays.
     Damage(String),
     /// The file is not a grainlogic recording at all.
     Fatal(Error),
@@ -247,6 +341,12 @@ enum ReadStop {
 impl From<String> for ReadStop {
     fn from(e: String) -> Self {
         ReadStop::Damage(e)
+    }
+}
+
+impl From<Error> for ReadStop {
+    fn from(e: Error) -> Self {
+        ReadStop::Fatal(e)
     }
 }
 
@@ -276,6 +376,8 @@ struct Reading<'p> {
     /// The signals of the case `labels[i]`, by label index.
     cases: Vec<CaseSignals>,
     drive: proto::Drive,
+    /// When set, only the messages on these channels are read.
+    only: Option<Vec<u16>>,
     /// Frames that arrive before the packing (which names the output) are decoded whole.
     pending: BTreeMap<String, Vec<proto::Frame>>,
 }
@@ -291,20 +393,20 @@ impl<'p> Reading<'p> {
             labels: Vec::new(),
             cases: Vec::new(),
             drive: proto::Drive::default(),
+            only: None,
             pending: BTreeMap::new(),
         }
     }
 
-    /// Whether a chunk holding messages of `channels` can be left unread:
-    /// only the signals are read, and the chunk holds nothing but frames of
-    /// cases whose drive messages carry the output.
-    fn skips(&self, channels: &[u16]) -> bool {
-        !self.keep_frames
-            && !channels.is_empty()
-            && channels.iter().all(|&c| match self.roles.get(usize::from(c)) {
-                Some(Some(Role::Frames(i))) => self.cases[*i].output_from_drive,
-                _ => false,
-            })
+    /// The frames topics of the cases whose drive messages do not carry
+    /// the output, which only the frames then hold.
+    fn frames_needed(&self) -> Vec<String> {
+        self.labels
+            .iter()
+            .zip(&self.cases)
+            .filter(|(_, c)| !c.output_from_drive)
+            .map(|(l, _)| topics::frames(l))
+            .collect()
     }
 
     fn label(&mut self, label: &str) -> usize {
@@ -320,70 +422,51 @@ impl<'p> Reading<'p> {
 
     fn record(&mut self, r: &mcap::records::Record) -> Result<(), ReadStop> {
         match r {
-            mcap::records::Record::Schema { header, .. } => {
-                self.schemas.insert(header.id, header.name.clone());
-            }
-            mcap::records::Record::Channel(c) => {
-                let role = match c.topic.as_str() {
-                    topics::SCENE => Role::Scene,
-                    topics::PACKING => Role::Packing,
-                    topics::MODES => Role::Modes,
-                    topics::EVALUATION => Role::Evaluation,
-                    t => match t.split('/').collect::<Vec<_>>().as_slice() {
-                        ["", "case", label, "frames"] => Role::Frames(self.label(label)),
-                        ["", "case", label, "drive"] => Role::Drive(self.label(label)),
-                        _ => Role::Other,
-                    },
-                };
-                let id = usize::from(c.id);
-                if self.roles.len() <= id {
-                    self.roles.resize(id + 1, None);
-                }
-                self.roles[id] = Some(role);
-                if let Some(name) = self.schemas.get(&c.schema_id) {
-                    if !name.starts_with(PACKAGE) && self.rec.scene.is_none() {
-                        return Err(ReadStop::Fatal(Error::Invalid(format!(
-                            "{}: not a grainlogic recording (channel {} has schema {name:?}, expected {PACKAGE}.*)",
-                            self.path.display(),
-                            c.topic
-                        ))));
-                    }
-                }
-            }
+            mcap::records::Record::Schema { header, .. } => self.schema(header.id, &header.name),
+            mcap::records::Record::Channel(c) => self.channel(c.id, &c.topic, c.schema_id)?,
             _ => {}
         }
         Ok(())
     }
 
-    /// The records of a decompressed chunk.
-    fn chunk(&mut self, mut b: &[u8]) -> Result<(), ReadStop> {
-        while !b.is_empty() {
-            if b.len() < 9 {
-                return Err("a chunk ends inside a record".to_string().into());
-            }
-            let op = b[0];
-            let len = u64::from_le_bytes(b[1..9].try_into().expect("8 bytes"));
-            let body = usize::try_from(len)
-                .ok()
-                .and_then(|len| b.get(9..9 + len))
-                .ok_or_else(|| "a record runs past the end of its chunk".to_string())?;
-            b = &b[9 + body.len()..];
-            if op == mcap::records::op::MESSAGE {
-                // channel id (u16), sequence (u32), log and publish time (u64 each), data
-                if body.len() < 22 {
-                    return Err("a message record is too short".to_string().into());
-                }
-                let channel = u16::from_le_bytes([body[0], body[1]]);
-                self.message(channel, &body[22..])?;
-            } else {
-                let r = mcap::read::parse_record(op, body).map_err(|e| e.to_string())?;
-                self.record(&r)?;
+    fn schema(&mut self, id: u16, name: &str) {
+        self.schemas.insert(id, name.to_string());
+    }
+
+    fn channel(&mut self, id: u16, topic: &str, schema_id: u16) -> Result<(), ReadStop> {
+        let role = match topic {
+            topics::SCENE => Role::Scene,
+            topics::PACKING => Role::Packing,
+            topics::MODES => Role::Modes,
+            topics::EVALUATION => Role::Evaluation,
+            t => match t.split('/').collect::<Vec<_>>().as_slice() {
+                ["", "case", label, "frames"] => Role::Frames(self.label(label)),
+                ["", "case", label, "drive"] => Role::Drive(self.label(label)),
+                _ => Role::Other,
+            },
+        };
+        let id = usize::from(id);
+        if self.roles.len() <= id {
+            self.roles.resize(id + 1, None);
+        }
+        self.roles[id] = Some(role);
+        if let Some(name) = self.schemas.get(&schema_id) {
+            if !name.starts_with(PACKAGE) && self.rec.scene.is_none() {
+                return Err(ReadStop::Fatal(Error::Recording {
+                    path: self.path.display().to_string(),
+                    problem: RecordingProblem::Foreign(format!(
+                        "channel {topic} has schema {name:?}, expected {PACKAGE}.*"
+                    )),
+                }));
             }
         }
         Ok(())
     }
 
     fn message(&mut self, channel: u16, data: &[u8]) -> Result<(), ReadStop> {
+        if self.only.as_ref().is_some_and(|only| !only.contains(&channel)) {
+            return Ok(());
+        }
         let Some(&Some(role)) = self.roles.get(usize::from(channel)) else {
             return Err(format!("message {} names an unknown channel {channel}", self.rec.messages + 1).into());
         };
@@ -537,7 +620,10 @@ fn packed_field(b: &[u8], want: u64) -> Option<&[u8]> {
 
 /// A `Drive` message's packed `position` (field 4) and its `output`
 /// (field 6, a double), read without decoding the message; `None` when
-/// the encoding is not understood.
+/// the encoding is not understood. Measured against decoding each message
+/// with prost into one reused message: `analyse` of 20 full-rate
+/// recordings takes 0.90 times as long (median of 20 paired runs), so
+/// the analyser keeps this scan.
 fn drive_signals(b: &[u8]) -> Option<(&[u8], Option<f64>)> {
     let (mut position, mut output) = (None, None);
     for f in fields(b) {
