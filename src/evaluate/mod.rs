@@ -1,20 +1,30 @@
 //! One evaluation of a genome in a scene, computing only what the scene and
-//! the caller ask for.
+//! the caller ask for: the relaxation (shared where the genome cannot move
+//! it), the modes, the runs of the cases the fitness reads, their gains
+//! (`gains.rs`, read by the estimators of `measure.rs`), the fitness
+//! (`fitness.rs`), and on request the perturbed twin and the adaptive run.
+//! `batch.rs` evaluates several genomes together; `result.rs` is what an
+//! evaluation gives.
 
+mod batch;
 pub mod fitness;
 pub mod gains;
 pub mod measure;
+mod result;
+
+pub use result::{
+    Adaptive, Evaluation, Extremes, FitnessValue, Positions, RelaxInfo, Traces, Twin, Work, CHAOS_AMPLIFICATION,
+};
 
 use crate::error::Error;
 use crate::evaluate::measure::EstimatorSettings;
 use crate::physics::dynamics::{self, Observer, RunConfig, RunResult};
-use crate::physics::modes::{self, BandGap, Modes};
+use crate::physics::modes::{self, Modes};
 use crate::physics::relax::{self, Relaxed};
 use crate::physics::system::System;
 use crate::scene::genome::Genome;
 use crate::scene::{Case, Direction, Estimator, LoadedScene, Named, RelaxMethod, Scene, TimeStep};
 pub use gains::Gains;
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
@@ -23,156 +33,6 @@ use std::time::Instant;
 /// Lanes of the runs and relaxations that [`Evaluator::evaluate_many`]
 /// shares between evaluations (the width of the AVX2 force loop).
 const LANES: usize = 4;
-
-/// What an evaluation actually computed.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Work {
-    /// Relaxations run for this evaluation (0 when a shared one was reused).
-    pub relaxations: usize,
-    /// Input cases simulated (twin runs included).
-    pub cases: usize,
-    /// Symmetric eigensolves.
-    pub eigensolves: usize,
-    /// Time steps integrated, summed over cases.
-    pub steps: usize,
-}
-
-/// A fitness value with its name.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FitnessValue {
-    /// Fitness name, e.g. "and-ness".
-    pub name: String,
-    /// Its value (higher is better).
-    pub value: f64,
-}
-
-/// Positions.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Positions {
-    /// x by particle.
-    pub x: Vec<f64>,
-    /// y by particle.
-    pub y: Vec<f64>,
-}
-
-/// How the relaxation went.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RelaxInfo {
-    /// Method.
-    pub method: String,
-    /// Steps taken.
-    pub steps: usize,
-    /// Residual `sum |F|`.
-    pub residual: f64,
-    /// Whether it reached the tolerance.
-    pub converged: bool,
-}
-
-/// The perturbed-twin check of a chaotic response.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Twin {
-    /// Displacement applied to the relaxed packing (length).
-    pub eps: f64,
-    /// Largest relative change of a gain.
-    pub max_relative_change: f64,
-    /// `max_relative_change / (eps / D)`: how much the response amplifies
-    /// the perturbation. Of order 1-100 for a regular response.
-    pub amplification: f64,
-    /// Whether the evaluation is flagged chaotic (amplification above
-    /// [`CHAOS_AMPLIFICATION`]).
-    pub chaotic: bool,
-}
-
-/// The outcome of an adaptive run (`integration.tolerance`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Adaptive {
-    /// The tolerance asked for.
-    pub tolerance: f64,
-    /// Largest relative change of a gain between the last run and the one
-    /// half as long: the gains' estimated error.
-    pub error_estimate: f64,
-    /// Whether the error estimate is below the tolerance.
-    pub converged: bool,
-    /// Steps per case of the accepted run.
-    pub steps: usize,
-}
-
-/// Amplification above which an evaluation is flagged chaotic.
-pub const CHAOS_AMPLIFICATION: f64 = 1e6;
-
-/// Deepest contact overlap and closest wall approach seen in a case.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Extremes {
-    /// Largest `1 - r/D` of a contact.
-    pub max_overlap: f64,
-    /// Step at which it was seen (sampled every 256 steps).
-    pub max_overlap_step: usize,
-    /// The two disks of that contact.
-    #[serde(default)]
-    pub max_overlap_pair: [usize; 2],
-    /// Smallest `gap/R` of a disk to a wall (below 0: the centre crossed it).
-    pub min_wall_gap: f64,
-    /// Step at which it was seen.
-    pub min_wall_gap_step: usize,
-    /// The disk.
-    #[serde(default)]
-    pub min_wall_gap_disk: usize,
-}
-
-/// The result of one evaluation. Its JSON form is the interface of
-/// `grainlogic evaluate --format json`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Evaluation {
-    /// Scene name.
-    pub scene: String,
-    /// Preset name, if the scene is a preset.
-    pub preset: Option<String>,
-    /// The genome.
-    pub genome: String,
-    /// Drive frequency.
-    pub omega: f64,
-    /// Estimator used.
-    pub estimator: String,
-    /// Gains of the simulated cases.
-    pub gains: Gains,
-    /// The fitness.
-    pub fitness: FitnessValue,
-    /// The band gap, when modes were computed.
-    pub band_gap: Option<BandGap>,
-    /// Eigenfrequencies, when modes were computed.
-    pub eigenfrequencies: Option<Vec<f64>>,
-    /// The positions the dynamics started from.
-    pub relaxed: Positions,
-    /// How the relaxation went.
-    pub relaxation: RelaxInfo,
-    /// Time step used (0 when nothing was integrated).
-    pub dt: f64,
-    /// Steps per case.
-    pub steps: usize,
-    /// Per-case extremes, by case label.
-    pub extremes: BTreeMap<String, Extremes>,
-    /// The twin check, when asked for.
-    pub twin: Option<Twin>,
-    /// The adaptive run, when the scene sets a tolerance.
-    #[serde(default)]
-    pub adaptive: Option<Adaptive>,
-    /// What was computed.
-    pub work: Work,
-    /// Wall-clock time of the evaluation (seconds).
-    pub seconds: f64,
-    /// The simulated signals, when asked for (not serialized).
-    #[serde(skip)]
-    pub traces: Option<Traces>,
-}
-
-/// Signals kept for recording and plotting.
-#[derive(Debug, Clone, Default)]
-pub struct Traces {
-    /// Output coordinate per step, by case.
-    pub output: BTreeMap<Case, Vec<f64>>,
-    /// Modes, when computed.
-    pub modes: Option<Modes>,
-}
 
 /// What to compute besides what the scene's fitness reads.
 #[derive(Default)]
@@ -277,35 +137,6 @@ impl Evaluator {
         r.clone()
     }
 
-    /// [`Evaluator::relaxed`] for each of `systems`, with the work each
-    /// counts. Where the genome moves the equilibrium they relax four at a
-    /// time as the lanes of one run, each with the result it has alone.
-    fn relaxed_many(&self, systems: &[&System]) -> Vec<(Arc<Relaxed>, Work)> {
-        let alone = |s: &System| {
-            let mut work = Work::default();
-            (self.relaxed(s, &mut work), work)
-        };
-        let scene = self.scene();
-        if !scene.genome_moves_equilibrium() {
-            return systems.iter().map(|s| alone(s)).collect();
-        }
-        let (k, list) = (System::min_pair_k(scene), scene.integration.neighbor_list);
-        let mut out = Vec::with_capacity(systems.len());
-        for chunk in systems.chunks(LANES) {
-            // A short chunk fills its idle lanes with its first system.
-            let lanes: [&System; LANES] = std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]));
-            match (chunk.len() > 1).then(|| relax::relax_together(lanes, &scene.relaxation, k, list)).flatten() {
-                Some(relaxed) => {
-                    self.relaxations.fetch_add(chunk.len(), Ordering::Relaxed);
-                    let work = Work { relaxations: 1, ..Work::default() };
-                    out.extend(relaxed.into_iter().take(chunk.len()).map(|r| (Arc::new(r), work)));
-                }
-                None => out.extend(chunk.iter().map(|s| alone(s))),
-            }
-        }
-        out
-    }
-
     fn modes(
         &self,
         sys: &System,
@@ -329,99 +160,6 @@ impl Evaluator {
         }
         let setup = self.setup(genome, opts.modes, opts.keep_traces)?;
         self.complete(genome, setup, opts)
-    }
-
-    /// Evaluate genomes of this scene together, in their order, each with
-    /// default [`Options`]: the input cases of all of them are integrated as
-    /// the lanes of as few runs as possible (four lanes each, where one
-    /// evaluation of three cases leaves a lane idle), and where the genome
-    /// moves the equilibrium they relax four at a time in the same way
-    /// ([`relax::relax_together`]). Every result is the
-    /// one [`Evaluator::evaluate`] gives, bit for bit, except `seconds`,
-    /// which is the whole call's time divided by the number of genomes.
-    pub fn evaluate_many(&self, genomes: &[Genome]) -> Vec<Result<Evaluation, Error>> {
-        let t0 = Instant::now();
-        let mut out: Vec<Option<Result<Evaluation, Error>>> = genomes.iter().map(|_| None).collect();
-        // The evaluations that can share runs: cases to simulate, the
-        // scene's fixed-length run, the same time step.
-        let mut batch: Vec<(usize, Setup)> = Vec::new();
-        let mut systems = Vec::new();
-        for (k, g) in genomes.iter().enumerate() {
-            match self.system(g) {
-                Err(e) => out[k] = Some(Err(e)),
-                Ok(sys) => systems.push((k, sys)),
-            }
-        }
-        let relaxed = self.relaxed_many(&systems.iter().map(|(_, s)| s).collect::<Vec<_>>());
-        for ((k, sys), (relaxed, work)) in systems.into_iter().zip(relaxed) {
-            let g = &genomes[k];
-            match self.setup_relaxed(t0, sys, relaxed, work, false, false) {
-                Err(e) => out[k] = Some(Err(e)),
-                Ok(s) => {
-                    let joins = |first: &Setup| first.cfg.dt.to_bits() == s.cfg.dt.to_bits();
-                    let fits = !s.cases.is_empty()
-                        && self.scene().integration.tolerance.is_none()
-                        && batch.first().is_none_or(|(_, f)| joins(f));
-                    if fits {
-                        batch.push((k, s));
-                    } else {
-                        out[k] = Some(self.complete(g, s, Options::default()));
-                    }
-                }
-            }
-        }
-        let jobs: Vec<(usize, usize)> =
-            batch.iter().enumerate().flat_map(|(b, (_, s))| (0..s.cases.len()).map(move |c| (b, c))).collect();
-        let mut lanes: Vec<Vec<Option<dynamics::LaneResult>>> =
-            batch.iter().map(|(_, s)| vec![None; s.cases.len()]).collect();
-        let amplitude = self.scene().drive.amplitude;
-        for chunk in jobs.chunks(LANES) {
-            let spec = |&(b, c): &(usize, usize)| {
-                let s: &Setup = &batch[b].1;
-                dynamics::LaneSpec {
-                    sys: &s.sys,
-                    x0: &s.relaxed.x,
-                    y0: &s.relaxed.y,
-                    amps: case_amplitudes(s.cases[c], amplitude),
-                    label: s.cases[c].label(),
-                }
-            };
-            // A short last run fills its idle lanes with its first packing
-            // at rest, which never rebuilds a neighbour list.
-            let specs: [dynamics::LaneSpec<'_>; LANES] =
-                std::array::from_fn(|l| chunk.get(l).map(spec).unwrap_or_else(|| spec(&chunk[0]).at_rest()));
-            // A failed run leaves its evaluations to be repeated alone below,
-            // which reports the error of the one that fails.
-            if let Ok(mut run) = dynamics::run_lanes(specs, &batch[chunk[0].0].1.cfg, None) {
-                for (l, &(b, c)) in chunk.iter().enumerate() {
-                    lanes[b][c] = Some(std::mem::take(&mut run.lanes[l]));
-                }
-            }
-        }
-        for ((k, mut s), lanes) in batch.into_iter().zip(lanes) {
-            let g = &genomes[k];
-            let result = match lanes.into_iter().collect::<Option<Vec<_>>>() {
-                Some(lanes) => {
-                    s.work.cases += s.cases.len();
-                    s.work.steps += s.cases.len() * s.cfg.steps;
-                    self.measure(&s.relaxed, &s.cfg, &s.cases, &s.est, &lanes).and_then(|(gains, extremes)| {
-                        self.conclude(g, s, Simulated { gains, extremes, twin: None, adaptive: None, traces: None })
-                    })
-                }
-                None => self.complete(g, s, Options::default()),
-            };
-            out[k] = Some(result);
-        }
-        let share = t0.elapsed().as_secs_f64() / genomes.len().max(1) as f64;
-        out.into_iter()
-            .map(|r| {
-                let mut r = r.expect("every genome has a result");
-                if let Ok(e) = r.as_mut() {
-                    e.seconds = share;
-                }
-                r
-            })
-            .collect()
     }
 
     /// An evaluation up to its dynamics: the system, its relaxation, the

@@ -1,9 +1,9 @@
 //! Driven dynamics: velocity Verlet with prescribed input displacements.
 //!
 //! Up to four input cases are advanced together as lanes of one run (see
-//! [`crate::kernel`]), of one genome or of several genomes of a scene
+//! `kernel`), of one genome or of several genomes of a scene
 //! ([`run_lanes`]; each lane's result is the one it has in a run alone). The time loop is written once over the arithmetic of
-//! [`crate::simd`] and compiled for the portable baseline and with AVX2 and
+//! `simd` and compiled for the portable baseline and with AVX2 and
 //! FMA (four lanes in one register), and the faster one is chosen at run
 //! time; all perform the same IEEE operations in the same order (a fused
 //! multiply-add is one correctly rounded operation in each), so they give
@@ -132,7 +132,7 @@ pub struct RunResult {
 #[derive(Debug, Clone, Copy)]
 pub struct LaneSpec<'a> {
     /// The system (every lane of a run has the same particles, see
-    /// [`crate::physics::kernel::same_particles`]).
+    /// `kernel::same_particles`).
     pub sys: &'a System,
     /// Starting positions x (at rest).
     pub x0: &'a [f64],

@@ -23,7 +23,7 @@ pub fn contact_energy(k: f64, d: f64, r: f64) -> f64 {
 /// zero when not touching. Computed without branches (`1/r - 1/d` is
 /// negative exactly when the disks do not touch, and is clamped at 0) so
 /// that force loops vectorise; `T` is a number or a vector of them
-/// ([`Real`]).
+/// (`Real`).
 #[inline(always)]
 pub fn contact_force_factor<T: Real>(k_over_d: T, inv_d: T, r2: T) -> T {
     contact_force_factor_at(k_over_d, inv_d, T::splat(1.0) / r2.sqrt())

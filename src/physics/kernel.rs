@@ -6,7 +6,7 @@
 //! pairs serves all of them. Lanes may also belong to different genomes of one
 //! scene (a batch of evaluations): then they share the particles' sizes and
 //! the box, and each lane has its own masses, stiffnesses and packing. The loops are written once in the arithmetic of
-//! [`crate::simd`], and run in four-lane AVX2 registers, with FMA, when the
+//! [`crate::physics::simd`], and run in four-lane AVX2 registers, with FMA, when the
 //! CPU has them (with the same results, bit for bit, as the portable
 //! arithmetic). They are assembled from the scene's effects only: a system
 //! without a tether runs no tether code, one without walls no wall code.

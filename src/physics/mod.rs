@@ -4,8 +4,8 @@
 //!
 //! [`effects`] holds each effect's energy, force and Hessian once;
 //! [`system`] builds the disks and the box and sums the effects over them
-//! (the all-pairs reference); the force loop ([`kernel`]) and its vector
-//! arithmetic ([`simd`]) run the same definitions fast for the integrator
+//! (the all-pairs reference); the force loop (`kernel.rs`) and its vector
+//! arithmetic (`simd.rs`) run the same definitions fast for the integrator
 //! ([`dynamics`]) and the relaxers ([`relax`]); [`modes`] solves the
 //! Hessian's eigenproblem.
 

@@ -41,7 +41,7 @@ pub fn relax(sys: &System, params: &Relaxation, min_pair_k: f64, list: NeighborL
 
 /// Relax each of `systems` from its lattice sites, together: lane l's result
 /// is the one [`relax`] gives for `systems[l]`, bit for bit. The systems
-/// must have the same particles ([`same_particles`]); `None` if they do not.
+/// must have the same particles (`same_particles`); `None` if they do not.
 ///
 /// A lane stops when its residual falls below the tolerance, at the step
 /// cap, or when its residual leaves the finite numbers (a step too large

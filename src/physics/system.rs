@@ -26,7 +26,7 @@ impl Boundary {
     /// The minimum image of an x separation (identity if not periodic).
     /// Equal, bit for bit, to `dx - round(dx/lx)*lx` for `|dx| < 1.5 lx`.
     /// Written without branches so that loops over it vectorise; `T` is a
-    /// number or a vector of them ([`Real`]).
+    /// number or a vector of them (`Real`).
     #[inline(always)]
     pub fn wrap<T: Real>(&self, dx: T) -> T {
         let lx = T::splat(if self.periodic_x { self.lx } else { 0.0 });

@@ -278,11 +278,13 @@ fn summary(file: &mut std::fs::File) -> Option<mcap::Summary> {
 /// reader (which decompresses them and checks their CRCs). The mcap crate's
 /// indexed reader would pick the same chunks but checks no CRC. The
 /// trajectories' chunks are neither read nor decompressed. Against the
-/// hand-written reader of a mapped file this replaced, `analyse` of 20
-/// full-rate recordings takes 1.21 times as long (10.2 against 8.3 ms per
-/// file, whole process, median of 20 paired runs), the price of the CRC
-/// checks and size limits done by the library and of reading instead of
-/// mapping (a file truncated while it is read is an error, not a crash).
+/// hand-written reader of a mapped file this replaced, reading and
+/// analysing a full-rate recording takes 11.2 against 6.8 ms in process
+/// (`bench recording`, fastest of 5 passes, run back to back), and
+/// `analyse` of 20 such files 1.21 times as long as a whole process
+/// (median of 20 paired runs): the price of the library's CRC checks and
+/// size limits and of reading instead of mapping (a file truncated while
+/// it is read is an error, not a crash).
 fn chunks(
     file: &mut std::fs::File,
     summary: &mcap::Summary,
