@@ -17,6 +17,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
     }
+    remove_stale_temps(path);
     let tmp = temp_name(path);
     let mut f = std::fs::File::create(&tmp).map_err(|e| io_err(&tmp, e))?;
     f.write_all(bytes).map_err(|e| io_err(&tmp, e))?;
@@ -30,6 +31,34 @@ pub fn temp_name(path: &Path) -> std::path::PathBuf {
     let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
     name.push(format!(".{}.tmp", std::process::id()));
     path.with_file_name(name)
+}
+
+/// Remove what writers of `path` that were killed before their rename left
+/// behind: `NAME.PID.tmp` files of processes that no longer run. Called
+/// before each write of `path`, so that a killed run's temporary files go
+/// with the next run that writes the same target.
+pub fn remove_stale_temps(path: &Path) {
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else { return };
+    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    let prefix = format!("{}.", name.to_string_lossy());
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let file = e.file_name();
+        let pid = file.to_str().and_then(|f| f.strip_prefix(&prefix)?.strip_suffix(".tmp")?.parse::<u32>().ok());
+        if pid.is_some_and(|p| p != std::process::id() && !running(p)) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+/// Whether process `pid` still runs (where the system cannot tell, it is
+/// taken to run, and its files are kept).
+fn running(pid: u32) -> bool {
+    if cfg!(target_os = "linux") {
+        Path::new(&format!("/proc/{pid}")).exists()
+    } else {
+        true
+    }
 }
 
 /// Write a value as pretty JSON, atomically.
@@ -98,6 +127,28 @@ pub fn csv_field(s: &str) -> std::borrow::Cow<'_, str> {
 #[cfg(test)]
 mod tests {
     use super::csv_field;
+
+    #[test]
+    #[cfg(target_os = "linux")]
+    fn a_killed_writers_temporary_file_goes_with_the_next_write() {
+        let dir = std::env::temp_dir().join(format!("grainlogic-stale-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A process that has ended.
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let target = dir.join("summary.json");
+        let stale = dir.join(format!("summary.json.{dead}.tmp"));
+        let other = dir.join(format!("samples.jsonl.{dead}.tmp"));
+        for f in [&stale, &other] {
+            std::fs::write(f, b"partial").unwrap();
+        }
+        super::write_json(&target, &1).unwrap();
+        assert!(!stale.exists(), "the dead writer's file is removed");
+        assert!(other.exists(), "another target's file is left to its own writes");
+        assert!(target.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn csv_fields_are_quoted_only_when_they_must_be() {

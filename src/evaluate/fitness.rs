@@ -3,7 +3,7 @@
 use crate::error::Error;
 use crate::evaluate::gains::Gains;
 use crate::physics::modes::BandGap;
-use crate::scene::{Case, FitnessKind};
+use crate::scene::{Case, FitnessKind, Named};
 
 /// A ratio whose zero denominator gives a defined value: 0 when the
 /// numerator is 0 too, and `num / f64::MIN_POSITIVE` capped at `1e300`
@@ -29,10 +29,22 @@ pub fn xor_ness(g11: f64, g10: f64, g01: f64) -> f64 {
 }
 
 /// The fitness `kind` of a set of gains and a band gap; a gain or band gap
-/// the fitness reads and that is missing is an error.
+/// the fitness reads that is missing or not a finite number is an error, so
+/// that no NaN or infinity is ever ranked as a fitness.
 pub fn value(kind: FitnessKind, gains: &Gains, gap: Option<BandGap>) -> Result<f64, Error> {
-    let g = |c: Case| gains.require(c);
-    Ok(match kind {
+    let not_finite = |what: String, v: f64| Error::Numerical {
+        context: format!("the {} fitness", kind.name()),
+        message: format!("{what} is {v}, not a finite number"),
+    };
+    let g = |c: Case| {
+        let v = gains.require(c)?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(not_finite(format!("the gain {}", c.gain_key()), v))
+        }
+    };
+    let value = match kind {
         FitnessKind::AndNess => and_ness(g(Case::C11)?, g(Case::C10)?, g(Case::C01)?),
         FitnessKind::XorNess => xor_ness(g(Case::C11)?, g(Case::C10)?, g(Case::C01)?),
         FitnessKind::G11 => g(Case::C11)?,
@@ -40,5 +52,10 @@ pub fn value(kind: FitnessKind, gains: &Gains, gap: Option<BandGap>) -> Result<f
             gap.ok_or_else(|| Error::Invalid("no band gap (the modes were not computed or have one frequency)".into()))?
                 .width
         }
-    })
+    };
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(not_finite("its value".into(), value))
+    }
 }

@@ -49,6 +49,7 @@ impl Signals {
     pub fn of(rec: &Recording) -> Result<Signals, Error> {
         let e = rec.evaluation.as_ref().ok_or_else(|| missing(&rec.path, "/evaluation message"))?;
         let p = rec.packing.as_ref().ok_or_else(|| missing(&rec.path, "/packing message"))?;
+        check_packing(rec, p)?;
         let mut output = BTreeMap::new();
         for (label, s) in &rec.outputs {
             if s.iter().any(|v| v.is_nan()) {
@@ -62,6 +63,14 @@ impl Signals {
         }
         let mut inputs = BTreeMap::new();
         for (label, series) in &rec.inputs {
+            let frames = output.get(label).map_or(0, Vec::len);
+            if let Some(s) = series.iter().find(|s| s.len() != frames || s.iter().any(|v| !v.is_finite())) {
+                return Err(Error::Invalid(format!(
+                    "{}: case {label} has {} drive samples (some not finite) for {frames} output samples",
+                    rec.path.display(),
+                    s.len()
+                )));
+            }
             let amps = rec.amplitudes.get(label);
             let per: Vec<(Vec<f64>, f64)> = series
                 .iter()
@@ -73,6 +82,30 @@ impl Signals {
         let estimator = Estimator::from_name(&e.estimator).ok_or_else(|| {
             Error::Invalid(format!("{}: unknown estimator {:?} in /evaluation", rec.path.display(), e.estimator))
         })?;
+        // The recorded settings are checked as a scene's are: a value out
+        // of range would make the gains meaningless, not an error.
+        let bad = |field: &str, v: f64, must: &str| {
+            Error::Invalid(format!("{}: /evaluation {field} = {v} must be {must}", rec.path.display()))
+        };
+        for (field, v) in [("dt", e.dt), ("omega", e.omega)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(field, v, "a positive number"));
+            }
+        }
+        if !(e.window > 0.0 && e.window <= 1.0) {
+            return Err(bad("window", e.window, "in (0, 1]"));
+        }
+        if !(e.settle.is_finite() && e.settle >= 0.0) {
+            return Err(bad("settle", e.settle, "a non-negative number"));
+        }
+        for (label, a) in &rec.amplitudes {
+            if a.iter().any(|v| !(v.is_finite() && *v >= 0.0)) || !a.iter().any(|&v| v > 0.0) {
+                return Err(Error::Invalid(format!(
+                    "{}: case {label}'s drive amplitudes {a:?} must be non-negative numbers, one at least positive",
+                    rec.path.display()
+                )));
+            }
+        }
         Ok(Signals {
             output,
             inputs,
@@ -115,6 +148,42 @@ fn band_gap(m: &proto::BandGap) -> BandGap {
     BandGap { width: m.width, low: m.low, high: m.high }
 }
 
+/// The `/packing` and `/scene` messages agree with themselves: one value of
+/// each per disk, the ports among the disks, the genome one 0/1 per disk.
+fn check_packing(rec: &Recording, p: &proto::Packing) -> Result<(), Error> {
+    let n = p.x.len();
+    let bad = |what: String| Error::Invalid(format!("{}: /packing {what}", rec.path.display()));
+    for (name, len) in
+        [("y", p.y.len()), ("radius", p.radius.len()), ("mass", p.mass.len()), ("stiffness", p.stiffness.len())]
+    {
+        if len != n {
+            return Err(bad(format!("has {len} values of {name} for {n} disks")));
+        }
+    }
+    if n == 0 {
+        return Err(bad("has no disks".into()));
+    }
+    for &i in p.inputs.iter().chain([&p.output]) {
+        if i as usize >= n {
+            return Err(bad(format!("names port {i}, not one of its {n} disks")));
+        }
+    }
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    if !(finite(&p.x) && finite(&p.y) && finite(&p.radius) && p.lx.is_finite() && p.ly.is_finite()) {
+        return Err(bad("holds a value that is not a finite number".into()));
+    }
+    if let Some(s) = &rec.scene {
+        if s.genome.len() != n || !s.genome.bytes().all(|b| b == b'0' || b == b'1') {
+            return Err(Error::Invalid(format!(
+                "{}: /scene genome {:?} is not one 0/1 per disk ({n})",
+                rec.path.display(),
+                s.genome
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Recompute an evaluation from a recording: the same JSON keys as
 /// `evaluate`, with `work` all zero (nothing was simulated).
 pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Error> {
@@ -123,6 +192,9 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
     let e = rec.evaluation.as_ref().expect("checked by Signals::of");
     let scene = rec.scene.as_ref().expect("a recording has a scene");
     let omega = opts.omega.unwrap_or(sig.omega);
+    if !(omega.is_finite() && omega > 0.0) {
+        return Err(Error::Invalid(format!("the measurement frequency --omega {omega} must be a positive number")));
+    }
     let mut gains = Gains::new();
     for case in Case::ALL {
         if sig.output.contains_key(case.label()) {

@@ -90,9 +90,19 @@ impl FitnessExpr {
             .tree
             .eval_with_context(&ctx)
             .map_err(|e| Error::Invalid(format!("{}: --fitness {:?}: {e}", rec.path.display(), self.text)))?;
-        v.as_number().map_err(|e| {
+        let v = v.as_number().map_err(|e| {
             Error::Invalid(format!("{}: --fitness {:?} is not a number: {e}", rec.path.display(), self.text))
-        })
+        })?;
+        // A NaN or an infinity is never ranked (a name the recording lacks,
+        // such as band_gap without modes, reads as NaN).
+        if !v.is_finite() {
+            return Err(Error::Invalid(format!(
+                "{}: --fitness {:?} gives {v}, not a finite number (band_gap, gap_low and gap_high are NaN in a recording without modes)",
+                rec.path.display(),
+                self.text
+            )));
+        }
+        Ok(v)
     }
 }
 

@@ -267,6 +267,7 @@ impl Recorder {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?;
         }
+        crate::io::remove_stale_temps(path);
         let tmp = crate::io::temp_name(path);
         let file = std::fs::File::create(&tmp).map_err(|e| Error::Io { path: tmp.display().to_string(), source: e })?;
         // The mcap crate hands the level to zstd as `level as i32`, so a

@@ -73,6 +73,35 @@ impl Default for Scene {
     }
 }
 
+/// Upper bounds on the counts a scene or a flag may ask for: far above what
+/// a study needs, and below what would exhaust the memory or run for ever.
+pub mod limits {
+    /// Disks in a lattice.
+    pub const PARTICLES: usize = 4096;
+    /// Time steps of one case (its signals and drive table are kept whole:
+    /// 8 bytes a step each).
+    pub const STEPS: usize = 1 << 25;
+    /// Steps of a relaxation.
+    pub const RELAXATION_STEPS: usize = 100_000_000;
+    /// Members of a population.
+    pub const POPULATION: usize = 100_000;
+    /// Generations of an evolution.
+    pub const GENERATIONS: usize = 1_000_000;
+    /// Replicates of an evolution.
+    pub const REPLICATES: usize = 10_000;
+    /// Genomes of one random search (a larger search is split into shards).
+    pub const SAMPLES: usize = 10_000_000;
+
+    /// `name = v` within `max`, or a message naming both.
+    pub fn at_most(name: &str, v: usize, max: usize) -> Result<(), String> {
+        if v <= max {
+            Ok(())
+        } else {
+            Err(format!("`{name}` = {v} is above the largest supported, {max}"))
+        }
+    }
+}
+
 /// A scene value that is out of range or inconsistent with the others.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{message}")]
@@ -781,9 +810,10 @@ impl Scene {
         Ok(LoadedScene { scene, source: text, preset: None, origin: name_or_path.to_string() })
     }
 
-    /// Number of particles.
+    /// Number of particles (saturating: validation refuses a lattice whose
+    /// product overflows, or exceeds [`limits::PARTICLES`]).
     pub fn particles(&self) -> usize {
-        self.lattice.rows * self.lattice.columns
+        self.lattice.rows.saturating_mul(self.lattice.columns)
     }
 
     /// Check every value; the message names the key and the value.
@@ -794,6 +824,9 @@ impl Scene {
             } else {
                 Err(InvalidValue::new(key, format!("`{key}` must be a positive number, got {v}")))
             }
+        }
+        fn at_most(key: &str, v: usize, max: usize) -> Result<(), InvalidValue> {
+            limits::at_most(key, v, max).map_err(|message| InvalidValue::new(key, message))
         }
         fn non_negative(key: &str, v: f64) -> Result<(), InvalidValue> {
             if v.is_finite() && v >= 0.0 {
@@ -815,14 +848,20 @@ impl Scene {
                 format!("`lattice.columns` must be at least 2, got {}", l.columns),
             ));
         }
-        if self.particles() > 4096 {
-            return Err(InvalidValue::new(
-                "lattice.rows",
-                format!(
-                    "`lattice.rows` x `lattice.columns` = {} particles; at most 4096 are supported",
-                    self.particles()
-                ),
-            ));
+        match l.rows.checked_mul(l.columns) {
+            Some(n) if n <= limits::PARTICLES => {}
+            product => {
+                let count = product.map_or_else(|| "more than can be counted".to_string(), |n| n.to_string());
+                return Err(InvalidValue::new(
+                    "lattice.rows",
+                    format!(
+                        "`lattice.rows` x `lattice.columns` = {} x {} = {count} particles; at most {} are supported",
+                        l.rows,
+                        l.columns,
+                        limits::PARTICLES
+                    ),
+                ));
+            }
         }
         positive("lattice.spacing", l.spacing)?;
         non_negative("lattice.compression", l.compression)?;
@@ -878,7 +917,13 @@ impl Scene {
                 format!("`ports.output` = {} is also an input", self.ports.output),
             ));
         }
-        non_negative("drive.amplitude", self.drive.amplitude)?;
+        if self.needs_dynamics() {
+            // Gains divide by the inputs' amplitudes: a drive of zero would
+            // make every gain a division by zero.
+            positive("drive.amplitude", self.drive.amplitude)?;
+        } else {
+            non_negative("drive.amplitude", self.drive.amplitude)?;
+        }
         positive("drive.omega", self.drive.omega)?;
         match self.integration.dt {
             TimeStep::Fraction(f) => positive("integration.dt", f)?,
@@ -903,7 +948,10 @@ impl Scene {
                 format!("`integration.steps` must be at least 16, got {}", self.integration.steps),
             ));
         }
+        at_most("integration.steps", self.integration.steps, limits::STEPS)?;
+        at_most("integration.max_steps", self.integration.max_steps, limits::STEPS)?;
         let r = &self.relaxation;
+        at_most("relaxation.max_steps", r.max_steps, limits::RELAXATION_STEPS)?;
         positive("relaxation.tolerance", r.tolerance)?;
         positive("relaxation.sd_step", r.sd_step)?;
         positive("relaxation.fire_dt0", r.fire_dt0)?;
@@ -941,6 +989,11 @@ impl Scene {
                 format!("`search.population` must be at least 2, got {}", self.search.population),
             ));
         }
+        let sr = &self.search;
+        at_most("search.population", sr.population, limits::POPULATION)?;
+        at_most("search.generations", sr.generations, limits::GENERATIONS)?;
+        at_most("search.replicates", sr.replicates, limits::REPLICATES)?;
+        at_most("search.samples", sr.samples, limits::SAMPLES)?;
         if !(0.0..=1.0).contains(&self.search.mutation_rate) {
             return Err(InvalidValue::new(
                 "search.mutation_rate",

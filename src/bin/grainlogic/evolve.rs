@@ -4,6 +4,7 @@ use crate::progress::{Bars, ViewerObserver};
 use anyhow::Result;
 use clap::Parser;
 use grainlogic::output::{text, Format};
+use grainlogic::scene::limits;
 use grainlogic::search::{EvolveConfig, RecordPolicy};
 use grainlogic::viewer::{Target, Viewer};
 use grainlogic::{Evaluator, Scene};
@@ -78,6 +79,13 @@ pub fn run(a: Args) -> Result<ExitCode> {
     };
     if cfg.population < 2 || cfg.generations < 1 || cfg.replicates < 1 {
         anyhow::bail!("--population must be at least 2, --generations and --replicates at least 1");
+    }
+    for (flag, v, max) in [
+        ("--population", cfg.population, limits::POPULATION),
+        ("--generations", cfg.generations, limits::GENERATIONS),
+        ("--replicates", cfg.replicates, limits::REPLICATES),
+    ] {
+        limits::at_most(flag, v, max).map_err(anyhow::Error::msg)?;
     }
     eprintln!(
         "evolving {} with AFPO: {} replicates, P = {}, {} generations, seed {} -> {}",

@@ -3,6 +3,7 @@
 use crate::progress::Bars;
 use anyhow::Result;
 use grainlogic::output::{text, Format};
+use grainlogic::scene::limits;
 use grainlogic::{Evaluator, Scene};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -29,6 +30,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<ExitCode> {
     let ev = Evaluator::new(Scene::load(&a.scene)?);
     let n = a.samples.unwrap_or(ev.scene().search.samples);
+    limits::at_most("--samples", n, limits::SAMPLES).map_err(anyhow::Error::msg)?;
     let mut bars = Bars::new();
     let (records, summary) = grainlogic::search::random_search(&ev, n, a.seed, &mut bars);
     bars.finish();

@@ -1,0 +1,125 @@
+//! Bad input from the committed corpus (`tests/data/bad/`) and made on the
+//! spot: each is refused with an error that names the file, the key or flag
+//! and the value, a non-zero exit and no panic; no NaN is ranked.
+
+mod common;
+
+use common::Scratch;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn grainlogic(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_grainlogic")).args(args).output().expect("the binary runs")
+}
+
+/// The command fails, without a panic, and its error names every needle.
+fn fails_with(args: &[&str], needles: &[&str]) {
+    let out = grainlogic(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?} should fail with exit 2: {err}");
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: error should mention {n:?}: {err}");
+    }
+}
+
+/// The `# expect: a | b` line of a corpus file: what its error must name.
+fn expected(text: &str) -> Vec<String> {
+    let line = text.lines().find_map(|l| l.strip_prefix("# expect:")).expect("a corpus file says what it expects");
+    line.split('|').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect()
+}
+
+#[test]
+fn every_bad_scene_of_the_corpus_is_refused_naming_file_key_and_value() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/bad/scenes");
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    assert!(files.len() >= 15, "the corpus holds {} scenes", files.len());
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        let mut needles = expected(&text);
+        let name = f.file_name().unwrap().to_str().unwrap().to_string();
+        needles.push(name.clone());
+        // The library says it...
+        let err = grainlogic::Scene::load(f.to_str().unwrap()).expect_err(&name).to_string();
+        for n in &needles {
+            assert!(err.contains(n.as_str()), "{name}: error should mention {n:?}: {err}");
+        }
+        // ... and so does every command that takes a scene.
+        let path = f.to_str().unwrap();
+        let refs: Vec<&str> = needles.iter().map(String::as_str).collect();
+        fails_with(&["evaluate", "--scene", path], &refs);
+        fails_with(&["scene", "show", path], &refs);
+    }
+}
+
+#[test]
+fn counts_beyond_the_limits_are_refused_before_any_work() {
+    let d = Scratch::new("bad-counts");
+    let out = d.to_str().unwrap();
+    fails_with(&["random-search", "--samples", "18446744073709551615", "--out", out], &["--samples", "10000000"]);
+    fails_with(&["evolve", "--population", "18446744073709551615", "--out", out], &["--population", "100000"]);
+    fails_with(&["evolve", "--generations", "99999999999", "--out", out], &["--generations"]);
+    fails_with(&["evolve", "--replicates", "99999999999", "--out", out], &["--replicates"]);
+    fails_with(&["evaluate", "--tolerance", "nan"], &["--tolerance", "integration.tolerance", "NaN"]);
+    assert!(!d.join("samples.jsonl").exists(), "nothing was written");
+}
+
+#[test]
+fn recorded_values_out_of_range_and_non_finite_scores_are_refused() {
+    let d = Scratch::new("bad-recorded");
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/golden/golden-v1-drive-output.mcap");
+    let golden = golden.to_str().unwrap();
+    fails_with(&["analyse", golden, "--omega", "nan"], &["--omega", "NaN"]);
+    fails_with(&["analyse", golden, "--omega=-7", "--estimator", "lock-in"], &["--omega", "-7"]);
+    // A gate recording without modes: band_gap reads NaN and is not ranked.
+    let gate = d.join("gate.mcap");
+    let rec = grainlogic(&[
+        "evaluate",
+        "--scene",
+        "and-stiffness",
+        "--record",
+        gate.to_str().unwrap(),
+        "--record-every",
+        "100",
+    ]);
+    assert!(rec.status.success(), "{}", String::from_utf8_lossy(&rec.stderr));
+    let out = grainlogic(&["rescore", gate.to_str().unwrap(), "--fitness", "band_gap"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("not a finite number") && err.contains("gate.mcap"), "{err}");
+    for expr in ["1.0/0.0", "math::ln(-1)"] {
+        let out = grainlogic(&["rescore", golden, "--fitness", expr, "--format", "json"]);
+        let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_default();
+        assert!(rows.as_array().is_none_or(|r| r.is_empty()), "{expr} ranked: {rows}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("not a finite number"), "{expr}");
+    }
+}
+
+#[test]
+fn recordings_whose_messages_disagree_are_refused_by_the_analyser_and_the_replay() {
+    use grainlogic::recording::analyse::{analyse, AnalyseOptions};
+    use grainlogic::recording::Recording;
+    use grainlogic::viewer::EvaluationView;
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/golden/golden-v1-drive-output.mcap");
+    let good = Recording::read(&golden).unwrap();
+    assert!(analyse(&good, AnalyseOptions::default()).is_ok());
+    type Damage = Box<dyn Fn(&mut Recording)>;
+    let damaged: Vec<(&str, Damage)> = vec![
+        ("a port outside the packing", Box::new(|r| r.packing.as_mut().unwrap().output = 99)),
+        ("fewer radii than disks", Box::new(|r| r.packing.as_mut().unwrap().radius.truncate(3))),
+        ("fewer drive samples than output samples", Box::new(|r| r.inputs.get_mut("11").unwrap()[0].truncate(10))),
+        ("a NaN drive amplitude", Box::new(|r| r.amplitudes.get_mut("10").unwrap()[0] = f64::NAN)),
+        ("no input driven", Box::new(|r| r.amplitudes.get_mut("01").unwrap().iter_mut().for_each(|a| *a = 0.0))),
+        ("a window above 1", Box::new(|r| r.evaluation.as_mut().unwrap().window = 2.0)),
+        ("a window of 0", Box::new(|r| r.evaluation.as_mut().unwrap().window = 0.0)),
+        ("a genome that is not 0/1", Box::new(|r| r.scene.as_mut().unwrap().genome = "x".repeat(30))),
+    ];
+    for (what, damage) in damaged {
+        let mut rec = good.clone();
+        damage(&mut rec);
+        let err = analyse(&rec, AnalyseOptions::default()).expect_err(what).to_string();
+        assert!(err.contains("golden-v1-drive-output.mcap"), "{what}: {err}");
+        assert!(EvaluationView::from_recording(rec, None).is_err(), "{what}: replayed");
+    }
+}
