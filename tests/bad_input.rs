@@ -62,6 +62,15 @@ fn counts_beyond_the_limits_are_refused_before_any_work() {
     fails_with(&["evolve", "--generations", "99999999999", "--out", out], &["--generations"]);
     fails_with(&["evolve", "--replicates", "99999999999", "--out", out], &["--replicates"]);
     fails_with(&["evaluate", "--tolerance", "nan"], &["--tolerance", "integration.tolerance", "NaN"]);
+    fails_with(&["evaluate", "--tolerance", "-1e-3"], &["--tolerance", "integration.tolerance", "-0.001"]);
+    fails_with(&["evaluate", "--twin", "-1e-12"], &["--twin", "positive length", "-0.000000000001"]);
+    #[cfg(unix)]
+    {
+        let fifo = d.join("scene.toml");
+        if Command::new("mkfifo").arg(&fifo).status().is_ok_and(|s| s.success()) {
+            fails_with(&["evaluate", "--scene", fifo.to_str().unwrap()], &["scene.toml", "not a regular file"]);
+        }
+    }
     assert!(!d.join("samples.jsonl").exists(), "nothing was written");
 }
 
@@ -71,7 +80,7 @@ fn recorded_values_out_of_range_and_non_finite_scores_are_refused() {
     let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/golden/golden-v1-drive-output.mcap");
     let golden = golden.to_str().unwrap();
     fails_with(&["analyse", golden, "--omega", "nan"], &["--omega", "NaN"]);
-    fails_with(&["analyse", golden, "--omega=-7", "--estimator", "lock-in"], &["--omega", "-7"]);
+    fails_with(&["analyse", golden, "--omega", "-7", "--estimator", "lock-in"], &["--omega", "-7"]);
     // A gate recording without modes: band_gap reads NaN and is not ranked.
     let gate = d.join("gate.mcap");
     let rec = grainlogic(&[
@@ -122,4 +131,80 @@ fn recordings_whose_messages_disagree_are_refused_by_the_analyser_and_the_replay
         assert!(err.contains("golden-v1-drive-output.mcap"), "{what}: {err}");
         assert!(EvaluationView::from_recording(rec, None).is_err(), "{what}: replayed");
     }
+}
+
+#[test]
+fn edited_or_lost_checkpoints_are_refused_by_resume_and_nothing_is_deleted() {
+    let d = Scratch::new("bad-checkpoint");
+    let out = d.join("run");
+    let run = |extra: &[&str]| {
+        let mut args = vec!["evolve", "--scene", "and-stiffness", "--population", "6", "--generations", "6"];
+        args.extend(["--replicates", "1", "--seed", "3", "--out", out.to_str().unwrap()]);
+        args.extend(extra);
+        grainlogic(&args)
+    };
+    assert!(run(&["--stop-after", "2"]).status.success());
+    let rep = out.join("replicate-0");
+    let ckpt = rep.join("checkpoint.json");
+    let pristine = std::fs::read_to_string(&ckpt).unwrap();
+    let evaluations = std::fs::read_to_string(rep.join("evaluations.jsonl")).unwrap();
+    let edit = |f: &dyn Fn(&mut serde_json::Value)| {
+        let mut v: serde_json::Value = serde_json::from_str(&pristine).unwrap();
+        f(&mut v);
+        std::fs::write(&ckpt, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    };
+    let flip = |s: &str| {
+        s.chars()
+            .enumerate()
+            .map(|(i, c)| {
+                if i == 0 {
+                    if c == '0' {
+                        '1'
+                    } else {
+                        '0'
+                    }
+                } else {
+                    c
+                }
+            })
+            .collect::<String>()
+    };
+    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+    let edits: Vec<(&str, Edit)> = vec![
+        (
+            "a genome",
+            Box::new(move |v| {
+                let g = v["population"][0]["genome"].as_str().unwrap().to_string();
+                v["population"][0]["genome"] = flip(&g).into();
+            }),
+        ),
+        ("the generator", Box::new(|v| v["rng_word_pos"] = "12345".into())),
+        ("the generation", Box::new(|v| v["generation"] = 4.into())),
+    ];
+    for (what, e) in &edits {
+        edit(e.as_ref());
+        let o = run(&["--resume"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "an edited {what} resumed: {err}");
+        assert!(
+            err.contains("checkpoint.json") && err.contains("digest") && !err.contains("panicked"),
+            "{what}: {err}"
+        );
+        assert_eq!(std::fs::read_to_string(rep.join("evaluations.jsonl")).unwrap(), evaluations, "{what}");
+    }
+    // A lost checkpoint beside the results: an error, and the results stay.
+    std::fs::remove_file(&ckpt).unwrap();
+    let o = run(&["--resume"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("checkpoint.json") && err.contains("missing"), "{err}");
+    assert_eq!(std::fs::read_to_string(rep.join("evaluations.jsonl")).unwrap(), evaluations);
+    // A checkpoint of version 1, written before checkpoints had a digest,
+    // still resumes, to the end.
+    edit(&|v| {
+        v["version"] = 1.into();
+        v.as_object_mut().unwrap().remove("digest");
+    });
+    let o = run(&["--resume"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

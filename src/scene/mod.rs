@@ -751,6 +751,9 @@ pub const PRESETS: [(&str, &str); 5] = [
     ("bandgap-mass", include_str!("presets/bandgap-mass.toml")),
 ];
 
+/// The largest scene file read (a scene is a few kilobytes).
+const MAX_SCENE_BYTES: u64 = 1 << 20;
+
 /// The preset `cargo run --release` uses.
 pub const DEFAULT_PRESET: &str = "and-mass";
 
@@ -802,6 +805,19 @@ impl Scene {
                 origin: name_or_path.to_string(),
                 key: None,
                 message: format!("no such file, and not a preset name (presets: {})", names.join(", ")),
+            });
+        }
+        // A FIFO or a device would block the read or never end: only a
+        // regular file of a sane size is a scene.
+        let meta = std::fs::metadata(path).map_err(|e| Error::Io { path: name_or_path.to_string(), source: e })?;
+        if !meta.is_file() || meta.len() > MAX_SCENE_BYTES {
+            return Err(Error::Scene {
+                origin: name_or_path.to_string(),
+                key: None,
+                message: format!(
+                    "not a scene file (a regular file of at most {MAX_SCENE_BYTES} bytes; this is {})",
+                    if meta.is_file() { format!("{} bytes", meta.len()) } else { "not a regular file".into() }
+                ),
             });
         }
         let text =

@@ -377,6 +377,75 @@ pub struct Checkpoint {
     pub evaluated: usize,
     /// Wall time spent so far (seconds).
     pub seconds: f64,
+    /// A digest of everything above and of the run's identity (the scene
+    /// and the seed), written last; a checkpoint whose digest does not
+    /// match was edited or belongs to another run. Absent in version 1.
+    #[serde(default)]
+    pub digest: String,
+}
+
+/// The checkpoint format this build writes; version 1 (no digest) is still
+/// read.
+const CHECKPOINT_VERSION: u32 = 2;
+
+impl Checkpoint {
+    /// The digest of this checkpoint (its `digest` field aside) in a run of
+    /// `scene` (as TOML).
+    fn digest_in(&self, scene: &str) -> String {
+        let text = serde_json::to_string(&Checkpoint { digest: String::new(), ..self.clone() }).expect("serializable");
+        let mut h = crc32fast::Hasher::new();
+        h.update(scene.as_bytes());
+        h.update(&[0]);
+        h.update(text.as_bytes());
+        format!("crc32:{:08x}", h.finalize())
+    }
+
+    /// A checkpoint read from `path` that fits this run of `scene` (seed
+    /// `seed`, `population` members), or an error naming the file and what
+    /// does not fit.
+    fn check(self, path: &Path, scene: &Scene, seed: u64, population: usize) -> Result<Checkpoint, Error> {
+        let bad =
+            |what: String| Error::Invalid(format!("{}: {what}; use another --out or drop --resume", path.display()));
+        if self.seed != seed || self.scene != scene.name || self.population.len() != population {
+            return Err(bad(format!(
+                "this checkpoint is of another run (scene {}, seed {}, population {})",
+                self.scene,
+                self.seed,
+                self.population.len()
+            )));
+        }
+        match self.version {
+            1 => {}
+            CHECKPOINT_VERSION => {
+                if self.digest != self.digest_in(&scene.to_toml()) {
+                    return Err(bad(format!(
+                        "the checkpoint's digest {:?} does not match its content and this scene: it was edited, \
+                         damaged, or written for another version of the scene",
+                        self.digest
+                    )));
+                }
+            }
+            v => return Err(bad(format!("checkpoint version {v}; this build reads 1 and {CHECKPOINT_VERSION}"))),
+        }
+        if self.log.len() != self.generation + 1 || self.generation >= self.generations.max(1) {
+            return Err(bad(format!(
+                "generation {} with {} log lines of {} generations does not add up",
+                self.generation,
+                self.log.len(),
+                self.generations
+            )));
+        }
+        for (k, m) in self.population.iter().enumerate() {
+            Genome::parse(&m.genome, scene).map_err(|e| bad(format!("member {k}: {e}")))?;
+            if !m.fitness.is_finite() || m.id >= self.next_id {
+                return Err(bad(format!(
+                    "member {k} has fitness {} and id {} (next id {})",
+                    m.fitness, m.id, self.next_id
+                )));
+            }
+        }
+        Ok(self)
+    }
 }
 
 fn rng_state(rng: &ChaCha8Rng) -> (String, String) {
@@ -520,17 +589,18 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
         let scene = self.ev.scene().clone();
         let t0 = Instant::now();
         let mut prior = 0.0;
+        let results = ["evaluations.jsonl", "log.jsonl", "population.json"].map(|f| dir.join(f));
+        if cfg.resume && !ckpt_path.exists() && results.iter().any(|f| f.exists()) {
+            return Err(Error::Invalid(format!(
+                "{}: missing, beside the results of an earlier run in {}; drop --resume to start over \
+                 (which replaces them)",
+                ckpt_path.display(),
+                dir.display()
+            )));
+        }
         let mut state = if cfg.resume && ckpt_path.exists() {
             let c: Checkpoint = io::read_json(&ckpt_path)?;
-            if c.seed != seed || c.scene != scene.name || c.population.len() != cfg.population {
-                return Err(Error::Invalid(format!(
-                    "{}: this checkpoint is of another run (scene {}, seed {}, population {}); use another --out or drop --resume",
-                    ckpt_path.display(),
-                    c.scene,
-                    c.seed,
-                    c.population.len()
-                )));
-            }
+            let c = c.check(&ckpt_path, &scene, seed, cfg.population)?;
             let path = dir.join("evaluations.jsonl");
             let mut done: Vec<Record> = io::read_jsonl(&path)?;
             if done.len() < c.evaluated {
@@ -542,15 +612,30 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
                 )));
             }
             done.truncate(c.evaluated);
-            io::write_jsonl(&path, &done)?;
-            for rec in done {
+            for (k, rec) in done.iter().enumerate() {
+                Genome::parse(&rec.genome, &scene).map_err(|e| {
+                    Error::Invalid(format!("{}: line {}: {e}; drop --resume to start over", path.display(), k + 1))
+                })?;
+            }
+            for rec in done.iter().cloned() {
                 self.order.push(rec.genome.clone());
                 self.cache.insert(rec.genome.clone(), rec);
             }
+            if let Some(m) = c.population.iter().find(|m| !self.cache.contains_key(&m.genome)) {
+                return Err(Error::Invalid(format!(
+                    "{}: holds no evaluation of the checkpoint's member {}; drop --resume to start over",
+                    path.display(),
+                    m.genome
+                )));
+            }
+            io::write_jsonl(&path, &done)?;
             prior = c.seconds;
             c
         } else {
-            // A fresh run: forget any earlier run's evaluations in this folder.
+            // A fresh run replaces an earlier one in this folder, and says so.
+            if results.iter().any(|f| f.exists()) {
+                eprintln!("replicate {r}: starting over in {}, replacing the earlier run's files", dir.display());
+            }
             let _ = std::fs::remove_file(dir.join("evaluations.jsonl"));
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let mut next_id = 0;
@@ -560,7 +645,7 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
             obs.generation(r, &log, cfg.generations);
             let (rs, rp) = rng_state(&rng);
             let c = Checkpoint {
-                version: 1,
+                version: CHECKPOINT_VERSION,
                 scene: scene.name.clone(),
                 seed,
                 generations: cfg.generations,
@@ -572,6 +657,7 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
                 log: vec![log],
                 evaluated: 0,
                 seconds: 0.0,
+                digest: String::new(),
             };
             self.save(&dir, c, prior, t0)?
         };
@@ -620,6 +706,8 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
         io::append_jsonl(&dir.join("evaluations.jsonl"), &fresh)?;
         c.evaluated = self.order.len();
         io::write_jsonl(&dir.join("log.jsonl"), &c.log)?;
+        c.version = CHECKPOINT_VERSION;
+        c.digest = c.digest_in(&self.ev.scene().to_toml());
         io::write_json(&dir.join("checkpoint.json"), &c)?;
         Ok(c)
     }

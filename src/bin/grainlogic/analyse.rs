@@ -14,7 +14,7 @@ pub struct Args {
     #[arg(required = true)]
     files: Vec<PathBuf>,
     /// Measure the output at this angular frequency instead of the drive's.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     omega: Option<f64>,
     /// Estimator (default: the recording's).
     #[arg(long, value_enum)]

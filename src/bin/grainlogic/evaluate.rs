@@ -25,7 +25,7 @@ pub struct Args {
     /// a gain, flagging the evaluation chaotic when that change over
     /// EPS/D exceeds 1e6. A response that jumps changes by about the same
     /// amount whatever EPS, so a large EPS can hide it.
-    #[arg(long, value_name = "EPS")]
+    #[arg(long, value_name = "EPS", allow_hyphen_values = true)]
     twin: Option<f64>,
     /// Output format.
     #[arg(long, value_enum, default_value = "text")]
@@ -35,7 +35,7 @@ pub struct Args {
     record: Option<PathBuf>,
     /// Adaptive mode: automatic time step, and the run doubled until the
     /// lock-in gains change by less than TOL (relative).
-    #[arg(long, value_name = "TOL")]
+    #[arg(long, value_name = "TOL", allow_hyphen_values = true)]
     tolerance: Option<f64>,
     /// Show the evaluation in Rerun: save:FILE.rrd, spawn, connect or connect:URL.
     #[arg(long, value_name = "TARGET")]
