@@ -74,14 +74,24 @@ pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, Error> {
     serde_json::from_str(&text).map_err(|e| Error::Invalid(format!("{}: not the expected JSON: {e}", path.display())))
 }
 
-/// Write values as JSON lines, atomically.
-pub fn write_jsonl<T: Serialize>(path: &Path, values: &[T]) -> Result<(), Error> {
+/// Values as JSON lines, one value a line.
+pub fn jsonl<T: Serialize>(values: &[T]) -> String {
     let mut text = String::new();
     for v in values {
         text.push_str(&serde_json::to_string(v).expect("serializable"));
         text.push('\n');
     }
-    write_atomic(path, text.as_bytes())
+    text
+}
+
+/// Write values as JSON lines, atomically.
+pub fn write_jsonl<T: Serialize>(path: &Path, values: &[T]) -> Result<(), Error> {
+    write_atomic(path, jsonl(values).as_bytes())
+}
+
+/// The digest by which a file written last names a file written before it.
+pub fn digest(bytes: &[u8]) -> String {
+    format!("crc32:{:08x}", crc32fast::hash(bytes))
 }
 
 /// Read JSON lines, naming the file and line in any error.

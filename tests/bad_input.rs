@@ -208,3 +208,19 @@ fn edited_or_lost_checkpoints_are_refused_by_resume_and_nothing_is_deleted() {
     let o = run(&["--resume"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+#[test]
+fn a_random_search_whose_files_were_not_written_together_is_refused() {
+    let d = Scratch::new("bad-random-set");
+    let out = d.join("rs");
+    let run =
+        grainlogic(&["random-search", "--scene", "and-stiffness", "--samples", "8", "--out", out.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(grainlogic(&["report", out.to_str().unwrap()]).status.success());
+    // As if a later run had been killed after writing its samples and
+    // before its summary.
+    let samples = out.join("samples.jsonl");
+    let text = std::fs::read_to_string(&samples).unwrap();
+    std::fs::write(&samples, text.lines().skip(1).map(|l| format!("{l}\n")).collect::<String>()).unwrap();
+    fails_with(&["report", out.to_str().unwrap()], &["samples.jsonl", "summary.json", "interrupted"]);
+}

@@ -151,6 +151,11 @@ pub struct RandomSummary {
     pub failures: usize,
     /// Wall time (seconds).
     pub seconds: f64,
+    /// The digest of the `samples.jsonl` written with this summary: the
+    /// summary is written last, so a folder whose two files disagree was
+    /// left by an interrupted write. Absent in files written before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub samples_digest: Option<String>,
 }
 
 /// Random search: `samples` genomes drawn from `seed`, evaluated in parallel.
@@ -190,6 +195,7 @@ pub fn summarize(scene: &Scene, seed: u64, records: &[Record], seconds: f64) -> 
         best,
         failures: records.iter().filter(|r| r.failed.is_some()).count(),
         seconds,
+        samples_digest: None,
     }
 }
 

@@ -7,12 +7,38 @@ use crate::output::plot;
 use crate::search::{DesignFile, EvolveSummary, GenerationLog, RandomSummary, Record};
 use std::path::{Path, PathBuf};
 
-/// Write a random search's files: `samples.jsonl`, `summary.json` and the
-/// histogram (`histogram.svg`, `histogram.png`).
-pub fn write_random_search(dir: &Path, records: &[Record], summary: &RandomSummary) -> Result<(), Error> {
-    io::write_jsonl(&dir.join("samples.jsonl"), records)?;
-    io::write_json(&dir.join("summary.json"), summary)?;
-    plot::random_histogram(dir, records, summary)
+/// Write a random search's files: `samples.jsonl`, the histogram
+/// (`histogram.svg`, `histogram.png`) and, last, `summary.json`, which
+/// holds the digest of the samples it was written with: a write killed
+/// part-way leaves files that [`read_random_search`] finds disagree.
+/// Returns the summary as written.
+pub fn write_random_search(dir: &Path, records: &[Record], summary: &RandomSummary) -> Result<RandomSummary, Error> {
+    let samples = io::jsonl(records);
+    io::write_atomic(&dir.join("samples.jsonl"), samples.as_bytes())?;
+    let summary = RandomSummary { samples_digest: Some(io::digest(samples.as_bytes())), ..summary.clone() };
+    plot::random_histogram(dir, records, &summary)?;
+    io::write_json(&dir.join("summary.json"), &summary)?;
+    Ok(summary)
+}
+
+/// A random search's `summary.json` and `samples.jsonl`, read back, or an
+/// error if they were not written together.
+pub fn read_random_search(dir: &Path) -> Result<(RandomSummary, Vec<Record>), Error> {
+    let summary: RandomSummary = io::read_json(&dir.join("summary.json"))?;
+    let path = dir.join("samples.jsonl");
+    let bytes = std::fs::read(&path).map_err(|e| Error::Io { path: path.display().to_string(), source: e })?;
+    if let Some(d) = &summary.samples_digest {
+        if *d != io::digest(&bytes) {
+            return Err(Error::Invalid(format!(
+                "{}: not the samples {} was written with (digest {} against {d}): a write was interrupted; \
+                 run the search again",
+                path.display(),
+                dir.join("summary.json").display(),
+                io::digest(&bytes)
+            )));
+        }
+    }
+    Ok((summary, io::read_jsonl(&path)?))
 }
 
 /// Redraw every figure of a run folder (a random search, an evolution, or a
@@ -41,8 +67,7 @@ fn collect(dir: &Path) -> Result<Vec<PathBuf>, Error> {
     }
     let summary = dir.join("summary.json");
     if dir.join("samples.jsonl").exists() && summary.exists() {
-        let s: RandomSummary = io::read_json(&summary)?;
-        let records: Vec<Record> = io::read_jsonl(&dir.join("samples.jsonl"))?;
+        let (s, records) = read_random_search(dir)?;
         plot::random_histogram(dir, &records, &s)?;
         written.extend(["histogram.svg", "histogram.png"].map(|f| dir.join(f)));
     } else if summary.exists() {

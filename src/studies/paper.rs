@@ -90,7 +90,7 @@ pub fn run(cfg: &PaperConfig, obs: &mut dyn Observer) -> Result<Vec<ExperimentRe
         let samples = if cfg.quick { s.samples / 25 } else { s.samples };
         let dir = cfg.out.join(&exp.preset);
         let (records, random) = search::random_search(&ev, samples, seed, obs);
-        super::figures::write_random_search(&dir.join("random"), &records, &random)?;
+        let random = super::figures::write_random_search(&dir.join("random"), &records, &random)?;
         let ecfg = EvolveConfig {
             population: if cfg.quick { 10 } else { s.population },
             generations: if cfg.quick { 10 } else { s.generations },

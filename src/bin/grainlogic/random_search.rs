@@ -35,7 +35,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
     let (records, summary) = grainlogic::search::random_search(&ev, n, a.seed, &mut bars);
     bars.finish();
     let out = a.out.unwrap_or_else(|| PathBuf::from(format!("out/random-{}", ev.scene().name)));
-    grainlogic::studies::figures::write_random_search(&out, &records, &summary)?;
+    let summary = grainlogic::studies::figures::write_random_search(&out, &records, &summary)?;
     match a.format {
         Format::Json => println!("{}", serde_json::to_string_pretty(&summary)?),
         Format::Text => print!("{}", text::random_search(&summary, &out)),
