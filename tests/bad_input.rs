@@ -224,3 +224,35 @@ fn a_random_search_whose_files_were_not_written_together_is_refused() {
     std::fs::write(&samples, text.lines().skip(1).map(|l| format!("{l}\n")).collect::<String>()).unwrap();
     fails_with(&["report", out.to_str().unwrap()], &["samples.jsonl", "summary.json", "interrupted"]);
 }
+
+/// The lines of a corpus table: tab-separated fields, `#` lines skipped.
+fn table(name: &str) -> Vec<Vec<String>> {
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/bad").join(name)).unwrap();
+    text.lines()
+        .filter(|l| !l.starts_with('#') && !l.is_empty())
+        .map(|l| l.split('\t').map(String::from).collect())
+        .collect()
+}
+
+fn needles(field: &str) -> Vec<&str> {
+    field.split('|').map(str::trim).filter(|s| !s.is_empty()).collect()
+}
+
+#[test]
+fn every_bad_genome_and_expression_of_the_corpus_is_refused_clearly() {
+    let genomes = table("genomes.tsv");
+    assert!(genomes.len() >= 6);
+    for row in &genomes {
+        let (scene, genome) = (row[0].as_str(), row[1].as_str());
+        let mut want = needles(&row[2]);
+        want.push(genome.trim());
+        fails_with(&["evaluate", "--scene", scene, "--genome", genome], &want);
+    }
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/golden/golden-v1-drive-output.mcap");
+    let expressions = table("expressions.tsv");
+    assert!(expressions.len() >= 8);
+    for row in &expressions {
+        fails_with(&["rescore", golden.to_str().unwrap(), "--fitness", &row[0]], &needles(&row[1]));
+    }
+}
