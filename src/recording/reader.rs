@@ -106,7 +106,6 @@ impl Recording {
         if file.read_exact(&mut magic).is_err() || magic != *mcap::MAGIC {
             return Err(fail(RecordingProblem::NotMcap));
         }
-        file.rewind().map_err(io)?;
         let mut reading = Reading::new(path, keep_frames);
         // The signals alone: only the chunks that hold them, chosen by
         // topic from the file's own index, go through the reader. A file
@@ -126,6 +125,8 @@ impl Recording {
                 ended
             }
             None => {
+                // From the start (the magic was read, the index may have been
+                // looked for at the end).
                 file.rewind().map_err(io)?;
                 pass(true, &mut file, &mut reading)?
             }

@@ -4,7 +4,7 @@
 use super::analyse::{analyse, AnalyseOptions, Signals};
 use super::Recording;
 use crate::error::Error;
-use crate::evaluate::Gains;
+use crate::evaluate::{Evaluation, Gains};
 use crate::scene::Case;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -48,10 +48,15 @@ impl FitnessExpr {
 
     /// Evaluate on one recording.
     pub fn eval(&self, rec: &Recording) -> Result<f64, Error> {
+        self.eval_on(rec, &analyse(rec, AnalyseOptions::default())?)
+    }
+
+    /// Evaluate on one recording whose analysis (with its own settings) is
+    /// `base`.
+    fn eval_on(&self, rec: &Recording, base: &Evaluation) -> Result<f64, Error> {
         use evalexpr::{ContextWithMutableFunctions, ContextWithMutableVariables, Function, HashMapContext, Value};
         let sig = Arc::new(Signals::of(rec)?);
         let mut ctx = HashMapContext::<evalexpr::DefaultNumericTypes>::new();
-        let base = analyse(rec, AnalyseOptions::default())?;
         let g = |c: Case| base.gains.get(c).unwrap_or(f64::NAN);
         let gap = base.band_gap;
         let values = [
@@ -132,8 +137,8 @@ pub fn rescore(files: &[PathBuf], expr: &FitnessExpr) -> (Vec<Scored>, Vec<Strin
         .par_iter()
         .map(|f| {
             let rec = Recording::read_signals(f)?;
-            let value = expr.eval(&rec)?;
             let base = analyse(&rec, AnalyseOptions::default())?;
+            let value = expr.eval_on(&rec, &base)?;
             Ok(Scored {
                 rank: 0,
                 value,
