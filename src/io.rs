@@ -94,6 +94,85 @@ pub fn digest(bytes: &[u8]) -> String {
     format!("crc32:{:08x}", crc32fast::hash(bytes))
 }
 
+/// The digests of the files under `dir` (recursively, temporary files
+/// aside) whose relative paths (`/` separators) `keep` accepts, by those
+/// paths: what a file written last records of the files written before it.
+pub fn manifest(dir: &Path, keep: impl Fn(&str) -> bool) -> Result<std::collections::BTreeMap<String, String>, Error> {
+    let mut files = std::collections::BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).map_err(|e| io_err(&d, e))? {
+            let path = e.map_err(|e| io_err(&d, e))?.path();
+            let meta = std::fs::symlink_metadata(&path).map_err(|e| io_err(&path, e))?;
+            if meta.is_dir() {
+                stack.push(path);
+            } else if meta.is_file() && !path.extension().is_some_and(|x| x == "tmp") {
+                let rel = path.strip_prefix(dir).unwrap_or(&path);
+                let rel: Vec<String> = rel.components().map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
+                let rel = rel.join("/");
+                if keep(&rel) {
+                    let bytes = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
+                    files.insert(rel, digest(&bytes));
+                }
+            }
+        }
+    }
+    Ok(files)
+}
+
+/// Check that every file a manifest (written in `owner`) names under `dir`
+/// is there with the digest it was written with.
+pub fn check_manifest(
+    dir: &Path,
+    files: &std::collections::BTreeMap<String, String>,
+    owner: &Path,
+) -> Result<(), Error> {
+    for (rel, want) in files {
+        if rel.split('/').any(|c| c == ".." || c.is_empty()) || Path::new(rel).is_absolute() {
+            return Err(Error::Invalid(format!(
+                "{}: files: {rel:?} is not a path inside {}",
+                owner.display(),
+                dir.display()
+            )));
+        }
+        let path = dir.join(rel);
+        let got = match std::fs::read(&path) {
+            Ok(bytes) => digest(&bytes),
+            Err(e) => {
+                return Err(Error::Invalid(format!(
+                    "{}: missing ({e}), though {} was written with it: the run's files are not one set; \
+                     run it again",
+                    path.display(),
+                    owner.display()
+                )))
+            }
+        };
+        if got != *want {
+            return Err(Error::Invalid(format!(
+                "{}: not the file {} was written with (digest {got} against {want}): the run's files are \
+                 not one set; run it again",
+                path.display(),
+                owner.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Remove a run's completion mark (the file it writes last) before the run
+/// rewrites its folder, saying so: until the new mark is written, the folder
+/// reads as unfinished rather than as the earlier run.
+pub fn unpublish(mark: &Path) -> Result<(), Error> {
+    match std::fs::remove_file(mark) {
+        Ok(()) => {
+            eprintln!("{}: removed; it is written again when this run ends", mark.display());
+            Ok(())
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(io_err(mark, e)),
+    }
+}
+
 /// Read JSON lines, naming the file and line in any error.
 pub fn read_jsonl<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, Error> {
     let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;

@@ -251,6 +251,27 @@ fn report_redraws_figures_from_files_alone() {
     }
     let bad = Command::new(bin()).args(["report", "/no/such/run"]).output().unwrap();
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("/no/such/run"));
+    // summary.json is the run's manifest: a replicate file that is not the
+    // one it was written with (a later run killed part-way, an edit) is named.
+    let log = d.join("replicate-1/log.jsonl");
+    let mut text = std::fs::read_to_string(&log).unwrap();
+    text.push_str(&text.lines().last().unwrap().to_string());
+    text.push('\n');
+    std::fs::write(&log, text).unwrap();
+    let st = Command::new(bin()).arg("report").arg(&d).output().unwrap();
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(!st.status.success() && err.contains("replicate-1/log.jsonl") && err.contains("summary.json"), "{err}");
+    // A new run into the folder takes the completion mark away first.
+    let st = Command::new(bin())
+        .args(["evolve", "--scene", "and-stiffness", "--population", "6", "--generations", "3", "--stop-after", "1"])
+        .arg("--replicates")
+        .arg("1")
+        .arg("--out")
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(!d.join("summary.json").exists(), "an unfinished run leaves no summary");
 }
 
 /// An evaluation's JSON without its wall-clock time.

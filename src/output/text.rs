@@ -172,8 +172,12 @@ pub fn evolution(summary: &EvolveSummary, out: &Path) -> String {
     if let Some(gap) = &b.band_gap {
         let _ = writeln!(t, "  band gap {:.6} ({:.4} to {:.4})", gap.width, gap.low, gap.high);
     }
-    let _ = writeln!(t, "files: {}/summary.json, replicate-*/log.jsonl, population.json, best.json", out.display());
-    let _ = writeln!(t, "figures: grainlogic report {}", out.display());
+    if summary.replicates.iter().all(|r| r.generations >= summary.generations) {
+        let _ = writeln!(t, "files: {}/summary.json, replicate-*/log.jsonl, population.json, best.json", out.display());
+        let _ = writeln!(t, "figures: grainlogic report {}", out.display());
+    } else {
+        let _ = writeln!(t, "stopped early: continue with --resume --out {}", out.display());
+    }
     t
 }
 

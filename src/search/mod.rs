@@ -736,12 +736,20 @@ pub struct EvolveSummary {
     pub replicates: Vec<ReplicateResult>,
     /// The best over all replicates.
     pub best: Record,
+    /// The digest of each data file of the replicates' folders (figures
+    /// aside), by path relative to the run's folder. `summary.json` is
+    /// written last: `report` refuses a folder whose files disagree with it.
+    /// Empty in summaries written before it was recorded.
+    #[serde(default)]
+    pub files: BTreeMap<String, String>,
 }
 
 /// Run every replicate of an evolution, write `summary.json` and each
 /// replicate's best design in full (`best.json`, with its signals).
 pub fn evolve(ev: &Evaluator, cfg: &EvolveConfig, obs: &mut dyn Observer) -> Result<EvolveSummary, Error> {
     let algo = Afpo { population: cfg.population, mutation_rate: ev.scene().search.mutation_rate };
+    let mark = cfg.out.join("summary.json");
+    io::unpublish(&mark)?;
     let mut results = Vec::new();
     for r in 0..cfg.replicates {
         let mut evo = Evolution::new(ev, algo.clone());
@@ -779,8 +787,15 @@ pub fn evolve(ev: &Evaluator, cfg: &EvolveConfig, obs: &mut dyn Observer) -> Res
         seed: cfg.seed,
         replicates: results,
         best,
+        files: BTreeMap::new(),
     };
-    io::write_json(&cfg.out.join("summary.json"), &summary)?;
+    let ours: Vec<String> = (0..cfg.replicates).map(|r| format!("replicate-{r}/")).collect();
+    let data = |rel: &str| ours.iter().any(|p| rel.starts_with(p)) && !rel.ends_with(".svg") && !rel.ends_with(".png");
+    let summary = EvolveSummary { files: io::manifest(&cfg.out, data)?, ..summary };
+    // A run stopped early (`stop_after`) is unfinished: no completion mark.
+    if summary.replicates.iter().all(|r| r.generations >= cfg.generations) {
+        io::write_json(&mark, &summary)?;
+    }
     Ok(summary)
 }
 

@@ -72,6 +72,7 @@ fn collect(dir: &Path) -> Result<Vec<PathBuf>, Error> {
         written.extend(["histogram.svg", "histogram.png"].map(|f| dir.join(f)));
     } else if summary.exists() {
         let s: EvolveSummary = io::read_json(&summary)?;
+        io::check_manifest(dir, &s.files, &summary)?;
         written.extend(evolution_figures(dir, &s)?);
     }
     let mut subdirs: Vec<PathBuf> = std::fs::read_dir(dir)

@@ -80,6 +80,10 @@ pub struct ExperimentResult {
 /// Run all five experiments and write `results.md` and `results.json`.
 pub fn run(cfg: &PaperConfig, obs: &mut dyn Observer) -> Result<Vec<ExperimentResult>, Error> {
     let t0 = Instant::now();
+    // results.json is written last: while this run goes on, the folder reads
+    // as unfinished, not as an earlier run's.
+    let mark = cfg.out.join("results.json");
+    io::unpublish(&mark)?;
     let mut results = Vec::new();
     for (k, exp) in experiments().into_iter().enumerate() {
         let t = Instant::now();
@@ -104,9 +108,9 @@ pub fn run(cfg: &PaperConfig, obs: &mut dyn Observer) -> Result<Vec<ExperimentRe
         let evolved = search::evolve(&ev, &ecfg, obs)?;
         results.push(ExperimentResult { experiment: exp, random, evolved, seconds: t.elapsed().as_secs_f64() });
     }
-    io::write_json(&cfg.out.join("results.json"), &results)?;
     let md = results_markdown(&results, cfg, t0.elapsed().as_secs_f64());
     io::write_atomic(&cfg.out.join("results.md"), md.as_bytes())?;
+    io::write_json(&mark, &results)?;
     Ok(results)
 }
 
