@@ -106,7 +106,7 @@ pub fn manifest(dir: &Path, keep: impl Fn(&str) -> bool) -> Result<std::collecti
             let meta = std::fs::symlink_metadata(&path).map_err(|e| io_err(&path, e))?;
             if meta.is_dir() {
                 stack.push(path);
-            } else if meta.is_file() && !path.extension().is_some_and(|x| x == "tmp") {
+            } else if meta.is_file() && path.extension().is_none_or(|x| x != "tmp") {
                 let rel = path.strip_prefix(dir).unwrap_or(&path);
                 let rel: Vec<String> = rel.components().map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
                 let rel = rel.join("/");

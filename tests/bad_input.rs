@@ -133,80 +133,12 @@ fn recordings_whose_messages_disagree_are_refused_by_the_analyser_and_the_replay
     }
 }
 
-#[test]
-fn edited_or_lost_checkpoints_are_refused_by_resume_and_nothing_is_deleted() {
-    let d = Scratch::new("bad-checkpoint");
-    let out = d.join("run");
-    let run = |extra: &[&str]| {
-        let mut args = vec!["evolve", "--scene", "and-stiffness", "--population", "6", "--generations", "6"];
-        args.extend(["--replicates", "1", "--seed", "3", "--out", out.to_str().unwrap()]);
-        args.extend(extra);
-        grainlogic(&args)
-    };
-    assert!(run(&["--stop-after", "2"]).status.success());
-    let rep = out.join("replicate-0");
-    let ckpt = rep.join("checkpoint.json");
-    let pristine = std::fs::read_to_string(&ckpt).unwrap();
-    let evaluations = std::fs::read_to_string(rep.join("evaluations.jsonl")).unwrap();
-    let edit = |f: &dyn Fn(&mut serde_json::Value)| {
-        let mut v: serde_json::Value = serde_json::from_str(&pristine).unwrap();
-        f(&mut v);
-        std::fs::write(&ckpt, serde_json::to_string_pretty(&v).unwrap()).unwrap();
-    };
-    let flip = |s: &str| {
-        s.chars()
-            .enumerate()
-            .map(|(i, c)| {
-                if i == 0 {
-                    if c == '0' {
-                        '1'
-                    } else {
-                        '0'
-                    }
-                } else {
-                    c
-                }
-            })
-            .collect::<String>()
-    };
-    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
-    let edits: Vec<(&str, Edit)> = vec![
-        (
-            "a genome",
-            Box::new(move |v| {
-                let g = v["population"][0]["genome"].as_str().unwrap().to_string();
-                v["population"][0]["genome"] = flip(&g).into();
-            }),
-        ),
-        ("the generator", Box::new(|v| v["rng_word_pos"] = "12345".into())),
-        ("the generation", Box::new(|v| v["generation"] = 4.into())),
-    ];
-    for (what, e) in &edits {
-        edit(e.as_ref());
-        let o = run(&["--resume"]);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "an edited {what} resumed: {err}");
-        assert!(
-            err.contains("checkpoint.json") && err.contains("digest") && !err.contains("panicked"),
-            "{what}: {err}"
-        );
-        assert_eq!(std::fs::read_to_string(rep.join("evaluations.jsonl")).unwrap(), evaluations, "{what}");
-    }
-    // A lost checkpoint beside the results: an error, and the results stay.
-    std::fs::remove_file(&ckpt).unwrap();
-    let o = run(&["--resume"]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("checkpoint.json") && err.contains("missing"), "{err}");
-    assert_eq!(std::fs::read_to_string(rep.join("evaluations.jsonl")).unwrap(), evaluations);
-    // A checkpoint of version 1, written before checkpoints had a digest,
-    // still resumes, to the end.
-    edit(&|v| {
-        v["version"] = 1.into();
-        v.as_object_mut().unwrap().remove("digest");
-    });
-    let o = run(&["--resume"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+/// A short evolution into `out`, with `extra` flags.
+fn small_evolution(out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["evolve", "--scene", "and-stiffness", "--population", "6", "--generations", "6"];
+    args.extend(["--replicates", "1", "--seed", "3", "--out", out.to_str().unwrap()]);
+    args.extend(extra);
+    grainlogic(&args)
 }
 
 #[test]
@@ -255,4 +187,124 @@ fn every_bad_genome_and_expression_of_the_corpus_is_refused_clearly() {
     for row in &expressions {
         fails_with(&["rescore", golden.to_str().unwrap(), "--fitness", &row[0]], &needles(&row[1]));
     }
+}
+
+/// The damage an `edit:` row of recordings.tsv names, applied to the golden
+/// recording's bytes.
+fn damaged_golden(edit: &str) -> Vec<u8> {
+    let g = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/golden/golden-v1.mcap")).unwrap();
+    let mid = g.len() / 2;
+    match edit {
+        "cut-half" => g[..mid].to_vec(),
+        "cut-footer" => g[..g.len() - 100].to_vec(),
+        "xor-middle" => {
+            let mut b = g.clone();
+            b[mid..mid + 64].iter_mut().for_each(|x| *x ^= 0x5a);
+            b
+        }
+        // The first chunk's uncompressed size (the u64 at byte 66).
+        "chunk-size-64GiB" => {
+            let mut b = g.clone();
+            b[66..74].copy_from_slice(&(1u64 << 36).to_le_bytes());
+            b
+        }
+        "trailing-garbage" => [g.as_slice(), b"garbage"].concat(),
+        "empty" => Vec::new(),
+        "text" => b"hello, not a recording\n".to_vec(),
+        other => panic!("recordings.tsv: unknown edit {other}"),
+    }
+}
+
+#[test]
+fn every_damaged_or_foreign_recording_of_the_corpus_is_refused_by_every_reader() {
+    let d = Scratch::new("bad-recordings-corpus");
+    let rows = table("recordings.tsv");
+    assert!(rows.len() >= 20);
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/bad/recordings");
+    let rrd = d.join("replay.rrd");
+    for row in &rows {
+        let path = match row[0].strip_prefix("edit:") {
+            Some(edit) => {
+                let p = d.join(format!("{edit}.mcap"));
+                std::fs::write(&p, damaged_golden(edit)).unwrap();
+                p
+            }
+            None => corpus.join(&row[0]),
+        };
+        let file = path.to_str().unwrap();
+        let mut want = needles(&row[1]);
+        want.push(file);
+        fails_with(&["analyse", file], &want);
+        fails_with(&["rescore", file, "--fitness", "G11"], &want);
+        if cfg!(feature = "rerun") {
+            fails_with(&["replay", file, "--rerun", &format!("save:{}", rrd.display())], &want);
+        }
+    }
+    // The corpus's own base: the same scene recorded afresh reads and
+    // analyses, so each file above fails by its one damage alone.
+    let base = d.join("base.mcap");
+    let scene = corpus.join("tiny.toml");
+    let rec = grainlogic(&[
+        "evaluate",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--record",
+        base.to_str().unwrap(),
+        "--record-every",
+        "10",
+    ]);
+    assert!(rec.status.success(), "{}", String::from_utf8_lossy(&rec.stderr));
+    let out = grainlogic(&["analyse", base.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn every_edited_or_lost_checkpoint_is_refused_by_resume_and_nothing_is_deleted() {
+    let d = Scratch::new("bad-checkpoint-corpus");
+    let out = d.join("run");
+    let run = |extra: &[&str]| small_evolution(&out, extra);
+    assert!(run(&["--stop-after", "2"]).status.success());
+    let rep = out.join("replicate-0");
+    let ckpt = rep.join("checkpoint.json");
+    let pristine = std::fs::read_to_string(&ckpt).unwrap();
+    let evaluations = std::fs::read_to_string(rep.join("evaluations.jsonl")).unwrap();
+    let rows = table("checkpoints.tsv");
+    assert!(rows.len() >= 10);
+    for row in &rows {
+        let (pointer, value) = (row[0].as_str(), row[1].as_str());
+        let text = if pointer == "(file)" {
+            value.replace("\\n", "\n")
+        } else {
+            let mut v: serde_json::Value = serde_json::from_str(&pristine).unwrap();
+            let new: serde_json::Value = serde_json::from_str(value).expect("checkpoints.tsv: a JSON value");
+            *v.pointer_mut(pointer).unwrap_or_else(|| panic!("checkpoints.tsv: no {pointer}")) = new;
+            serde_json::to_string_pretty(&v).unwrap()
+        };
+        std::fs::write(&ckpt, text).unwrap();
+        let mut want = needles(&row[2]);
+        want.push("checkpoint.json");
+        let o = run(&["--resume"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{pointer} = {value} resumed: {err}");
+        assert!(!err.contains("panicked"), "{pointer} = {value}: {err}");
+        for n in &want {
+            assert!(err.contains(n), "{pointer} = {value}: the error should name {n:?}: {err}");
+        }
+        assert_eq!(std::fs::read_to_string(rep.join("evaluations.jsonl")).unwrap(), evaluations, "{pointer}");
+    }
+    // A lost checkpoint beside the results: an error, and the results stay.
+    std::fs::remove_file(&ckpt).unwrap();
+    let o = run(&["--resume"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("checkpoint.json") && err.contains("missing"), "{err}");
+    assert_eq!(std::fs::read_to_string(rep.join("evaluations.jsonl")).unwrap(), evaluations);
+    // A checkpoint of version 1, written before checkpoints had a digest,
+    // still resumes, to the end.
+    let mut v: serde_json::Value = serde_json::from_str(&pristine).unwrap();
+    v["version"] = 1.into();
+    v.as_object_mut().unwrap().remove("digest");
+    std::fs::write(&ckpt, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let o = run(&["--resume"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -255,7 +255,8 @@ fn report_redraws_figures_from_files_alone() {
     // one it was written with (a later run killed part-way, an edit) is named.
     let log = d.join("replicate-1/log.jsonl");
     let mut text = std::fs::read_to_string(&log).unwrap();
-    text.push_str(&text.lines().last().unwrap().to_string());
+    let last = text.lines().last().unwrap().to_string();
+    text.push_str(&last);
     text.push('\n');
     std::fs::write(&log, text).unwrap();
     let st = Command::new(bin()).arg("report").arg(&d).output().unwrap();

@@ -51,7 +51,20 @@ impl Signals {
         let p = rec.packing.as_ref().ok_or_else(|| missing(&rec.path, "/packing message"))?;
         check_packing(rec, p)?;
         let mut output = BTreeMap::new();
+        // Every case holds the samples the evaluation says it recorded.
+        let every = e.record_every.max(1);
+        let recorded = [e.steps / every, e.steps.div_ceil(every)];
         for (label, s) in &rec.outputs {
+            if !recorded.contains(&(s.len() as u64)) {
+                return Err(Error::Invalid(format!(
+                    "{}: case {label} holds {} output samples, but /evaluation records {} steps every {every} \
+                     ({} samples): the recording is incomplete",
+                    rec.path.display(),
+                    s.len(),
+                    e.steps,
+                    recorded[1]
+                )));
+            }
             if s.iter().any(|v| v.is_nan()) {
                 return Err(Error::Invalid(format!(
                     "{}: a frame of case {label} lacks the output particle {}",

@@ -159,6 +159,17 @@ impl Recording {
                 });
             }
         }
+        if let (Some(s), None) = (&rec.scene, &problem) {
+            // The scene is the recording's provenance: it must be one.
+            if let Err(e) = crate::scene::Scene::from_toml(&s.toml, "/scene") {
+                let why = match e {
+                    Error::Scene { key: Some(key), message, .. } => format!("{key}: {message}"),
+                    Error::Scene { message, .. } => message,
+                    other => other.to_string(),
+                };
+                problem = Some(RecordingProblem::Invalid(format!("its /scene toml is not a valid scene: {why}")));
+            }
+        }
         for frames in rec.frames.values_mut() {
             frames.sort_by_key(|f| f.step);
         }
