@@ -89,6 +89,16 @@ pub fn write_jsonl<T: Serialize>(path: &Path, values: &[T]) -> Result<(), Error>
     write_atomic(path, jsonl(values).as_bytes())
 }
 
+/// A number for a message: as Rust writes it, or in exponent form where
+/// that would run to many digits (1e308, not 309 of them).
+pub fn number(v: f64) -> String {
+    if v.is_finite() && v != 0.0 && !(1e-6..1e15).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// The digest by which a file written last names a file written before it.
 pub fn digest(bytes: &[u8]) -> String {
     format!("crc32:{:08x}", crc32fast::hash(bytes))

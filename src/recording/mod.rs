@@ -8,6 +8,7 @@
 pub mod analyse;
 pub mod rescore;
 
+mod guard;
 mod messages;
 mod reader;
 mod writer;

@@ -102,6 +102,26 @@ impl Recording {
             return Err(fail(RecordingProblem::NotMcap));
         }
         let mut file = std::fs::File::open(path).map_err(io)?;
+        let size = file.metadata().map_err(io)?.len();
+        Recording::read_source(&mut file, size, path, keep_frames)
+    }
+
+    /// Read a recording held in memory, as [`Recording::read_lenient`]
+    /// reads a file (`signals_only` as [`Recording::read_signals`]);
+    /// `name` stands for the file in errors. For recordings that are not
+    /// files, and for fuzzing the reader.
+    pub fn from_bytes(bytes: &[u8], name: &Path, signals_only: bool) -> Result<(Recording, Option<Error>), Error> {
+        Recording::read_source(&mut std::io::Cursor::new(bytes), bytes.len() as u64, name, !signals_only)
+    }
+
+    fn read_source(
+        file: &mut (impl Read + Seek),
+        size: u64,
+        path: &Path,
+        keep_frames: bool,
+    ) -> Result<(Recording, Option<Error>), Error> {
+        let fail = |problem| Error::Recording { path: path.display().to_string(), problem };
+        let io = |e| Error::Io { path: path.display().to_string(), source: e };
         let mut magic = [0u8; 8];
         if file.read_exact(&mut magic).is_err() || magic != *mcap::MAGIC {
             return Err(fail(RecordingProblem::NotMcap));
@@ -110,17 +130,17 @@ impl Recording {
         // The signals alone: only the chunks that hold them, chosen by
         // topic from the file's own index, go through the reader. A file
         // without an index (one cut short) is read in full.
-        let index = if keep_frames { None } else { summary(&mut file) };
+        let index = if keep_frames { None } else { summary(file, size) };
         let ended = match index {
             Some(summary) => {
                 let small = [topics::SCENE, topics::PACKING, topics::MODES, topics::EVALUATION];
                 let first = |topic: &str| small.contains(&topic) || topic.ends_with("/drive");
-                let mut ended = chunks(&mut file, &summary, first, &mut reading)?;
+                let mut ended = chunks(file, &summary, first, &mut reading)?;
                 // Files written before the drive messages carried the
                 // output have it only in the frames.
                 let need: Vec<String> = reading.frames_needed();
                 if matches!(ended, Ended::Footer) && !need.is_empty() {
-                    ended = chunks(&mut file, &summary, |t| need.iter().any(|n| n == t), &mut reading)?;
+                    ended = chunks(file, &summary, |t| need.iter().any(|n| n == t), &mut reading)?;
                 }
                 ended
             }
@@ -128,7 +148,7 @@ impl Recording {
                 // From the start (the magic was read, the index may have been
                 // looked for at the end).
                 file.rewind().map_err(io)?;
-                pass(true, &mut file, &mut reading)?
+                pass(true, file, &mut reading)?
             }
         };
         let mut rec = reading.finish();
@@ -233,6 +253,12 @@ fn pass(whole_file: bool, source: &mut impl Read, reading: &mut Reading) -> Resu
             }
             Ok(LinearReadEvent::Record { opcode, data }) => match opcode {
                 op::MESSAGE if data.len() >= 22 => reading.message(u16::from_le_bytes([data[0], data[1]]), &data[22..]),
+                op::SCHEMA | op::CHANNEL if !super::guard::lengths_fit(opcode, data) => {
+                    return Ok(Ended::Broken(format!(
+                        "a {} record claims more bytes than it holds",
+                        if opcode == op::SCHEMA { "schema" } else { "channel" }
+                    )))
+                }
                 op::SCHEMA | op::CHANNEL => match mcap::parse_record(opcode, data) {
                     Ok(r) => reading.record(&r),
                     Err(e) => return Ok(Ended::Damage(e)),
@@ -264,8 +290,11 @@ fn pass(whole_file: bool, source: &mut impl Read, reading: &mut Reading) -> Resu
 
 /// The file's summary (its index) if it has a whole one, read with the mcap
 /// crate's summary reader; `None` for a file cut short or without an index.
-fn summary(file: &mut std::fs::File) -> Option<mcap::Summary> {
-    let size = file.metadata().ok()?.len();
+fn summary(file: &mut (impl Read + Seek), size: u64) -> Option<mcap::Summary> {
+    if !super::guard::summary_fits(file, size, RECORD_LIMIT) {
+        return None;
+    }
+    file.seek(SeekFrom::Start(0)).ok()?;
     let mut reader = SummaryReader::new_with_options(
         SummaryReaderOptions::default().with_file_size(size).with_record_length_limit(RECORD_LIMIT),
     );
@@ -298,7 +327,7 @@ fn summary(file: &mut std::fs::File) -> Option<mcap::Summary> {
 /// size limits and of reading instead of mapping (a file truncated while
 /// it is read is an error, not a crash).
 fn chunks(
-    file: &mut std::fs::File,
+    file: &mut (impl Read + Seek),
     summary: &mcap::Summary,
     wanted: impl Fn(&str) -> bool,
     reading: &mut Reading,
@@ -324,8 +353,17 @@ fn chunks(
         .filter(|c| c.message_index_offsets.keys().any(|id| channels.contains(id)))
         .collect();
     picked.sort_by_key(|c| c.chunk_start_offset);
-    // Their bytes, read once into a buffer of their total length (bounded by
-    // the file's, checked in `summary`).
+    // Chunks do not overlap: an index naming one chunk many times would
+    // otherwise make the buffer below many times the file's size.
+    if let Some(w) = picked.windows(2).find(|w| w[0].chunk_start_offset + w[0].chunk_length > w[1].chunk_start_offset) {
+        return Ok(Ended::Broken(format!(
+            "the index's chunks at bytes {} and {} overlap",
+            w[0].chunk_start_offset, w[1].chunk_start_offset
+        )));
+    }
+    // Their bytes, read once into a buffer of their total length (at most
+    // the file's: each chunk lies inside it, checked in `summary`, and none
+    // overlaps another).
     let total: u64 = picked.iter().map(|c| c.chunk_length).sum();
     let mut run = vec![0u8; usize::try_from(total).unwrap_or(usize::MAX)];
     let mut at = 0;

@@ -15,7 +15,7 @@ pub struct Args {
     #[arg(long, default_value = grainlogic::scene::DEFAULT_PRESET)]
     scene: String,
     /// 0/1 per particle; default: the scene's example genome.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     genome: Option<String>,
     /// Compute the modes and band gap even if the fitness does not read them.
     #[arg(long)]
