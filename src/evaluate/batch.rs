@@ -65,6 +65,7 @@ impl Evaluator {
                     let joins = |first: &Setup| first.cfg.dt.to_bits() == s.cfg.dt.to_bits();
                     let fits = !s.cases.is_empty()
                         && self.scene().integration.tolerance.is_none()
+                        && s.est.estimator != crate::scene::Estimator::Steady
                         && batch.first().is_none_or(|(_, f)| joins(f));
                     if fits {
                         batch.push((k, s));
@@ -109,7 +110,11 @@ impl Evaluator {
                     s.work.cases += s.cases.len();
                     s.work.steps += s.cases.len() * s.cfg.steps;
                     self.measure(&s.relaxed, &s.cfg, &s.cases, &s.est, &lanes).and_then(|(gains, extremes)| {
-                        self.conclude(g, s, Simulated { gains, extremes, twin: None, adaptive: None, traces: None })
+                        self.conclude(
+                            g,
+                            s,
+                            Simulated { gains, steady: None, extremes, twin: None, adaptive: None, traces: None },
+                        )
                     })
                 }
                 None => self.complete(g, s, Options::default()),

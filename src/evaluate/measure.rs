@@ -53,7 +53,8 @@ pub fn paper_amplitude(s: &[f64], dt: f64, omega: f64, window: f64) -> Result<f6
     let w = |k: usize| bin_frequency(k, m, dt);
     let k = (1..=half).find(|&k| w(k) > omega).ok_or_else(|| {
         Error::Invalid(format!(
-            "the drive frequency {omega} is above the highest frequency {:.4} the paper estimator's window resolves",
+            "the drive frequency {} is above the highest frequency {:.4} the paper estimator's window resolves",
+            crate::io::number(omega),
             w(half)
         ))
     })?;
@@ -147,6 +148,19 @@ impl EstimatorSettings {
             Estimator::LockIn => {
                 let w = lock_in_window(s.len(), self.dt, self.omega, self.settle)?;
                 Ok(lock_in_amplitude(s, self.dt, self.omega, w))
+            }
+            // A steady orbit's signal: whole periods, read at their own bin.
+            Estimator::Steady => {
+                let periods = (s.len() as f64 * self.dt * self.omega / (2.0 * std::f64::consts::PI)).round();
+                if periods.is_nan() || periods < 1.0 || s.is_empty() {
+                    return Err(Error::Invalid(format!(
+                        "a steady signal of {} samples of dt = {} holds no whole period of omega = {}",
+                        s.len(),
+                        self.dt,
+                        self.omega
+                    )));
+                }
+                Ok(crate::physics::shooting::amplitude_at_drive(s, periods as usize))
             }
         }
     }

@@ -11,6 +11,7 @@ pub mod fitness;
 pub mod gains;
 pub mod measure;
 mod result;
+pub mod steady;
 
 pub use result::{
     Adaptive, Evaluation, Extremes, FitnessValue, Positions, RelaxInfo, Traces, Twin, Work, CHAOS_AMPLIFICATION,
@@ -62,6 +63,7 @@ struct Setup {
 /// What the runs of an evaluation gave.
 struct Simulated {
     gains: Gains,
+    steady: Option<BTreeMap<String, steady::SteadyCase>>,
     extremes: BTreeMap<String, Extremes>,
     twin: Option<Twin>,
     adaptive: Option<Adaptive>,
@@ -270,7 +272,23 @@ impl Evaluator {
         let mut extremes = BTreeMap::new();
         let mut traces = opts.keep_traces.then(Traces::default);
         let mut adaptive = None;
-        if !cases.is_empty() {
+        let mut steady_cases = None;
+        if !cases.is_empty() && est.estimator == Estimator::Steady {
+            if opts.observer.is_some() || opts.twin.is_some() {
+                return Err(Error::Invalid(
+                    "the steady estimator does not record runs or run twins yet: use the scene's \
+                     estimator \"lock-in\" with scheme \"second-order\" for those"
+                        .into(),
+                ));
+            }
+            let st = steady::measure(scene, sys, &relaxed.x, &relaxed.y, dt, cases)?;
+            work.cases += cases.len();
+            work.steps += st.steps;
+            cfg.dt = st.dt;
+            cfg.steps = st.steps_per_period;
+            gains = st.gains;
+            steady_cases = Some(st.cases);
+        } else if !cases.is_empty() {
             let mut last = None;
             if let Some(tol) = scene.integration.tolerance {
                 // Adaptive: double the run until the lock-in gains agree to `tol`.
@@ -312,7 +330,7 @@ impl Evaluator {
             }
         }
         let twin = match opts.twin {
-            Some(eps) if !cases.is_empty() => {
+            Some(eps) if !cases.is_empty() && steady_cases.is_none() => {
                 // The inputs are not moved, so their drive is the same.
                 let (x, y) = perturbed(relaxed, eps, &scene.ports.inputs);
                 let moved = Relaxed { x, y, ..(**relaxed).clone() };
@@ -339,16 +357,20 @@ impl Evaluator {
             _ => None,
         };
         let setup = Setup { cfg, est, work, ..setup };
-        self.conclude(genome, setup, Simulated { gains, extremes, twin, adaptive, traces })
+        self.conclude(genome, setup, Simulated { gains, steady: steady_cases, extremes, twin, adaptive, traces })
     }
 
     /// The evaluation of a setup whose cases have been simulated.
     fn conclude(&self, genome: &Genome, setup: Setup, sim: Simulated) -> Result<Evaluation, Error> {
         let scene = self.scene();
         let Setup { t0, sys: _, relaxed, modes, cases, cfg, est, work } = setup;
-        let Simulated { gains, extremes, twin, adaptive, mut traces } = sim;
+        let Simulated { gains, steady, extremes, twin, adaptive, mut traces } = sim;
         let kind = scene.fitness.kind;
-        let value = fitness::value(kind, &gains, modes.as_ref().and_then(|m| m.band_gap))?;
+        let gap = modes.as_ref().and_then(|m| m.band_gap);
+        let value = match &steady {
+            Some(cases) => steady::fitness_value(kind, &gains, cases, gap)?,
+            None => fitness::value(kind, &gains, gap)?,
+        };
         if let (Some(t), Some(m)) = (traces.as_mut(), modes.as_ref()) {
             t.modes = Some(m.clone());
         }
@@ -374,6 +396,7 @@ impl Evaluator {
             extremes,
             twin,
             adaptive,
+            steady,
             work,
             seconds: t0.elapsed().as_secs_f64(),
             traces,

@@ -139,6 +139,9 @@ pub struct Evaluation {
     /// The adaptive run, when the scene sets a tolerance.
     #[serde(default)]
     pub adaptive: Option<Adaptive>,
+    /// How each case's steady state was found (estimator "steady" only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steady: Option<BTreeMap<String, super::steady::SteadyCase>>,
     /// What was computed.
     pub work: Work,
     /// Wall-clock time of the evaluation (seconds).

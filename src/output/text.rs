@@ -16,13 +16,28 @@ pub fn evaluation(e: &Evaluation) -> String {
         writeln!(s, "scene     {}{}", e.scene, e.preset.as_ref().map(|p| format!(" (preset {p})")).unwrap_or_default());
     let _ = writeln!(s, "genome    {}", e.genome);
     if !e.gains.is_empty() {
+        let per = if e.steady.is_some() { "period (first solve)" } else { "case" };
         let _ = writeln!(
             s,
-            "drive     omega = {}, dt = {:.6e}, {} steps per case, estimator {}",
+            "drive     omega = {}, dt = {:.6e}, {} steps per {per}, estimator {}",
             e.omega, e.dt, e.steps, e.estimator
         );
         for (c, g) in e.gains.iter() {
             let _ = writeln!(s, "gain      {} = {g:.9}", c.gain_key());
+        }
+        for (label, c) in e.steady.iter().flatten() {
+            let rho = c.spectral_radius.map(|r| format!(", spectral radius {r:.4}")).unwrap_or_default();
+            let err = c.error.map(|v| format!(", error {v:.1e}")).unwrap_or_default();
+            let _ = writeln!(
+                s,
+                "steady    {label}: {}{} ({} Newton, {} periods of {} steps, residual {:.1e}{rho}{err})",
+                c.status,
+                if c.order > 1 { format!(" of order {}", c.order) } else { String::new() },
+                c.newton,
+                c.periods,
+                c.steps_per_period,
+                c.residual
+            );
         }
     }
     let _ = writeln!(s, "fitness   {} = {:.9}", e.fitness.name, e.fitness.value);

@@ -14,6 +14,7 @@ pub mod effects;
 pub(crate) mod kernel;
 pub mod modes;
 pub mod relax;
+pub mod shooting;
 pub(crate) mod simd;
 pub mod system;
 

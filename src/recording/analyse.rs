@@ -244,6 +244,7 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
         extremes: live.as_ref().map(|l| l.extremes.clone()).unwrap_or_default(),
         twin: None,
         adaptive: live.as_ref().and_then(|l| l.adaptive.clone()),
+        steady: None,
         work: Work::default(),
         seconds: t0.elapsed().as_secs_f64(),
         traces: None,

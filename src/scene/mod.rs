@@ -643,6 +643,10 @@ pub enum Estimator {
     /// Least-squares lock-in at the exact drive frequency over whole periods
     /// after the settling time.
     LockIn,
+    /// The steady state itself: the periodic orbit of the driven packing,
+    /// found by Newton shooting, read by the exact Fourier coefficient at
+    /// the drive frequency over one period (`docs/model.md` §6).
+    Steady,
 }
 
 /// Measurement of gains.
@@ -743,12 +747,16 @@ impl Default for Search {
 }
 
 /// The presets embedded in the binary: (name, TOML).
-pub const PRESETS: [(&str, &str); 5] = [
+pub const PRESETS: [(&str, &str); 9] = [
     ("and-mass", include_str!("presets/and-mass.toml")),
     ("and-stiffness", include_str!("presets/and-stiffness.toml")),
     ("xor-mass", include_str!("presets/xor-mass.toml")),
     ("xor-stiffness", include_str!("presets/xor-stiffness.toml")),
     ("bandgap-mass", include_str!("presets/bandgap-mass.toml")),
+    ("and-mass-steady", include_str!("presets/and-mass-steady.toml")),
+    ("xor-mass-steady", include_str!("presets/xor-mass-steady.toml")),
+    ("and-stiffness-steady", include_str!("presets/and-stiffness-steady.toml")),
+    ("xor-stiffness-steady", include_str!("presets/xor-stiffness-steady.toml")),
 ];
 
 /// The largest scene file read (a scene is a few kilobytes).

@@ -1,0 +1,299 @@
+//! The steady-state estimator (`[measurement] estimator = "steady"`): each
+//! case's periodic orbit by shooting (`physics::shooting`), classified,
+//! its gain read by the exact Fourier coefficient at the drive frequency,
+//! and, where the scene sets `integration.tolerance`, the step's error
+//! removed by Richardson extrapolation.
+//!
+//! A case is `periodic` when Newton's residual fell below
+//! [`shooting::RESIDUAL_TOLERANCE`] and the orbit is stable (its monodromy's
+//! spectral radius below 1: the orbit a long run from rest settles on).
+//! Otherwise the case is run long from rest ([`WARM_UP`] periods): if its
+//! state then repeats after `k` periods (k = 1 to [`MAX_ORDER`]) it is
+//! `periodic` (k = 1) or `subharmonic` (k > 1), read over those k periods;
+//! if not, it is `aperiodic`, read as the mean of [`SPREAD_PERIODS`]
+//! per-period amplitudes with half their range as its error.
+
+use crate::error::Error;
+use crate::evaluate::{fitness, gains, Gains};
+use crate::physics::modes::BandGap;
+use crate::physics::shooting::{self, Problem};
+use crate::physics::system::System;
+use crate::scene::{Case, FitnessKind, Scene};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Periods run from rest (in stages, Newton tried after each) before a
+/// case that shooting did not settle is examined.
+pub const WARM_STAGES: [usize; 2] = [100, 200];
+/// Periods run from rest before a case that shooting did not settle at
+/// all is examined for a subharmonic or aperiodic response.
+pub const WARM_UP: usize = 300;
+/// The longest subharmonic period looked for (in drive periods).
+pub const MAX_ORDER: usize = 4;
+/// Periods over which an aperiodic case's amplitude and spread are read.
+pub const SPREAD_PERIODS: usize = 40;
+/// Scaled distance under which a long run's state repeats.
+const REPEAT: f64 = 1e-7;
+/// The most halvings of the step that Richardson extrapolation makes.
+const MAX_REFINE: usize = 5;
+
+/// How one case's steady state was found (`steady` in the evaluation JSON).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SteadyCase {
+    /// `periodic`, `subharmonic` or `aperiodic`.
+    pub status: String,
+    /// The period of the response in drive periods (1 unless subharmonic).
+    pub order: usize,
+    /// The scaled residual `|P(s) - s|` of the orbit found (positions over
+    /// the amplitude, velocities over amplitude times omega); for a long
+    /// run, its state's change over `order` periods.
+    pub residual: f64,
+    /// Periods simulated for this case, the tangent's included.
+    pub periods: usize,
+    /// Newton iterations.
+    pub newton: usize,
+    /// The spectral radius of the orbit's monodromy (null where no orbit
+    /// was found).
+    pub spectral_radius: Option<f64>,
+    /// The gain's error estimate: the Richardson estimate of the step's
+    /// error for a periodic case (with `integration.tolerance`; null
+    /// without), half the range of the per-period amplitudes for an
+    /// aperiodic one.
+    pub error: Option<f64>,
+    /// Steps per drive period of the finest solve.
+    pub steps_per_period: usize,
+}
+
+/// What the estimator gives for the cases of one evaluation.
+pub struct Steady {
+    /// The gains.
+    pub gains: Gains,
+    /// Per case label.
+    pub cases: BTreeMap<String, SteadyCase>,
+    /// Steps simulated in all.
+    pub steps: usize,
+    /// Steps per period of the first solve.
+    pub steps_per_period: usize,
+    /// Its time step.
+    pub dt: f64,
+}
+
+/// Steps per period for a time step of at most `dt`.
+pub fn steps_per_period(omega: f64, dt: f64) -> usize {
+    let t = 2.0 * std::f64::consts::PI / omega;
+    ((t / dt).ceil() as usize).max(8)
+}
+
+/// The steady state of every case.
+pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cases: &[Case]) -> Result<Steady, Error> {
+    let n = steps_per_period(scene.drive.omega, dt);
+    let mut out = Steady {
+        gains: Gains::new(),
+        cases: BTreeMap::new(),
+        steps: 0,
+        steps_per_period: n,
+        dt: 2.0 * std::f64::consts::PI / scene.drive.omega / n as f64,
+    };
+    for &case in cases {
+        let amps = crate::evaluate::case_amplitudes(case, scene.drive.amplitude);
+        let problem = |steps| Problem {
+            sys,
+            x0,
+            y0,
+            inputs: scene.ports.inputs,
+            output: scene.ports.output,
+            direction: scene.ports.direction,
+            omega: scene.drive.omega,
+            amps,
+            steps,
+        };
+        let driven: Vec<f64> = amps.iter().copied().filter(|a| *a > 0.0).collect();
+        let (g, info, steps) = one_case(&problem(n), &problem, n, &driven, scene.integration.tolerance)?;
+        out.steps += steps;
+        out.gains.insert(case, g);
+        out.cases.insert(case.label().to_string(), info);
+    }
+    Ok(out)
+}
+
+type ProblemAt<'p> = dyn Fn(usize) -> Problem<'p> + 'p;
+
+fn one_case<'p>(
+    p: &Problem<'p>,
+    at: &ProblemAt<'p>,
+    n: usize,
+    driven: &[f64],
+    tolerance: Option<f64>,
+) -> Result<(f64, SteadyCase, usize), Error> {
+    let gain_of = |amplitude: f64| gains::gain(amplitude, driven.iter().copied());
+    // Newton from the linear response, which reaches the orbit of a
+    // weakly nonlinear case in a step or two.
+    let (mut orbit, mut mono_at) = shooting::solve(p, None, None)?;
+    let mut periods = orbit.periods;
+    let mut newton = orbit.newton;
+    // Globalisation by the dynamics itself: where Newton did not reach an
+    // orbit from the linear response, run from rest for a while and try
+    // again from there, in the basin of the orbit a long run settles on.
+    let mut from = shooting::rest_state(p);
+    for warm in WARM_STAGES {
+        if orbit.converged {
+            break;
+        }
+        let (ends, _) = shooting::long_run(p, &from, warm, 0)?;
+        periods += warm;
+        from = ends.last().cloned().unwrap_or(from);
+        let (o, m) = shooting::solve(p, Some(from.clone()), None)?;
+        periods += o.periods;
+        newton += o.newton;
+        (orbit, mono_at) = (o, m);
+    }
+    if orbit.converged {
+        // The monodromy at the orbit: the last Newton one if the orbit is
+        // that close to where it was taken, else one more tangent period.
+        let mono = match mono_at {
+            Some((m, s)) if shooting::distance(p, &s, &orbit.state) < 1e-8 => m,
+            _ => {
+                periods += 1;
+                shooting::monodromy(p, &orbit.state)?
+            }
+        };
+        let rho = shooting::spectral_radius(&mono);
+        if rho < 1.0 {
+            let mut g = gain_of(shooting::amplitude_at_drive(&orbit.output, 1));
+            let mut error = None;
+            let mut steps = periods * n;
+            let mut finest = n;
+            let mut residual = orbit.residual;
+            if let Some(tol) = tolerance {
+                // Richardson: the scheme is second order, so the gain at
+                // step h is g + c h^2 + ...; halve h until the estimate of
+                // the error of the extrapolated value is below tol.
+                let (mut coarse, mut state) = (g, orbit.state.clone());
+                // The coarse monodromy serves as the fine solves' chord.
+                let chord = mono.clone();
+                let mut extrapolated: Option<f64> = None;
+                for _ in 0..MAX_REFINE {
+                    finest *= 2;
+                    let q = at(finest);
+                    let (fine, _) = shooting::solve(&q, Some(state), Some(&chord))?;
+                    periods += fine.periods;
+                    newton += fine.newton;
+                    steps += fine.periods * finest;
+                    residual = fine.residual;
+                    let gf = gain_of(shooting::amplitude_at_drive(&fine.output, 1));
+                    g = gf + (gf - coarse) / 3.0;
+                    // The extrapolated value's error: its change from the
+                    // previous extrapolation (the first time, the fine
+                    // value's own error, which bounds it).
+                    let e = match extrapolated {
+                        Some(prev) => (g - prev).abs(),
+                        None => (gf - coarse).abs() / 3.0,
+                    };
+                    extrapolated = Some(g);
+                    error = Some(e);
+                    state = fine.state;
+                    coarse = gf;
+                    if !fine.converged || e <= tol * g.abs() {
+                        break;
+                    }
+                }
+            }
+            let info = SteadyCase {
+                status: "periodic".into(),
+                order: 1,
+                residual,
+                periods,
+                newton,
+                spectral_radius: Some(rho),
+                error,
+                steps_per_period: finest,
+            };
+            return Ok((g, info, steps));
+        }
+        // An unstable orbit is not the response: run long from rest.
+        let (g, mut info, steps) = long_run(p, gain_of, n)?;
+        info.spectral_radius = Some(rho);
+        info.periods += periods;
+        info.newton = newton;
+        return Ok((g, info, steps + periods * n));
+    }
+    let (g, mut info, steps) = long_run(p, gain_of, n)?;
+    info.periods += periods;
+    info.newton = newton;
+    Ok((g, info, steps + periods * n))
+}
+
+/// A case that shooting did not settle: a long run from rest, examined.
+fn long_run(p: &Problem<'_>, gain_of: impl Fn(f64) -> f64, n: usize) -> Result<(f64, SteadyCase, usize), Error> {
+    let rest = shooting::rest_state(p);
+    let total = WARM_UP + SPREAD_PERIODS;
+    let (ends, signal) = shooting::long_run(p, &rest, total, SPREAD_PERIODS)?;
+    let last = ends.len() - 1;
+    for k in 1..=MAX_ORDER {
+        let d = shooting::distance(p, &ends[last], &ends[last - k]);
+        if d < REPEAT {
+            let tail = &signal[signal.len() - k * n..];
+            let g = gain_of(shooting::amplitude_at_drive(tail, k));
+            let info = SteadyCase {
+                status: if k == 1 { "periodic" } else { "subharmonic" }.into(),
+                order: k,
+                residual: d,
+                periods: total,
+                newton: 0,
+                spectral_radius: None,
+                error: None,
+                steps_per_period: n,
+            };
+            return Ok((g, info, total * n));
+        }
+    }
+    // Aperiodic: the amplitude of each of the last periods.
+    let per: Vec<f64> = signal.chunks(n).map(|c| gain_of(shooting::amplitude_at_drive(c, 1))).collect();
+    let mean = per.iter().sum::<f64>() / per.len() as f64;
+    let (lo, hi) = per.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
+    let info = SteadyCase {
+        status: "aperiodic".into(),
+        order: 0,
+        residual: shooting::distance(p, &ends[last], &ends[last - 1]),
+        periods: total,
+        newton: 0,
+        spectral_radius: None,
+        error: Some(0.5 * (hi - lo)),
+        steps_per_period: n,
+    };
+    Ok((mean, info, total * n))
+}
+
+/// The fitness of a steady evaluation. Where a case is aperiodic its gain
+/// is only known within its error bar, and the fitness is the lowest the
+/// bar allows (each such gain moved to either end of its bar): noise cannot
+/// win a search.
+pub fn fitness_value(
+    kind: FitnessKind,
+    gains: &Gains,
+    cases: &BTreeMap<String, SteadyCase>,
+    gap: Option<BandGap>,
+) -> Result<f64, Error> {
+    let uncertain: Vec<(Case, f64)> = gains
+        .iter()
+        .filter_map(|(c, _)| {
+            let info = cases.get(c.label())?;
+            (info.status == "aperiodic").then_some((c, info.error.unwrap_or(0.0)))
+        })
+        .collect();
+    let mut worst = fitness::value(kind, gains, gap)?;
+    if !uncertain.is_empty() {
+        // Every corner of the error bars: bit k set moves gain k up.
+        for mask in 0u32..(1 << uncertain.len()) {
+            let mut g = *gains;
+            for (k, (c, e)) in uncertain.iter().enumerate() {
+                let v = gains.get(*c).unwrap_or(0.0);
+                g.insert(*c, if mask & (1 << k) != 0 { v + e } else { (v - e).max(0.0) });
+            }
+            if let Ok(f) = fitness::value(kind, &g, gap) {
+                worst = worst.min(f);
+            }
+        }
+    }
+    Ok(worst)
+}

@@ -1,0 +1,163 @@
+//! The steady-state estimator against independent expectations: the
+//! frequency-domain linear response at a small drive, long brute-force runs
+//! of the same scheme, and a case whose long run never settles.
+
+use grainlogic::physics::relax;
+use grainlogic::physics::system::System;
+use grainlogic::scene::{Case, Direction, Estimator, Scheme, TimeStep};
+use grainlogic::{Evaluator, Genome, LoadedScene, Options, Scene};
+use nalgebra::{Complex, DMatrix, DVector};
+
+fn loaded(scene: Scene) -> LoadedScene {
+    let source = scene.to_toml();
+    LoadedScene { scene, source, preset: None, origin: "test".into() }
+}
+
+fn evaluate(scene: Scene, genome: &str) -> grainlogic::Evaluation {
+    let g = Genome::parse(genome, &scene).unwrap();
+    Evaluator::new(loaded(scene)).evaluate(&g, Options::default()).unwrap()
+}
+
+/// The gains of the linearised packing, solved in the frequency domain:
+/// `(K - w^2 M + i w B) U = i K_fi a` for the free disks, `U` the complex
+/// amplitude of `x = Re(U e^{iwt})` under the inputs' `a sin(w t)`.
+fn linear_gains(scene: &Scene, genome: &str) -> Vec<(Case, f64)> {
+    let g = Genome::parse(genome, scene).unwrap();
+    let mut sys = System::new(scene, &g);
+    let r = relax::relax(&sys, &scene.relaxation, System::min_pair_k(scene), scene.integration.neighbor_list);
+    sys.set_anchors(&r.x, &r.y);
+    let k = sys.hessian(&r.x, &r.y, sys.dynamic_effects());
+    let inputs = scene.ports.inputs;
+    let free: Vec<usize> = (0..sys.n).filter(|i| !inputs.contains(i)).collect();
+    let dofs: Vec<usize> = free.iter().flat_map(|&i| [2 * i, 2 * i + 1]).collect();
+    let (w, b) = (scene.drive.omega, sys.damping().unwrap_or(0.0));
+    let dir = if scene.ports.direction == Direction::X { 0 } else { 1 };
+    let a = DMatrix::<Complex<f64>>::from_fn(dofs.len(), dofs.len(), |r, c| {
+        let m = sys.mass[dofs[r] / 2];
+        let diag = if r == c { Complex::new(-w * w * m, w * b) } else { Complex::new(0.0, 0.0) };
+        Complex::new(k[(dofs[r], dofs[c])], 0.0) + diag
+    });
+    let lu = a.lu();
+    [Case::C11, Case::C10, Case::C01]
+        .into_iter()
+        .map(|case| {
+            let amps = grainlogic::evaluate::case_amplitudes(case, scene.drive.amplitude);
+            let rhs = DVector::<Complex<f64>>::from_fn(dofs.len(), |r, _| {
+                let f: f64 = (0..2).map(|n| k[(dofs[r], 2 * inputs[n] + dir)] * amps[n]).sum();
+                Complex::new(0.0, f)
+            });
+            let u = lu.solve(&rhs).unwrap();
+            let out = free.iter().position(|&i| i == scene.ports.output).unwrap();
+            let gain = u[2 * out + dir].norm() / amps.iter().sum::<f64>();
+            (case, gain)
+        })
+        .collect()
+}
+
+/// The small drive of the linear-response check.
+const AMPLITUDE: f64 = 1e-5;
+
+/// The response departs from the linear one as the square of the drive
+/// (the packing's geometric nonlinearity: at A = 1e-5 by 3e-8 relative in
+/// xor-stiffness, at 2e-5 by four times that), so the linear limit is read
+/// from the steady gains at A and 2A, `(4 g(A) - g(2A)) / 3`, and that must
+/// equal the frequency-domain solution to 1e-8.
+#[test]
+fn at_a_small_drive_the_steady_gains_are_the_linear_response() {
+    for (preset, genome) in [
+        ("xor-stiffness-steady", "101010010001010100010110001000"),
+        ("and-mass-steady", "101011010110100000010100001111"),
+    ] {
+        let mut scene = Scene::load(preset).unwrap().scene;
+        scene.integration.tolerance = Some(1e-10);
+        let at = |a: f64| {
+            let mut s = scene.clone();
+            s.drive.amplitude = a;
+            evaluate(s, genome)
+        };
+        let (small, double) = (at(AMPLITUDE), at(2.0 * AMPLITUDE));
+        for (case, want) in linear_gains(&scene, genome) {
+            for e in [&small, &double] {
+                let info = &e.steady.as_ref().unwrap()[case.label()];
+                assert_eq!(info.status, "periodic", "{preset} {case:?}: {info:?}");
+            }
+            let (g1, g2) = (small.gains.get(case).unwrap(), double.gains.get(case).unwrap());
+            let plain = ((g1 - want) / want).abs();
+            assert!(plain < 1e-6, "{preset} {case:?}: steady {g1} against linear {want} ({plain:e})");
+            let limit = (4.0 * g1 - g2) / 3.0;
+            let rel = ((limit - want) / want).abs();
+            assert!(rel < 1e-8, "{preset} {case:?}: limit {limit} against linear {want} ({rel:e}); at A {g1}, 2A {g2}");
+        }
+    }
+}
+
+/// The scene with the second-order scheme at exactly `n` steps per period
+/// and no extrapolation: the steady estimator, or a long lock-in run.
+fn at_steps_per_period(preset: &str, genome: &str, n: usize, estimator: Estimator, periods: usize) -> Scene {
+    let mut scene = Scene::load(preset).unwrap().scene;
+    let g = Genome::parse(genome, &scene).unwrap();
+    let d = System::new(&scene, &g).diameter;
+    let period = 2.0 * std::f64::consts::PI / scene.drive.omega;
+    // A step a hair longer than T/n, so that the steady estimator takes n
+    // steps (of T/n) a period.
+    scene.integration.dt = TimeStep::Fraction(period / n as f64 / d * (1.0 + 1e-12));
+    scene.integration.tolerance = None;
+    scene.integration.scheme = Scheme::SecondOrder;
+    scene.integration.steps = n * periods;
+    scene.measurement.estimator = estimator;
+    // The lock-in reads the last 100 periods, after every transient.
+    scene.measurement.settle = Some(period * (periods - 100) as f64 * (1.0 + 1e-9));
+    scene
+}
+
+#[test]
+fn periodic_cases_agree_with_long_brute_force_runs() {
+    for (preset, genome) in [
+        ("and-mass-steady", "101011010110100000010100001111"),
+        ("and-stiffness-steady", "101010010001010100010110001000"),
+    ] {
+        let n = 200;
+        let steady = evaluate(at_steps_per_period(preset, genome, n, Estimator::Steady, 1), genome);
+        let long = evaluate(at_steps_per_period(preset, genome, n, Estimator::LockIn, 1200), genome);
+        for (case, want) in long.gains.iter() {
+            let info = &steady.steady.as_ref().unwrap()[case.label()];
+            assert_eq!(info.status, "periodic", "{preset} {case:?}: {info:?}");
+            assert_eq!(info.steps_per_period, n);
+            let got = steady.gains.get(case).unwrap();
+            let rel = ((got - want) / want).abs();
+            assert!(rel < 1e-6, "{preset} {case:?}: steady {got}, 1200 periods of brute force {want} ({rel:e})");
+        }
+        assert!(steady.work.steps * 10 < long.work.steps, "shooting is the cheaper route");
+    }
+}
+
+#[test]
+fn a_case_whose_long_run_never_settles_is_aperiodic_and_scored_by_its_error_bar() {
+    // This design's only orbits near its drive are unstable (spectral
+    // radius above 1): a long run wanders among them.
+    let (preset, genome) = ("and-mass-steady", "001110101100000011111010010110");
+    let n = 150;
+    let steady = evaluate(at_steps_per_period(preset, genome, n, Estimator::Steady, 1), genome);
+    let info = steady.steady.as_ref().unwrap();
+    let aperiodic: Vec<&String> = info.iter().filter(|(_, c)| c.status == "aperiodic").map(|(k, _)| k).collect();
+    assert!(!aperiodic.is_empty(), "{info:?}");
+    for label in &aperiodic {
+        let c = &info[label.as_str()];
+        assert!(c.error.is_some_and(|e| e > 0.0) && c.spectral_radius.is_none_or(|r| r >= 1.0), "{c:?}");
+    }
+    // Brute force: lock-in over two successive stretches of a long run
+    // disagree by far more than a settled response would.
+    let early = evaluate(at_steps_per_period(preset, genome, n, Estimator::LockIn, 700), genome);
+    let late = evaluate(at_steps_per_period(preset, genome, n, Estimator::LockIn, 800), genome);
+    let case = Case::from_gain_key(&format!("G{}", aperiodic[0])).unwrap();
+    let (a, b) = (early.gains.get(case).unwrap(), late.gains.get(case).unwrap());
+    assert!(((a - b) / b).abs() > 1e-4, "case {case:?} settled after all: {a} and {b}");
+    // The fitness is the pessimistic end of the error bars, below the
+    // value of the central gains.
+    let central = grainlogic::evaluate::fitness::value(steady_kind(), &steady.gains, None).unwrap();
+    assert!(steady.fitness.value <= central, "{} against {central}", steady.fitness.value);
+}
+
+fn steady_kind() -> grainlogic::scene::FitnessKind {
+    Scene::load("and-mass-steady").unwrap().scene.fitness.kind
+}
