@@ -130,6 +130,54 @@ pub fn lengths_fit(opcode: u8, data: &[u8]) -> bool {
     fits.is_some()
 }
 
+/// Whether the records of `bytes` (a whole file when `whole_file`, else a
+/// run of records) keep inside their bounds where the mcap crate's linear
+/// reader trusts them: the records of a chunk stored without compression
+/// must lie inside the chunk (the crate subtracts their lengths from what
+/// the chunk has left without checking, found by the fuzz target). Records
+/// cut short at the end pass: the reader reports the truncation itself.
+pub fn records_fit(bytes: &[u8], whole_file: bool) -> Result<(), String> {
+    let mut at = if whole_file { mcap::MAGIC.len() } else { 0 };
+    while at + 9 <= bytes.len() {
+        let opcode = bytes[at];
+        let n = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().expect("8 bytes"));
+        let Some(body) = usize::try_from(n).ok().and_then(|n| bytes.get(at + 9..(at + 9).checked_add(n)?)) else {
+            return Ok(());
+        };
+        if opcode == op::FOOTER {
+            return Ok(());
+        }
+        if opcode == op::CHUNK && !uncompressed_chunk_fits(body) {
+            return Err(format!("the chunk at byte {at} holds records that overrun it"));
+        }
+        at += 9 + body.len();
+    }
+    Ok(())
+}
+
+/// A chunk's records, when stored without compression, each inside it.
+fn uncompressed_chunk_fits(body: &[u8]) -> bool {
+    let mut f = Fields { data: body, at: 0 };
+    (|| {
+        f.skip(28)?;
+        let compression = f.u32()?;
+        f.skip(compression)?;
+        if compression != 0 {
+            return Some(());
+        }
+        let len = usize::try_from(u64::from_le_bytes(f.data.get(f.at..f.at + 8)?.try_into().ok()?)).ok()?;
+        f.at += 8;
+        let records = f.data.get(f.at..f.at.checked_add(len)?)?;
+        let mut at = 0;
+        while at < records.len() {
+            let n = usize::try_from(u64::from_le_bytes(records.get(at + 1..at + 9)?.try_into().ok()?)).ok()?;
+            at = at.checked_add(9)?.checked_add(n).filter(|&e| e <= records.len())?;
+        }
+        Some(())
+    })()
+    .is_some()
+}
+
 /// The footer and magic at a file's end: 1 + 8 + 20 bytes, then 8.
 const FOOTER_AND_MAGIC: u64 = 37;
 

@@ -148,7 +148,14 @@ impl Recording {
                 // From the start (the magic was read, the index may have been
                 // looked for at the end).
                 file.rewind().map_err(io)?;
-                pass(true, file, &mut reading)?
+                // Read whole (bounded by the file's size), so that the
+                // chunks' records can be checked before the reader trusts them.
+                let mut bytes = Vec::with_capacity(usize::try_from(size).unwrap_or(0));
+                file.read_to_end(&mut bytes).map_err(io)?;
+                match super::guard::records_fit(&bytes, true) {
+                    Ok(()) => pass(true, &mut bytes.as_slice(), &mut reading)?,
+                    Err(e) => Ended::Broken(e),
+                }
             }
         };
         let mut rec = reading.finish();
@@ -377,6 +384,9 @@ fn chunks(
     // The picked chunks may hold other messages too: this pass reads only
     // those on the channels it picked, so that none is read twice.
     reading.only = Some(channels);
+    if let Err(e) = super::guard::records_fit(&run, false) {
+        return Ok(Ended::Broken(e));
+    }
     let ended = pass(false, &mut run.as_slice(), reading);
     reading.only = None;
     ended
