@@ -141,41 +141,52 @@ pub fn records_fit(bytes: &[u8], whole_file: bool) -> Result<(), String> {
     while at + 9 <= bytes.len() {
         let opcode = bytes[at];
         let n = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().expect("8 bytes"));
-        let Some(body) = usize::try_from(n).ok().and_then(|n| bytes.get(at + 9..(at + 9).checked_add(n)?)) else {
-            return Ok(());
-        };
+        let end = usize::try_from(n).ok().and_then(|n| (at + 9).checked_add(n));
+        // A record cut short: what there is of it (a chunk's records are
+        // read as they come when its CRC is not checked).
+        let body = &bytes[at + 9..end.unwrap_or(usize::MAX).min(bytes.len())];
         if opcode == op::FOOTER {
             return Ok(());
         }
         if opcode == op::CHUNK && !uncompressed_chunk_fits(body) {
             return Err(format!("the chunk at byte {at} holds records that overrun it"));
         }
-        at += 9 + body.len();
+        match end {
+            Some(e) if e <= bytes.len() => at = e,
+            _ => return Ok(()),
+        }
     }
     Ok(())
 }
 
-/// A chunk's records, when stored without compression, each inside it.
+/// A chunk's records, when stored without compression, each inside the
+/// records' declared length; `body` may be cut short, and a record the cut
+/// runs through is not judged.
 fn uncompressed_chunk_fits(body: &[u8]) -> bool {
     let mut f = Fields { data: body, at: 0 };
-    (|| {
+    let header = (|| {
         f.skip(28)?;
         let compression = f.u32()?;
         f.skip(compression)?;
-        if compression != 0 {
-            return Some(());
+        let len = u64::from_le_bytes(f.data.get(f.at..f.at + 8)?.try_into().ok()?);
+        Some((compression, len, f.at + 8))
+    })();
+    let Some((compression, declared, start)) = header else { return true };
+    if compression != 0 {
+        return true;
+    }
+    let records = &body[start.min(body.len())..];
+    let mut at: u64 = 0;
+    while at < declared {
+        let i = at as usize;
+        let Some(len) = records.get(i + 1..i + 9) else { return true };
+        let n = u64::from_le_bytes(len.try_into().expect("8 bytes"));
+        match at.checked_add(9).and_then(|e| e.checked_add(n)) {
+            Some(e) if e <= declared => at = e,
+            _ => return false,
         }
-        let len = usize::try_from(u64::from_le_bytes(f.data.get(f.at..f.at + 8)?.try_into().ok()?)).ok()?;
-        f.at += 8;
-        let records = f.data.get(f.at..f.at.checked_add(len)?)?;
-        let mut at = 0;
-        while at < records.len() {
-            let n = usize::try_from(u64::from_le_bytes(records.get(at + 1..at + 9)?.try_into().ok()?)).ok()?;
-            at = at.checked_add(9)?.checked_add(n).filter(|&e| e <= records.len())?;
-        }
-        Some(())
-    })()
-    .is_some()
+    }
+    true
 }
 
 /// The footer and magic at a file's end: 1 + 8 + 20 bytes, then 8.
