@@ -46,6 +46,13 @@ pub struct Problem<'a> {
     pub steps: usize,
 }
 
+impl Problem<'_> {
+    /// The free disks (all but the inputs), in the order of the state.
+    pub fn free(&self) -> Vec<usize> {
+        (0..self.sys.n).filter(|i| !self.inputs.contains(i)).collect()
+    }
+}
+
 /// How a case's steady state was found.
 #[derive(Debug, Clone)]
 pub struct Orbit {
@@ -111,7 +118,7 @@ impl<'a> Model<'a> {
     fn new(p: &'a Problem<'a>) -> Model<'a> {
         let sys = p.sys;
         let n = sys.n;
-        let free: Vec<usize> = (0..n).filter(|i| !p.inputs.contains(i)).collect();
+        let free = p.free();
         let mut slot = vec![None; n];
         for (f, &i) in free.iter().enumerate() {
             slot[i] = Some(f);
@@ -451,7 +458,7 @@ impl<'a> Model<'a> {
 pub fn linear_response(p: &Problem<'_>) -> Result<Vec<f64>, Error> {
     let sys = p.sys;
     let k = sys.hessian(p.x0, p.y0, sys.dynamic_effects());
-    let free: Vec<usize> = (0..sys.n).filter(|i| !p.inputs.contains(i)).collect();
+    let free = p.free();
     let nf = free.len();
     let d = 2 * nf;
     let w = p.omega;
@@ -615,7 +622,7 @@ pub fn solve(
 
 /// The packing at rest as a shooting state.
 pub fn rest_state(p: &Problem<'_>) -> Vec<f64> {
-    let free: Vec<usize> = (0..p.sys.n).filter(|i| !p.inputs.contains(i)).collect();
+    let free = p.free();
     let mut s = vec![0.0; 4 * free.len()];
     for (f, &i) in free.iter().enumerate() {
         s[2 * f] = p.x0[i];
