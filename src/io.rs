@@ -186,6 +186,11 @@ pub fn unpublish(mark: &Path) -> Result<(), Error> {
 /// Read JSON lines, naming the file and line in any error.
 pub fn read_jsonl<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, Error> {
     let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
+    parse_jsonl(&text, path)
+}
+
+/// JSON lines read from `path` already, naming it and the line in any error.
+pub fn parse_jsonl<T: DeserializeOwned>(text: &str, path: &Path) -> Result<Vec<T>, Error> {
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())

@@ -12,6 +12,7 @@
 
 #![warn(missing_docs)]
 
+pub mod cluster;
 pub mod error;
 pub mod evaluate;
 pub mod io;

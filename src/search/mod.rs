@@ -158,6 +158,28 @@ pub struct RandomSummary {
     pub samples_digest: Option<String>,
 }
 
+/// Sample `k` of a random search from `seed`: it depends on the two alone
+/// (its own ChaCha stream), so a search split into shards draws exactly the
+/// genomes of the whole search, on any number of threads or machines.
+pub fn sample_genome(scene: &Scene, seed: u64, k: usize) -> Genome {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(k as u64);
+    Genome::random(scene, &mut rng)
+}
+
+/// Samples `range` of a random search from `seed`, evaluated in parallel, in order.
+pub fn random_samples(ev: &Evaluator, seed: u64, range: std::ops::Range<usize>, obs: &mut dyn Observer) -> Vec<Record> {
+    let total = range.len();
+    let mut records = Vec::with_capacity(total);
+    let ks: Vec<usize> = range.collect();
+    for chunk in ks.chunks(256) {
+        let genomes: Vec<Genome> = chunk.iter().map(|&k| sample_genome(ev.scene(), seed, k)).collect();
+        records.extend(evaluate_all(ev, &genomes));
+        obs.samples(records.len(), total);
+    }
+    records
+}
+
 /// Random search: `samples` genomes drawn from `seed`, evaluated in parallel.
 pub fn random_search(
     ev: &Evaluator,
@@ -166,19 +188,14 @@ pub fn random_search(
     obs: &mut dyn Observer,
 ) -> (Vec<Record>, RandomSummary) {
     let t0 = Instant::now();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let genomes: Vec<Genome> = (0..samples).map(|_| Genome::random(ev.scene(), &mut rng)).collect();
-    let mut records = Vec::with_capacity(samples);
-    for chunk in genomes.chunks(256) {
-        records.extend(evaluate_all(ev, chunk));
-        obs.samples(records.len(), samples);
-    }
-    let summary = summarize(ev.scene(), seed, &records, t0.elapsed().as_secs_f64());
+    let records = random_samples(ev, seed, 0..samples, obs);
+    let scene = ev.scene();
+    let summary = summarize(&scene.name, &scene.fitness.kind.name(), seed, &records, t0.elapsed().as_secs_f64());
     (records, summary)
 }
 
 /// Summarise random-search records.
-pub fn summarize(scene: &Scene, seed: u64, records: &[Record], seconds: f64) -> RandomSummary {
+pub fn summarize(scene: &str, fitness: &str, seed: u64, records: &[Record], seconds: f64) -> RandomSummary {
     let fit: Vec<f64> = records.iter().map(|r| r.fitness).collect();
     let best = records.iter().max_by(|a, b| a.fitness.total_cmp(&b.fitness)).cloned().unwrap_or(Record {
         genome: String::new(),
@@ -188,9 +205,9 @@ pub fn summarize(scene: &Scene, seed: u64, records: &[Record], seconds: f64) -> 
         failed: None,
     });
     RandomSummary {
-        scene: scene.name.clone(),
+        scene: scene.to_string(),
         seed,
-        fitness: scene.fitness.kind.name(),
+        fitness: fitness.to_string(),
         stats: Stats::of(&fit),
         best,
         failures: records.iter().filter(|r| r.failed.is_some()).count(),
@@ -490,8 +507,32 @@ pub struct ReplicateResult {
     pub cache_hits: usize,
     /// Wall time (seconds, resumed runs included).
     pub seconds: f64,
-    /// Its folder.
+    /// Its folder, relative to the run's folder (`replicate-R`; summaries
+    /// written before 0.2 hold the path as the run was given it).
     pub dir: PathBuf,
+}
+
+/// A finished replicate's `result.json`: its outcome and the run it belongs
+/// to. Written last in the replicate's folder, it marks the replicate done;
+/// the run's `summary.json` is built from these files alone, whether the
+/// replicates ran in one process or as separate tasks (`evolve --replicate`,
+/// then `merge`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ReplicateFile {
+    /// Scene name.
+    pub scene: String,
+    /// Fitness name.
+    pub fitness: String,
+    /// Population size.
+    pub population: usize,
+    /// Generations.
+    pub generations: usize,
+    /// Replicates of the run.
+    pub replicates: usize,
+    /// The run's base seed.
+    pub seed: u64,
+    /// This replicate's outcome.
+    pub result: ReplicateResult,
 }
 
 /// Settings of an evolution run.
@@ -514,6 +555,13 @@ pub struct EvolveConfig {
     pub stop_after: Option<usize>,
     /// Which designs to archive as MCAP recordings at the end.
     pub record: RecordPolicy,
+}
+
+impl EvolveConfig {
+    /// The folder of replicate `r`.
+    pub fn replicate_dir(&self, r: usize) -> PathBuf {
+        self.out.join(format!("replicate-{r}"))
+    }
 }
 
 /// Which designs an evolution archives as recordings.
@@ -589,7 +637,7 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
     /// Run (or resume) replicate `r` of `cfg` in `cfg.out/replicate-r`,
     /// checkpointing after every generation.
     pub fn run(&mut self, cfg: &EvolveConfig, r: usize, obs: &mut dyn Observer) -> Result<ReplicateResult, Error> {
-        let dir = cfg.out.join(format!("replicate-{r}"));
+        let dir = cfg.replicate_dir(r);
         let ckpt_path = dir.join("checkpoint.json");
         let seed = cfg.seed.wrapping_add(r as u64);
         let scene = self.ev.scene().clone();
@@ -700,7 +748,7 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
             evaluations: state.log.iter().map(|l| l.evaluations).sum(),
             cache_hits: state.log.iter().map(|l| l.cache_hits).sum(),
             seconds: state.seconds,
-            dir,
+            dir: PathBuf::from(format!("replicate-{r}")),
         })
     }
 
@@ -744,59 +792,178 @@ pub struct EvolveSummary {
     pub files: BTreeMap<String, String>,
 }
 
-/// Run every replicate of an evolution, write `summary.json` and each
-/// replicate's best design in full (`best.json`, with its signals).
-pub fn evolve(ev: &Evaluator, cfg: &EvolveConfig, obs: &mut dyn Observer) -> Result<EvolveSummary, Error> {
-    let algo = Afpo { population: cfg.population, mutation_rate: ev.scene().search.mutation_rate };
-    let mark = cfg.out.join("summary.json");
+/// Run (or resume) replicate `r` of an evolution alone: its search, then,
+/// unless stopped early, its best design in full (`best.json`), the
+/// recordings `cfg.record` asks for and, last, `result.json`. Returns the
+/// replicate's outcome, finished or not.
+pub fn evolve_replicate(
+    ev: &Evaluator,
+    cfg: &EvolveConfig,
+    r: usize,
+    obs: &mut dyn Observer,
+) -> Result<ReplicateFile, Error> {
+    if r >= cfg.replicates {
+        return Err(Error::Invalid(format!(
+            "--replicate {r}: the run has {} replicates (0 to {})",
+            cfg.replicates,
+            cfg.replicates - 1
+        )));
+    }
+    let dir = cfg.replicate_dir(r);
+    let mark = dir.join("result.json");
     io::unpublish(&mark)?;
-    let mut results = Vec::new();
-    for r in 0..cfg.replicates {
-        let mut evo = Evolution::new(ev, algo.clone());
-        let res = evo.run(cfg, r, obs)?;
-        if cfg.stop_after.is_none() {
-            write_best_design(ev, &res.best.genome, &res.dir.join("best.json"))?;
-            let scene = ev.scene();
-            match cfg.record {
-                RecordPolicy::None => {}
-                RecordPolicy::Best => {
-                    let g = Genome::parse(&res.best.genome, scene)?;
-                    crate::recording::record_design(ev, &g, &res.dir.join("best.mcap"), 1)?;
-                }
-                RecordPolicy::All => {
-                    let pop: Vec<Member> = io::read_json(&res.dir.join("population.json"))?;
-                    let mut seen = std::collections::BTreeSet::new();
-                    for (rank, m) in pop.iter().enumerate() {
-                        if seen.insert(m.genome.clone()) {
-                            let g = Genome::parse(&m.genome, scene)?;
-                            let path = res.dir.join("population").join(format!("{:02}-{}.mcap", rank + 1, m.genome));
-                            crate::recording::record_design(ev, &g, &path, 1)?;
-                        }
-                    }
+    let algo = Afpo { population: cfg.population, mutation_rate: ev.scene().search.mutation_rate };
+    let res = Evolution::new(ev, algo).run(cfg, r, obs)?;
+    let scene = ev.scene();
+    let file = ReplicateFile {
+        scene: scene.name.clone(),
+        fitness: scene.fitness.kind.name(),
+        population: cfg.population,
+        generations: cfg.generations,
+        replicates: cfg.replicates,
+        seed: cfg.seed,
+        result: res,
+    };
+    if file.result.generations < cfg.generations {
+        return Ok(file);
+    }
+    write_best_design(ev, &file.result.best.genome, &dir.join("best.json"))?;
+    match cfg.record {
+        RecordPolicy::None => {}
+        RecordPolicy::Best => {
+            let g = Genome::parse(&file.result.best.genome, scene)?;
+            crate::recording::record_design(ev, &g, &dir.join("best.mcap"), 1)?;
+        }
+        RecordPolicy::All => {
+            let pop: Vec<Member> = io::read_json(&dir.join("population.json"))?;
+            let mut seen = std::collections::BTreeSet::new();
+            for (rank, m) in pop.iter().enumerate() {
+                if seen.insert(m.genome.clone()) {
+                    let g = Genome::parse(&m.genome, scene)?;
+                    let path = dir.join("population").join(format!("{:02}-{}.mcap", rank + 1, m.genome));
+                    crate::recording::record_design(ev, &g, &path, 1)?;
                 }
             }
         }
-        results.push(res);
     }
-    let best = results.iter().map(|r| &r.best).max_by(|a, b| a.fitness.total_cmp(&b.fitness)).cloned().unwrap();
-    let summary = EvolveSummary {
-        scene: ev.scene().name.clone(),
-        fitness: ev.scene().fitness.kind.name(),
-        population: cfg.population,
-        generations: cfg.generations,
-        seed: cfg.seed,
-        replicates: results,
-        best,
-        files: BTreeMap::new(),
-    };
-    let ours: Vec<String> = (0..cfg.replicates).map(|r| format!("replicate-{r}/")).collect();
+    io::write_json(&mark, &file)?;
+    Ok(file)
+}
+
+/// Run every replicate of an evolution, then write `summary.json` (see
+/// [`publish_evolution`]); a run stopped early (`stop_after`) writes none
+/// and returns its unfinished summary.
+pub fn evolve(ev: &Evaluator, cfg: &EvolveConfig, obs: &mut dyn Observer) -> Result<EvolveSummary, Error> {
+    io::unpublish(&cfg.out.join("summary.json"))?;
+    let mut runs = Vec::new();
+    for r in 0..cfg.replicates {
+        runs.push(evolve_replicate(ev, cfg, r, obs)?);
+    }
+    if runs.iter().any(|f| f.result.generations < cfg.generations) {
+        return evolution_summary(&cfg.out, &runs);
+    }
+    publish_evolution(&cfg.out, &runs)
+}
+
+/// The summary of a run from its replicates' files, in replicate order,
+/// with the manifest of the replicates' data files.
+fn evolution_summary(out: &Path, runs: &[ReplicateFile]) -> Result<EvolveSummary, Error> {
+    let first = runs.first().ok_or_else(|| Error::Invalid(format!("{}: no replicates", out.display())))?;
+    let best = runs
+        .iter()
+        .map(|f| &f.result.best)
+        .max_by(|a, b| a.fitness.total_cmp(&b.fitness))
+        .cloned()
+        .expect("at least one replicate");
+    let ours: Vec<String> = (0..runs.len()).map(|r| format!("replicate-{r}/")).collect();
     let data = |rel: &str| ours.iter().any(|p| rel.starts_with(p)) && !rel.ends_with(".svg") && !rel.ends_with(".png");
-    let summary = EvolveSummary { files: io::manifest(&cfg.out, data)?, ..summary };
-    // A run stopped early (`stop_after`) is unfinished: no completion mark.
-    if summary.replicates.iter().all(|r| r.generations >= cfg.generations) {
-        io::write_json(&mark, &summary)?;
-    }
+    Ok(EvolveSummary {
+        scene: first.scene.clone(),
+        fitness: first.fitness.clone(),
+        population: first.population,
+        generations: first.generations,
+        seed: first.seed,
+        replicates: runs.iter().map(|f| f.result.clone()).collect(),
+        best,
+        files: io::manifest(out, data)?,
+    })
+}
+
+/// Write a finished run's `summary.json` (last, the run's completion mark)
+/// from its replicates' `result.json` files.
+pub fn publish_evolution(out: &Path, runs: &[ReplicateFile]) -> Result<EvolveSummary, Error> {
+    let summary = evolution_summary(out, runs)?;
+    io::write_json(&out.join("summary.json"), &summary)?;
     Ok(summary)
+}
+
+/// Every replicate's `result.json` in a run folder, checked to be of one
+/// run and complete: a replicate missing, unfinished or of another run is
+/// named.
+pub fn read_replicates(out: &Path) -> Result<Vec<ReplicateFile>, Error> {
+    let path0 = out.join("replicate-0").join("result.json");
+    let first: ReplicateFile = read_replicate(&path0, out, 0, None)?;
+    let n = first.replicates;
+    crate::scene::limits::at_most(&format!("{}: replicates", path0.display()), n, crate::scene::limits::REPLICATES)
+        .map_err(Error::Invalid)?;
+    let mut runs = vec![first];
+    for r in 1..n {
+        let path = out.join(format!("replicate-{r}")).join("result.json");
+        let f = read_replicate(&path, out, r, Some(&runs[0]))?;
+        runs.push(f);
+    }
+    Ok(runs)
+}
+
+fn read_replicate(path: &Path, out: &Path, r: usize, like: Option<&ReplicateFile>) -> Result<ReplicateFile, Error> {
+    if !path.exists() {
+        let how = if path.with_file_name("checkpoint.json").exists() {
+            "it has a checkpoint but has not finished: run it again with --resume"
+        } else {
+            "it has not run"
+        };
+        let of = like.map(|f| format!(" of {}", f.replicates)).unwrap_or_default();
+        return Err(Error::Invalid(format!(
+            "{}: missing: replicate {r}{of} of {}: {how}",
+            path.display(),
+            out.display()
+        )));
+    }
+    let f: ReplicateFile = io::read_json(path)?;
+    let bad = |what: String| Error::Invalid(format!("{}: {what}", path.display()));
+    if f.result.replicate != r || f.result.dir != Path::new(&format!("replicate-{r}")) {
+        return Err(bad(format!("holds replicate {} ({}), not {r}", f.result.replicate, f.result.dir.display())));
+    }
+    if f.result.generations != f.generations {
+        return Err(bad(format!("ran {} of {} generations", f.result.generations, f.generations)));
+    }
+    if f.replicates == 0 || r >= f.replicates {
+        return Err(bad(format!("replicates: {} (replicate {r} is not one of them)", f.replicates)));
+    }
+    if let Some(a) = like {
+        let key =
+            |f: &ReplicateFile| (f.scene.clone(), f.fitness.clone(), f.population, f.generations, f.replicates, f.seed);
+        if key(a) != key(&f) {
+            return Err(bad(format!(
+                "of another run (scene {}, P = {}, {} generations, {} replicates, seed {}) than replicate-0 \
+                 (scene {}, P = {}, {} generations, {} replicates, seed {})",
+                f.scene,
+                f.population,
+                f.generations,
+                f.replicates,
+                f.seed,
+                a.scene,
+                a.population,
+                a.generations,
+                a.replicates,
+                a.seed
+            )));
+        }
+    }
+    if f.result.seed != f.seed.wrapping_add(r as u64) {
+        return Err(bad(format!("seed {} is not the run's seed {} + {r}", f.result.seed, f.seed)));
+    }
+    Ok(f)
 }
 
 /// A design in full for figures: its evaluation with modes and the output

@@ -315,8 +315,46 @@ fn rel(a: f64, b: f64) -> f64 {
     }
 }
 
-/// Build the report: `genomes` random genomes of `base` from `seed`.
-pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn FnMut(&str)) -> Result<Report, Error> {
+/// The runs of the accuracy study, each independent of the others: the
+/// reference and its check (four runs), then the grid's settings.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The genomes compared.
+    pub genomes: Vec<Genome>,
+    /// The reference setting.
+    pub reference: Setting,
+    /// Every run: its setting and whether a perturbed twin runs beside it.
+    pub runs: Vec<(Setting, bool)>,
+}
+
+/// One run of the study, as measured (a shard's `runs.json` holds these).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunOutcome {
+    /// The setting's label.
+    pub label: String,
+    /// Gains per genome.
+    pub gains: Vec<Gains>,
+    /// Fitness per genome.
+    pub fitness: Vec<f64>,
+    /// Seconds per evaluation (one thread).
+    pub seconds_per_eval: f64,
+    /// Evaluations flagged chaotic by the twin, where one ran.
+    pub chaotic: Option<usize>,
+}
+
+/// The four reference runs come first in a [`Plan`].
+const REFERENCE_RUNS: usize = 4;
+
+/// The heavy disks' settling time of the reference runs (decay time 2m/B).
+fn reference_time(base: &LoadedScene) -> f64 {
+    let mmax = base.scene.material.values.iter().cloned().fold(1.0, f64::max);
+    let b = base.scene.effects.damping.as_ref().map(|d| d.b).unwrap_or(1.0).max(1e-3);
+    let is_mass = base.scene.material.contrast == crate::scene::Contrast::Mass;
+    40.0 * 2.0 * if is_mass { mmax } else { 1.0 } / b
+}
+
+/// The study's runs for `count` random genomes from `seed`.
+pub fn plan(base: &LoadedScene, count: usize, seed: u64) -> Result<Plan, Error> {
     let genomes = crate::studies::bench::genomes(&base.scene, count, seed);
     if !base.scene.needs_dynamics() {
         return Err(Error::Invalid(format!(
@@ -325,11 +363,7 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
         )));
     }
     let paper_list = base.scene.integration.neighbor_list;
-    // Heavy disks need long runs to settle (decay time 2m/B).
-    let mmax = base.scene.material.values.iter().cloned().fold(1.0, f64::max);
-    let b = base.scene.effects.damping.as_ref().map(|d| d.b).unwrap_or(1.0).max(1e-3);
-    let is_mass = base.scene.material.contrast == crate::scene::Contrast::Mass;
-    let t_ref = 40.0 * 2.0 * if is_mass { mmax } else { 1.0 } / b;
+    let t_ref = reference_time(base);
     let diameter = crate::physics::system::System::new(&base.scene, &genomes[0]).diameter;
     let steps_for = |frac: f64, t: f64| ((t / (frac * diameter)).ceil() as usize).max(1000);
     // The reference: the second-order scheme at D/160 and D/320 over twice
@@ -338,35 +372,13 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
     let second = |label: &str, frac: f64, t: f64| {
         setting(label, Measure::LockIn, Scheme::SecondOrder, frac, steps_for(frac, t), NeighborList::Exact)
     };
-    let kind = base.scene.fitness.kind;
-    // The extrapolated gains, and the runs they come from (coarse, fine).
-    // (extrapolated, coarse, fine) gains of every genome.
-    type Extrapolated = (Vec<Gains>, Vec<Gains>, Vec<Gains>);
-    let extrapolated = |coarse: &Setting, fine: &Setting| -> Result<Extrapolated, Error> {
-        let (c, _, _, _) = run(base, coarse, &genomes, false)?;
-        let (f, _, _, _) = run(base, fine, &genomes, false)?;
-        let r = c.iter().zip(&f).map(|(c, f)| f.iter().map(|(k, v)| (k, (4.0 * v - c[k]) / 3.0)).collect()).collect();
-        Ok((r, c, f))
-    };
     let reference = second("reference", 1.0 / 320.0, 2.0 * t_ref);
-    progress("reference (D/160 and D/320, extrapolated)");
-    let (ref_gains, _, ref_fine) = extrapolated(&second("reference, coarse", 1.0 / 160.0, 2.0 * t_ref), &reference)?;
-    let ref_fit: Vec<f64> = ref_gains.iter().map(|g| fitness::value(kind, g, None)).collect::<Result<_, _>>()?;
-    progress("reference check (half step, twice the length)");
-    let (chk_gains, chk_coarse, _) =
-        extrapolated(&second("check, coarse", 1.0 / 320.0, 4.0 * t_ref), &second("check", 1.0 / 640.0, 4.0 * t_ref))?;
-    let largest_change = |a: &[Gains], b: &[Gains]| -> Vec<f64> {
-        a.iter().zip(b).map(|(a, b)| a.iter().map(|(k, v)| rel(v, b[k])).fold(0.0, f64::max)).collect()
-    };
-    let by_genome = largest_change(&ref_gains, &chk_gains);
-    // At one step (D/320), twice the length: a response that keeps changing
-    // is aperiodic and has no converged gain at any step.
-    let by_length = largest_change(&ref_fine, &chk_coarse);
-    let reference_aperiodic: Vec<usize> = (0..genomes.len()).filter(|&k| by_length[k] >= 1e-6).collect();
-    let reference_convergence = by_genome.iter().cloned().fold(0.0, f64::max);
-    let reference_converged = by_genome.iter().filter(|&&c| c < 1e-6).count();
-    let periodic: Vec<usize> = (0..genomes.len()).filter(|k| !reference_aperiodic.contains(k)).collect();
-
+    let mut runs = vec![
+        (second("reference, coarse", 1.0 / 160.0, 2.0 * t_ref), false),
+        (reference.clone(), false),
+        (second("check, coarse", 1.0 / 320.0, 4.0 * t_ref), false),
+        (second("check", 1.0 / 640.0, 4.0 * t_ref), false),
+    ];
     let mut settings = vec![setting("paper numerics", Measure::Paper, Scheme::Paper, 1.0 / 40.0, 10_000, paper_list)];
     // The same with the other contact search: the exact one for scenes
     // that reproduce the published list, the published one otherwise.
@@ -427,22 +439,70 @@ pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn 
         s.tolerance = Some(tol);
         settings.push(s);
     }
+    runs.extend(settings.into_iter().map(|s| {
+        let twin = s.steps <= 100_000 && s.tolerance.is_none();
+        (s, twin)
+    }));
+    Ok(Plan { genomes, reference, runs })
+}
+
+/// Run `k` of a plan.
+pub fn run_one(base: &LoadedScene, plan: &Plan, k: usize) -> Result<RunOutcome, Error> {
+    let (s, twin) = &plan.runs[k];
+    let (gains, fitness, seconds_per_eval, chaotic) = run(base, s, &plan.genomes, *twin)?;
+    Ok(RunOutcome { label: s.label.clone(), gains, fitness, seconds_per_eval, chaotic })
+}
+
+/// The accuracy study of `count` random genomes from `seed` in one process.
+pub fn accuracy(base: &LoadedScene, count: usize, seed: u64, progress: &mut dyn FnMut(&str)) -> Result<Report, Error> {
+    let plan = plan(base, count, seed)?;
+    let mut outcomes = Vec::with_capacity(plan.runs.len());
+    for k in 0..plan.runs.len() {
+        progress(&plan.runs[k].0.label);
+        outcomes.push(run_one(base, &plan, k)?);
+    }
+    assemble(base, &plan, seed, outcomes)
+}
+
+/// The report from a plan's outcomes (in plan order).
+pub fn assemble(base: &LoadedScene, plan: &Plan, seed: u64, outcomes: Vec<RunOutcome>) -> Result<Report, Error> {
+    let genomes = &plan.genomes;
+    let kind = base.scene.fitness.kind;
+    let mut outcomes = outcomes.into_iter();
+    let mut next = || outcomes.next().expect("one outcome per run");
+    let extrapolated = |c: &[Gains], f: &[Gains]| -> Vec<Gains> {
+        c.iter().zip(f).map(|(c, f)| f.iter().map(|(k, v)| (k, (4.0 * v - c[k]) / 3.0)).collect()).collect()
+    };
+    let (ref_coarse, ref_fine, chk_coarse, chk_fine) = (next().gains, next().gains, next().gains, next().gains);
+    let ref_gains = extrapolated(&ref_coarse, &ref_fine);
+    let ref_fit: Vec<f64> = ref_gains.iter().map(|g| fitness::value(kind, g, None)).collect::<Result<_, _>>()?;
+    let chk_gains = extrapolated(&chk_coarse, &chk_fine);
+    let largest_change = |a: &[Gains], b: &[Gains]| -> Vec<f64> {
+        a.iter().zip(b).map(|(a, b)| a.iter().map(|(k, v)| rel(v, b[k])).fold(0.0, f64::max)).collect()
+    };
+    let by_genome = largest_change(&ref_gains, &chk_gains);
+    // At one step (D/320), twice the length: a response that keeps changing
+    // is aperiodic and has no converged gain at any step.
+    let by_length = largest_change(&ref_fine, &chk_coarse);
+    let reference_aperiodic: Vec<usize> = (0..genomes.len()).filter(|&k| by_length[k] >= 1e-6).collect();
+    let reference_convergence = by_genome.iter().cloned().fold(0.0, f64::max);
+    let reference_converged = by_genome.iter().filter(|&&c| c < 1e-6).count();
+    let periodic: Vec<usize> = (0..genomes.len()).filter(|k| !reference_aperiodic.contains(k)).collect();
+    let reference = plan.reference.clone();
     let mut rows = Vec::new();
     let mut paper_fit = Vec::new();
-    for s in settings {
-        progress(&s.label);
-        let twin = s.steps <= 100_000 && s.tolerance.is_none();
-        let (gains, fits, secs, chaotic) = run(base, &s, &genomes, twin)?;
+    for (s, _) in plan.runs.iter().skip(REFERENCE_RUNS) {
+        let RunOutcome { gains, fitness: fits, seconds_per_eval, chaotic, .. } = next();
         let all: Vec<usize> = (0..genomes.len()).collect();
         if rows.is_empty() {
             paper_fit = fits.clone();
         }
         rows.push(Row {
-            seconds_per_eval: secs,
+            seconds_per_eval,
             errors: ErrorStats::new(&gains, &fits, &ref_gains, &ref_fit, &periodic),
             all_genomes: Some(ErrorStats::new(&gains, &fits, &ref_gains, &ref_fit, &all)),
             chaotic,
-            setting: s,
+            setting: s.clone(),
         });
     }
     let mut orders = BTreeMap::new();

@@ -10,7 +10,6 @@ use crate::search::{self, EvolveConfig, EvolveSummary, Observer, RandomSummary};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// One experiment and the paper's numbers for it.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -73,43 +72,183 @@ pub struct ExperimentResult {
     pub random: RandomSummary,
     /// The evolution.
     pub evolved: EvolveSummary,
-    /// Wall time of the experiment (seconds).
+    /// Wall time of the experiment (seconds): its random search and
+    /// replicates, summed.
     pub seconds: f64,
+}
+
+/// The file in a paper run's folder that says how it was run (`--quick`,
+/// `--seed`), written by each of its parts before it starts.
+pub const TASKS_FILE: &str = "paper.json";
+
+/// What a paper run's parts share (`paper.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PaperRun {
+    /// Scaled down.
+    pub quick: bool,
+    /// Base seed.
+    pub seed: u64,
+    /// Its independent parts (see [`tasks`]).
+    pub tasks: usize,
+}
+
+/// One independent part of a paper run: an experiment's random search, or
+/// one replicate of its evolution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Task {
+    /// The experiment (index into [`experiments`]).
+    pub experiment: usize,
+    /// `None` for the random search, else the replicate.
+    pub replicate: Option<usize>,
+}
+
+/// The parts of a paper run, in the order one process runs them: per
+/// experiment its random search, then its replicates.
+pub fn tasks() -> Result<Vec<Task>, Error> {
+    let mut t = Vec::new();
+    for (k, exp) in experiments().iter().enumerate() {
+        t.push(Task { experiment: k, replicate: None });
+        let s = Scene::load(&exp.preset)?.scene.search;
+        t.extend((0..s.replicates).map(|r| Task { experiment: k, replicate: Some(r) }));
+    }
+    Ok(t)
+}
+
+/// An experiment's evaluator, random-search samples and seed, and its
+/// evolution's settings.
+fn experiment_setup(
+    quick: bool,
+    base_seed: u64,
+    out: &Path,
+    k: usize,
+) -> Result<(Evaluator, usize, u64, EvolveConfig), Error> {
+    let exp = &experiments()[k];
+    let loaded = Scene::load(&exp.preset)?;
+    let s = loaded.scene.search.clone();
+    let seed = base_seed + 1000 * k as u64;
+    let samples = if quick { s.samples / 25 } else { s.samples };
+    let ecfg = EvolveConfig {
+        population: if quick { 10 } else { s.population },
+        generations: if quick { 10 } else { s.generations },
+        replicates: s.replicates,
+        seed: seed + 100,
+        out: out.join(&exp.preset).join("evolve"),
+        resume: false,
+        stop_after: None,
+        record: search::RecordPolicy::None,
+    };
+    Ok((Evaluator::new(loaded), samples, seed, ecfg))
+}
+
+/// Run part `k` of a paper run (`paper --task K`): its random search into
+/// `PRESET/random/` or its replicate into `PRESET/evolve/replicate-R/`.
+pub fn run_task(cfg: &PaperConfig, k: usize, obs: &mut dyn Observer) -> Result<(), Error> {
+    let all = tasks()?;
+    let task = *all.get(k).ok_or_else(|| {
+        Error::Invalid(format!("--task {k}: a paper run has {} parts (0 to {})", all.len(), all.len() - 1))
+    })?;
+    let run = PaperRun { quick: cfg.quick, seed: cfg.seed, tasks: all.len() };
+    let file = cfg.out.join(TASKS_FILE);
+    if file.exists() {
+        let had: PaperRun = io::read_json(&file)?;
+        if had != run {
+            return Err(Error::Invalid(format!(
+                "{}: a paper run with quick = {}, seed {} is in this folder; this part is of quick = {}, seed {}: \
+                 use another --out",
+                file.display(),
+                had.quick,
+                had.seed,
+                run.quick,
+                run.seed
+            )));
+        }
+    } else {
+        io::write_json(&file, &run)?;
+    }
+    let (ev, samples, seed, ecfg) = experiment_setup(cfg.quick, cfg.seed, &cfg.out, task.experiment)?;
+    match task.replicate {
+        None => {
+            let (records, random) = search::random_search(&ev, samples, seed, obs);
+            let dir = ecfg.out.with_file_name("random");
+            super::figures::write_random_search(&dir, &records, &random)?;
+        }
+        Some(r) => {
+            search::evolve_replicate(&ev, &EvolveConfig { resume: cfg.resume, ..ecfg }, r, obs)?;
+        }
+    }
+    Ok(())
+}
+
+/// Whether part `k` of the paper run in `out` has finished.
+pub fn task_done(out: &Path, k: usize) -> bool {
+    let Ok(all) = tasks() else { return false };
+    let Some(t) = all.get(k) else { return false };
+    let dir = out.join(&experiments()[t.experiment].preset);
+    match t.replicate {
+        None => super::figures::read_random_search(&dir.join("random")).is_ok(),
+        Some(r) => dir.join("evolve").join(format!("replicate-{r}")).join("result.json").exists(),
+    }
 }
 
 /// Run all five experiments and write `results.md` and `results.json`.
 pub fn run(cfg: &PaperConfig, obs: &mut dyn Observer) -> Result<Vec<ExperimentResult>, Error> {
-    let t0 = Instant::now();
     // results.json is written last: while this run goes on, the folder reads
     // as unfinished, not as an earlier run's.
-    let mark = cfg.out.join("results.json");
+    io::unpublish(&cfg.out.join("results.json"))?;
+    let _ = std::fs::remove_file(cfg.out.join(TASKS_FILE));
+    for k in 0..tasks()?.len() {
+        run_task(cfg, k, obs)?;
+    }
+    publish(&cfg.out)
+}
+
+/// From the files of a paper run's finished parts alone: each experiment's
+/// evolution summary, then `results.md` and, last, `results.json`. A part
+/// missing or unfinished is named.
+pub fn publish(out: &Path) -> Result<Vec<ExperimentResult>, Error> {
+    let mark = out.join("results.json");
     io::unpublish(&mark)?;
+    let run: PaperRun = io::read_json(&out.join(TASKS_FILE))?;
+    let all = tasks()?;
+    if run.tasks != all.len() {
+        return Err(Error::Invalid(format!(
+            "{}: tasks: {}, where a paper run has {} parts",
+            out.join(TASKS_FILE).display(),
+            run.tasks,
+            all.len()
+        )));
+    }
     let mut results = Vec::new();
     for (k, exp) in experiments().into_iter().enumerate() {
-        let t = Instant::now();
-        let loaded = Scene::load(&exp.preset)?;
-        let s = loaded.scene.search.clone();
-        let ev = Evaluator::new(loaded);
-        let seed = cfg.seed + 1000 * k as u64;
-        let samples = if cfg.quick { s.samples / 25 } else { s.samples };
-        let dir = cfg.out.join(&exp.preset);
-        let (records, random) = search::random_search(&ev, samples, seed, obs);
-        let random = super::figures::write_random_search(&dir.join("random"), &records, &random)?;
-        let ecfg = EvolveConfig {
-            population: if cfg.quick { 10 } else { s.population },
-            generations: if cfg.quick { 10 } else { s.generations },
-            replicates: s.replicates,
-            seed: seed + 100,
-            out: dir.join("evolve"),
-            resume: cfg.resume,
-            stop_after: None,
-            record: search::RecordPolicy::None,
-        };
-        let evolved = search::evolve(&ev, &ecfg, obs)?;
-        results.push(ExperimentResult { experiment: exp, random, evolved, seconds: t.elapsed().as_secs_f64() });
+        let dir = out.join(&exp.preset);
+        let (random, _) = super::figures::read_random_search(&dir.join("random")).map_err(|e| {
+            let first = all.iter().position(|t| t.experiment == k).unwrap_or(0);
+            Error::Invalid(format!("part {first} (the random search of {}) has not finished: {e}", exp.preset))
+        })?;
+        let seed = run.seed + 1000 * k as u64;
+        if random.seed != seed {
+            return Err(Error::Invalid(format!(
+                "{}: seed {}, where this paper run's is {seed}",
+                dir.join("random").join("summary.json").display(),
+                random.seed
+            )));
+        }
+        let edir = dir.join("evolve");
+        let runs = search::read_replicates(&edir)?;
+        if runs[0].seed != seed + 100 {
+            return Err(Error::Invalid(format!(
+                "{}: seed {}, where this paper run's is {}",
+                edir.join("replicate-0").join("result.json").display(),
+                runs[0].seed,
+                seed + 100
+            )));
+        }
+        let evolved = search::publish_evolution(&edir, &runs)?;
+        let seconds = random.seconds + evolved.replicates.iter().map(|r| r.seconds).sum::<f64>();
+        results.push(ExperimentResult { experiment: exp, random, evolved, seconds });
     }
-    let md = results_markdown(&results, cfg, t0.elapsed().as_secs_f64());
-    io::write_atomic(&cfg.out.join("results.md"), md.as_bytes())?;
+    let md = results_markdown(&results, run.quick);
+    io::write_atomic(&out.join("results.md"), md.as_bytes())?;
     io::write_json(&mark, &results)?;
     Ok(results)
 }
@@ -133,15 +272,16 @@ fn opt(v: Option<f64>) -> String {
 }
 
 /// `results.md`: our figures beside the paper's table.
-pub fn results_markdown(results: &[ExperimentResult], cfg: &PaperConfig, seconds: f64) -> String {
+pub fn results_markdown(results: &[ExperimentResult], quick: bool) -> String {
+    let seconds: f64 = results.iter().map(|r| r.seconds).sum();
     let mut s = String::new();
     let _ = writeln!(s, "# The paper's experiments, reproduced\n");
     let _ = writeln!(
         s,
-        "grainlogic {}{}, {} threads, total {:.1} minutes. Paper numbers as the paper reports them; the published code's \
+        "grainlogic {}{}, {} threads, {:.1} minutes of runs in all. Paper numbers as the paper reports them; the published code's \
          random means were run on this project's machines.\n",
         crate::VERSION,
-        if cfg.quick { " (--quick: scaled down, not comparable)" } else { "" },
+        if quick { " (--quick: scaled down, not comparable)" } else { "" },
         rayon::current_num_threads(),
         seconds / 60.0
     );
@@ -197,12 +337,7 @@ pub fn results_markdown(results: &[ExperimentResult], cfg: &PaperConfig, seconds
                 rep.seconds
             );
         }
-        let _ = writeln!(
-            s,
-            "- experiment wall time {:.1} s; figures: `grainlogic report {}`\n",
-            r.seconds,
-            cfg.out.display()
-        );
+        let _ = writeln!(s, "- experiment wall time {:.1} s; figures: `grainlogic report` on this folder\n", r.seconds);
     }
     let _ = writeln!(
         s,

@@ -27,6 +27,10 @@ pub enum Which {
         /// Folder for accuracy.{json,csv,txt} and the plot (accuracy.svg, accuracy.png).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Run only shard I of N of the study's runs into OUT/shards/I/;
+        /// `grainlogic merge OUT` writes the report when all are done.
+        #[arg(long, value_name = "I/N", requires = "out")]
+        shard: Option<grainlogic::cluster::Shard>,
     },
     /// Recording overhead (time and bytes per evaluation) and analyser throughput.
     Recording(CostArgs),
@@ -82,9 +86,23 @@ fn print_rows<T: serde::Serialize>(rows: &[T], format: Format, table: fn(&[T]) -
 
 pub fn run(which: Which) -> Result<ExitCode> {
     match which {
-        Which::Accuracy { scene, genomes, seed, format, out } => {
+        Which::Accuracy { scene, genomes, seed, format, out, shard } => {
             let loaded = Scene::load(&scene)?;
             let mut progress = |s: &str| eprintln!("  {s}");
+            if let (Some(shard), Some(dir)) = (shard, &out) {
+                let f =
+                    grainlogic::cluster::accuracy::shard(&loaded, genomes as usize, seed, shard, dir, &mut progress)?;
+                println!(
+                    "shard {shard}: runs {}..{} of {} -> {} ({:.1} s); `grainlogic merge {}` when all are done",
+                    f.start,
+                    f.end,
+                    f.total,
+                    shard.dir(dir).display(),
+                    f.seconds,
+                    dir.display()
+                );
+                return Ok(ExitCode::SUCCESS);
+            }
             let r = accuracy::accuracy(&loaded, genomes as usize, seed, &mut progress)?;
             let table = accuracy::table(&r);
             match format {

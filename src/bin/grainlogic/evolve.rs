@@ -38,6 +38,10 @@ pub struct Args {
     /// Continue from the checkpoints in the output folder.
     #[arg(long)]
     resume: bool,
+    /// Run replicate R alone (seed + R) into OUT/replicate-R/;
+    /// `grainlogic merge OUT` writes the summary when all are done.
+    #[arg(long, value_name = "R")]
+    replicate: Option<usize>,
     /// Stop after this many generations in this process (the checkpoint
     /// lets `--resume` continue).
     #[arg(long, hide = true)]
@@ -58,34 +62,113 @@ struct Alone {
 }
 
 impl Args {
+    /// The scene as given.
+    pub fn scene_name(&self) -> String {
+        self.scene.clone()
+    }
+
     /// The main job: the flags' defaults, as `grainlogic evolve` alone.
     pub fn default_job() -> Args {
         Alone::parse_from(["evolve"]).args
     }
 }
 
+impl Args {
+    /// The run's settings in a scene.
+    pub fn config(&self, scene: &Scene) -> Result<EvolveConfig> {
+        let s = &scene.search;
+        let cfg = EvolveConfig {
+            population: self.population.unwrap_or(s.population),
+            generations: self.generations.unwrap_or(s.generations),
+            replicates: self.replicates.unwrap_or(s.replicates),
+            seed: if self.seed == 0 { 1 } else { self.seed },
+            out: self.out.clone().unwrap_or_else(|| PathBuf::from(format!("out/evolve-{}", scene.name))),
+            resume: self.resume,
+            stop_after: self.stop_after,
+            record: self.record,
+        };
+        if cfg.population < 2 || cfg.generations < 1 || cfg.replicates < 1 {
+            anyhow::bail!("--population must be at least 2, --generations and --replicates at least 1");
+        }
+        for (flag, v, max) in [
+            ("--population", cfg.population, limits::POPULATION),
+            ("--generations", cfg.generations, limits::GENERATIONS),
+            ("--replicates", cfg.replicates, limits::REPLICATES),
+        ] {
+            limits::at_most(flag, v, max).map_err(anyhow::Error::msg)?;
+        }
+        Ok(cfg)
+    }
+
+    /// A task's arguments when the replicates run as tasks into `out`:
+    /// each resumes from its checkpoint if it has one.
+    pub fn task_args(&self, cfg: &EvolveConfig, out: &std::path::Path) -> Result<Vec<String>> {
+        if self.replicate.is_some() || self.rerun.is_some() || self.stop_after.is_some() {
+            anyhow::bail!("--replicate and --rerun: the tasks are the replicates, and they run unwatched");
+        }
+        let record = match cfg.record {
+            RecordPolicy::None => "none",
+            RecordPolicy::Best => "best",
+            RecordPolicy::All => "all",
+        };
+        Ok([
+            "evolve",
+            "--scene",
+            &crate::slurm::scene_arg(&self.scene)?,
+            "--population",
+            &cfg.population.to_string(),
+            "--generations",
+            &cfg.generations.to_string(),
+            "--replicates",
+            &cfg.replicates.to_string(),
+            "--seed",
+            &cfg.seed.to_string(),
+            "--out",
+            &out.display().to_string(),
+            "--record",
+            record,
+            "--replicate",
+            grainlogic::cluster::slurm::TASK,
+            "--resume",
+        ]
+        .map(String::from)
+        .to_vec())
+    }
+}
+
 pub fn run(a: Args) -> Result<ExitCode> {
     let ev = Evaluator::new(Scene::load(&a.scene)?);
-    let s = ev.scene().search.clone();
-    let cfg = EvolveConfig {
-        population: a.population.unwrap_or(s.population),
-        generations: a.generations.unwrap_or(s.generations),
-        replicates: a.replicates.unwrap_or(s.replicates),
-        seed: if a.seed == 0 { 1 } else { a.seed },
-        out: a.out.unwrap_or_else(|| PathBuf::from(format!("out/evolve-{}", ev.scene().name))),
-        resume: a.resume,
-        stop_after: a.stop_after,
-        record: a.record,
-    };
-    if cfg.population < 2 || cfg.generations < 1 || cfg.replicates < 1 {
-        anyhow::bail!("--population must be at least 2, --generations and --replicates at least 1");
-    }
-    for (flag, v, max) in [
-        ("--population", cfg.population, limits::POPULATION),
-        ("--generations", cfg.generations, limits::GENERATIONS),
-        ("--replicates", cfg.replicates, limits::REPLICATES),
-    ] {
-        limits::at_most(flag, v, max).map_err(anyhow::Error::msg)?;
+    let cfg = a.config(ev.scene())?;
+    if let Some(r) = a.replicate {
+        if a.rerun.is_some() {
+            anyhow::bail!("--rerun shows a whole run; it does not go with --replicate");
+        }
+        eprintln!(
+            "evolving {} with AFPO: replicate {r} of {}, P = {}, {} generations, seed {} -> {}",
+            ev.scene().name,
+            cfg.replicates,
+            cfg.population,
+            cfg.generations,
+            cfg.seed.wrapping_add(r as u64),
+            cfg.replicate_dir(r).display()
+        );
+        let mut bars = Bars::new();
+        let f = grainlogic::search::evolve_replicate(&ev, &cfg, r, &mut bars)?;
+        bars.finish();
+        match a.format {
+            Format::Json => println!("{}", serde_json::to_string_pretty(&f)?),
+            Format::Text => println!(
+                "replicate {r}: best {:.4} ({}) after {} of {} generations -> {}; `grainlogic merge {}` when all {} are done",
+                f.result.best.fitness,
+                f.result.best.genome,
+                f.result.generations,
+                cfg.generations,
+                cfg.replicate_dir(r).display(),
+                cfg.out.display(),
+                cfg.replicates
+            ),
+        }
+        return Ok(ExitCode::SUCCESS);
     }
     eprintln!(
         "evolving {} with AFPO: {} replicates, P = {}, {} generations, seed {} -> {}",

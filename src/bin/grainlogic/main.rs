@@ -6,6 +6,7 @@ mod analyse;
 mod bench;
 mod evaluate;
 mod evolve;
+mod merge;
 mod paper;
 mod progress;
 mod random_search;
@@ -13,6 +14,7 @@ mod replay;
 mod report;
 mod rescore;
 mod scene;
+mod slurm;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -41,6 +43,13 @@ enum Command {
     Evolve(evolve::Args),
     /// Reproduce the paper's five experiments and write results.md.
     Paper(paper::Args),
+    /// Combine a run's shards, replicates or parts into its files.
+    Merge(merge::Args),
+    /// Run a random search, an evolution or the paper on a Slurm cluster.
+    Slurm {
+        #[command(subcommand)]
+        which: slurm::Which,
+    },
     /// Redraw a run's figures (SVG and PNG) from its files alone.
     Report(report::Args),
     /// Benchmarks.
@@ -91,6 +100,8 @@ fn run() -> Result<ExitCode> {
         Command::RandomSearch(a) => random_search::run(a),
         Command::Evolve(a) => evolve::run(a),
         Command::Paper(a) => paper::run(a),
+        Command::Merge(a) => merge::run(a),
+        Command::Slurm { which } => slurm::run(which),
         Command::Report(a) => report::run(a),
         Command::Bench { which } => bench::run(which),
         Command::Scene { action } => scene::run(action),
