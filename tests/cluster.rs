@@ -267,3 +267,18 @@ fn slurm_scripts_run_each_task_and_resubmit_only_what_is_unfinished() {
     let err = grainlogic_fails(&[&run[..], &["--dry-run", "--partition", "a\nb"]].concat());
     assert!(err.contains("--partition \"a\\nb\": not a value for an #SBATCH line"), "{err}");
 }
+
+#[test]
+fn without_slurm_a_submission_says_what_is_missing() {
+    let dir = Scratch::new("cluster-no-slurm");
+    let out = dir.join("rs");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grainlogic"))
+        .args(["slurm", "random-search", "--samples", "4", "--shards", "2", "--out", out.to_str().unwrap()])
+        .env("PATH", "")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("\"sbatch\"") && err.contains("is Slurm installed here"), "{err}");
+    assert!(!out.join("slurm/jobs.json").exists(), "nothing was submitted");
+}

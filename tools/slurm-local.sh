@@ -100,6 +100,9 @@ TaskPlugin=task/none
 SelectType=select/cons_tres
 SelectTypeParameters=CR_Core
 SchedulerType=sched/backfill
+# Schedule on every job's end, not on a timer: short test tasks otherwise
+# wait about 3 s each for the next scheduling pass.
+SchedulerParameters=batch_sched_delay=0,sched_min_interval=0,default_queue_depth=1000
 JobCompType=jobcomp/filetxt
 JobCompLoc=$DIR/log/jobcomp.txt
 AccountingStorageType=accounting_storage/none
