@@ -295,3 +295,49 @@ pub fn throughput(rows: &[Throughput]) -> String {
     }
     s
 }
+
+/// `bench steady` as a table.
+pub fn steady_bench(rows: &[crate::studies::bench::SteadyBench]) -> String {
+    let mut s = String::from("distributions: lower quartile / median / upper quartile (largest)\n");
+    let q = |st: &crate::search::Stats, f: &dyn Fn(f64) -> String| {
+        format!("{} / {} / {} ({})", f(st.q1), f(st.median), f(st.q3), f(st.max))
+    };
+    let int = |v: f64| format!("{v:.0}");
+    let ms = |v: f64| format!("{:.0}", v * 1e3);
+    for r in rows {
+        let classes: Vec<String> = r.cases.iter().map(|(k, v)| format!("{v} {k}")).collect();
+        let _ = writeln!(
+            s,
+            "{} ({} random genomes; the paper preset {} on the same genomes)",
+            r.scene, r.genomes, r.paper_scene
+        );
+        let _ = writeln!(
+            s,
+            "  cases              {}; {} designs all periodic; {} failed",
+            classes.join(", "),
+            r.all_periodic,
+            r.failures
+        );
+        let _ = writeln!(
+            s,
+            "  periods per case   {}; periodic cases {}",
+            q(&r.periods, &int),
+            q(&r.periods_periodic, &int)
+        );
+        let _ = writeln!(s, "  Newton per case    {}", q(&r.newton, &int));
+        let _ = writeln!(s, "  spectral radius    {}", q(&r.spectral_radius, &|v| format!("{v:.4}")));
+        let _ = writeln!(
+            s,
+            "  ms per evaluation  {}; all-periodic designs {}; paper {}",
+            q(&r.seconds, &ms),
+            q(&r.seconds_all_periodic, &ms),
+            q(&r.paper_seconds, &|v| format!("{:.1}", v * 1e3))
+        );
+        let _ = writeln!(
+            s,
+            "  cost / paper       {:.1}x (mean over all designs), {:.1}x (all-periodic designs)",
+            r.ratio, r.ratio_all_periodic
+        );
+    }
+    s
+}

@@ -358,3 +358,117 @@ pub fn viewer(
         bytes: bytes / count as u64,
     })
 }
+
+/// How the steady-state estimator fares on random genomes of one preset
+/// (`bench steady`): the cases' classes, the periods and Newton iterations
+/// they took, and the cost beside the paper preset's in the same run.
+#[derive(Debug, Clone, Serialize)]
+pub struct SteadyBench {
+    /// The steady preset.
+    pub scene: String,
+    /// The paper preset with the same physics, timed on the same genomes.
+    pub paper_scene: String,
+    /// Genomes evaluated.
+    pub genomes: usize,
+    /// Cases by class (`periodic`, `subharmonic`, `aperiodic`).
+    pub cases: std::collections::BTreeMap<String, usize>,
+    /// Genomes whose every case is periodic.
+    pub all_periodic: usize,
+    /// Periods simulated per case (the tangent's counted once per period).
+    pub periods: crate::search::Stats,
+    /// The same over periodic cases.
+    pub periods_periodic: crate::search::Stats,
+    /// Newton iterations per case.
+    pub newton: crate::search::Stats,
+    /// Spectral radius of the periodic cases' monodromies.
+    pub spectral_radius: crate::search::Stats,
+    /// Seconds per evaluation, each timed on its own thread.
+    pub seconds: crate::search::Stats,
+    /// Seconds per evaluation of the genomes whose cases are all periodic.
+    pub seconds_all_periodic: crate::search::Stats,
+    /// Seconds per evaluation under the paper preset, same genomes.
+    pub paper_seconds: crate::search::Stats,
+    /// Mean steady cost over mean paper cost: all genomes, and the designs
+    /// whose cases are all periodic.
+    pub ratio: f64,
+    /// The same for the all-periodic designs.
+    pub ratio_all_periodic: f64,
+    /// Evaluations that failed.
+    pub failures: usize,
+}
+
+/// The paper preset a `-steady` preset is built on.
+fn paper_of(steady: &str) -> String {
+    steady.trim_end_matches("-steady").to_string()
+}
+
+/// [`SteadyBench`] of every `-steady` preset (or those named), over
+/// `count` random genomes from `seed`.
+pub fn steady(names: &[String], count: usize, seed: u64) -> Result<Vec<SteadyBench>, Error> {
+    let all: Vec<String> = PRESETS.iter().map(|(n, _)| n.to_string()).filter(|n| n.ends_with("-steady")).collect();
+    let names = if names.is_empty() { all } else { names.to_vec() };
+    names.iter().map(|n| steady_one(n, count, seed)).collect()
+}
+
+fn steady_one(name: &str, count: usize, seed: u64) -> Result<SteadyBench, Error> {
+    use crate::search::Stats;
+    let ev = Evaluator::new(Scene::load(name)?);
+    if ev.scene().measurement.estimator != crate::scene::Estimator::Steady {
+        return Err(Error::Invalid(format!("--scene {name}: its estimator is not \"steady\"")));
+    }
+    let paper_name = paper_of(name);
+    let paper = Evaluator::new(Scene::load(&paper_name)?);
+    let gs = genomes(ev.scene(), count, seed);
+    ev.evaluate(first(&gs)?, Options::default())?;
+    paper.evaluate(first(&gs)?, Options::default())?;
+    let timed = |e: &Evaluator, g: &Genome| {
+        let t = Instant::now();
+        let r = e.evaluate(g, Options::default());
+        (r, t.elapsed().as_secs_f64())
+    };
+    let runs: Vec<_> = gs.par_iter().map(|g| timed(&ev, g)).collect();
+    let paper_secs: Vec<f64> = gs.par_iter().map(|g| timed(&paper, g).1).collect();
+    let mut cases = std::collections::BTreeMap::new();
+    let (mut periods, mut periods_periodic, mut newton, mut rho) = (vec![], vec![], vec![], vec![]);
+    let (mut secs, mut secs_periodic, mut failures, mut all_periodic) = (vec![], vec![], 0, 0);
+    for (r, s) in runs {
+        let Ok(e) = r else {
+            failures += 1;
+            continue;
+        };
+        secs.push(s);
+        let st = e.steady.unwrap_or_default();
+        let periodic = st.values().all(|c| c.status == "periodic");
+        if periodic {
+            all_periodic += 1;
+            secs_periodic.push(s);
+        }
+        for c in st.values() {
+            *cases.entry(c.status.clone()).or_insert(0) += 1;
+            periods.push(c.periods as f64);
+            newton.push(c.newton as f64);
+            if c.status == "periodic" {
+                periods_periodic.push(c.periods as f64);
+                rho.extend(c.spectral_radius);
+            }
+        }
+    }
+    let (sa, sp, pa) = (Stats::of(&secs), Stats::of(&secs_periodic), Stats::of(&paper_secs));
+    Ok(SteadyBench {
+        scene: name.to_string(),
+        paper_scene: paper_name,
+        genomes: gs.len(),
+        cases,
+        all_periodic,
+        periods: Stats::of(&periods),
+        periods_periodic: Stats::of(&periods_periodic),
+        newton: Stats::of(&newton),
+        spectral_radius: Stats::of(&rho),
+        ratio: sa.mean / pa.mean,
+        ratio_all_periodic: sp.mean / pa.mean,
+        seconds: sa,
+        seconds_all_periodic: sp,
+        paper_seconds: pa,
+        failures,
+    })
+}

@@ -37,6 +37,22 @@ pub enum Which {
     /// Cost of showing an evaluation in Rerun (logged to a .rrd file), at the
     /// default frame rate and at every step.
     Viewer(CostArgs),
+    /// The steady-state estimator on random genomes of each -steady preset:
+    /// classes, periods and Newton iterations, cost beside the paper preset.
+    Steady {
+        /// Steady presets (default: every -steady preset).
+        #[arg(long = "scene")]
+        scenes: Vec<String>,
+        /// Random genomes per preset.
+        #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+        genomes: u64,
+        /// Seed of the genomes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
+    },
     /// Evaluations per second for each preset, on one thread and on all threads.
     Throughput {
         /// Evaluations per measurement (band-gap scenes use 20 times as many).
@@ -124,6 +140,10 @@ pub fn run(which: Which) -> Result<ExitCode> {
             let ev = Evaluator::new(Scene::load(&scene)?);
             let rows = bench::viewers(&ev, evaluations as usize, t.seed, t.repeat as usize)?;
             print_rows(&rows, t.format, text::viewer_bench)?;
+        }
+        Which::Steady { scenes, genomes, seed, format } => {
+            let rows = bench::steady(&scenes, genomes as usize, seed)?;
+            print_rows(&rows, format, text::steady_bench)?;
         }
         Which::Throughput { evaluations, timing: t } => {
             let rows = bench::throughput_presets(evaluations as usize, t.seed, t.repeat as usize)?;
