@@ -9,7 +9,9 @@
 //! spectral radius below 1: the orbit a long run from rest settles on).
 //! Otherwise the case is run long from rest ([`WARM_UP`] periods): if its
 //! state then repeats after `k` periods (k = 1 to [`MAX_ORDER`]) it is
-//! `periodic` (k = 1) or `subharmonic` (k > 1), read over those k periods;
+//! `periodic` (k = 1: Newton from the run's end then reaches the orbit,
+//! which is refined like one Newton found first) or `subharmonic` (k > 1),
+//! read over those k periods;
 //! if not, it is `aperiodic`, read as the mean of [`SPREAD_PERIODS`]
 //! per-period amplitudes with half their range as its error.
 
@@ -52,8 +54,10 @@ pub struct SteadyCase {
     pub periods: usize,
     /// Newton iterations.
     pub newton: usize,
-    /// The spectral radius of the orbit's monodromy (null where no orbit
-    /// was found).
+    /// The spectral radius of the orbit's monodromy: of the periodic orbit
+    /// found (by Newton or by a long run); for an aperiodic case, of the
+    /// unstable orbit Newton found instead, if any; null otherwise (and for
+    /// a subharmonic response).
     pub spectral_radius: Option<f64>,
     /// The gain's error estimate: the Richardson estimate of the step's
     /// error for a periodic case (with `integration.tolerance`; null
@@ -147,84 +151,132 @@ fn one_case<'p>(
         newton += o.newton;
         (orbit, mono_at) = (o, m);
     }
+    let mut unstable = None;
     if orbit.converged {
-        // The monodromy at the orbit: the last Newton one if the orbit is
-        // that close to where it was taken, else one more tangent period.
-        let mono = match mono_at {
-            Some((m, s)) if shooting::distance(p, &s, &orbit.state) < 1e-8 => m,
-            _ => {
-                periods += 1;
-                shooting::monodromy(p, &orbit.state)?
-            }
-        };
+        let mono = monodromy_at(p, &orbit, mono_at, &mut periods)?;
         let rho = shooting::spectral_radius(&mono);
         if rho < 1.0 {
-            let mut g = gain_of(shooting::amplitude_at_drive(&orbit.output, 1));
-            let mut error = None;
-            let mut steps = periods * n;
-            let mut finest = n;
-            let mut residual = orbit.residual;
-            if let Some(tol) = tolerance {
-                // Richardson: the scheme is second order, so the gain at
-                // step h is g + c h^2 + ...; halve h until the estimate of
-                // the error of the extrapolated value is below tol.
-                let (mut coarse, mut state) = (g, orbit.state.clone());
-                // The coarse monodromy serves as the fine solves' chord.
-                let chord = mono.clone();
-                let mut extrapolated: Option<f64> = None;
-                for _ in 0..MAX_REFINE {
-                    finest *= 2;
-                    let q = at(finest);
-                    let (fine, _) = shooting::solve(&q, Some(state), Some(&chord))?;
-                    periods += fine.periods;
-                    newton += fine.newton;
-                    steps += fine.periods * finest;
-                    residual = fine.residual;
-                    let gf = gain_of(shooting::amplitude_at_drive(&fine.output, 1));
-                    g = gf + (gf - coarse) / 3.0;
-                    // The extrapolated value's error: its change from the
-                    // previous extrapolation (the first time, the fine
-                    // value's own error, which bounds it).
-                    let e = match extrapolated {
-                        Some(prev) => (g - prev).abs(),
-                        None => (gf - coarse).abs() / 3.0,
-                    };
-                    extrapolated = Some(g);
-                    error = Some(e);
-                    state = fine.state;
-                    coarse = gf;
-                    if !fine.converged || e <= tol * g.abs() {
-                        break;
-                    }
-                }
-            }
-            let info = SteadyCase {
-                status: "periodic".into(),
-                order: 1,
-                residual,
-                periods,
-                newton,
-                spectral_radius: Some(rho),
-                error,
-                steps_per_period: finest,
-            };
-            return Ok((g, info, steps));
+            return settled(at, n, &orbit, mono, rho, (periods, newton), tolerance, &gain_of);
         }
         // An unstable orbit is not the response: run long from rest.
-        let (g, mut info, steps) = long_run(p, gain_of, n)?;
-        info.spectral_radius = Some(rho);
-        info.periods += periods;
-        info.newton = newton;
-        return Ok((g, info, steps + periods * n));
+        unstable = Some(rho);
     }
-    let (g, mut info, steps) = long_run(p, gain_of, n)?;
+    let (g, mut info, steps, last) = long_run(p, &gain_of, n)?;
     info.periods += periods;
     info.newton = newton;
+    if info.status == "periodic" {
+        // The long run settled on a period-1 orbit: Newton from its end
+        // reaches it to the residual tolerance, and it is refined like any
+        // periodic case.
+        let (o, m) = shooting::solve(p, Some(last), None)?;
+        info.periods += o.periods;
+        info.newton += o.newton;
+        if o.converged {
+            let mut periods = info.periods;
+            let mono = monodromy_at(p, &o, m, &mut periods)?;
+            let rho = shooting::spectral_radius(&mono);
+            if rho < 1.0 {
+                return settled(at, n, &o, mono, rho, (periods, info.newton), tolerance, &gain_of);
+            }
+        }
+    }
+    if info.status == "aperiodic" {
+        // Why it did not settle there: that orbit's radius.
+        info.spectral_radius = unstable;
+    }
     Ok((g, info, steps + periods * n))
 }
 
+/// The monodromy at an orbit: the last Newton one if the orbit is that
+/// close to where it was taken, else one more tangent period.
+fn monodromy_at(
+    p: &Problem<'_>,
+    orbit: &shooting::Orbit,
+    mono_at: Option<(nalgebra::DMatrix<f64>, Vec<f64>)>,
+    periods: &mut usize,
+) -> Result<nalgebra::DMatrix<f64>, Error> {
+    Ok(match mono_at {
+        Some((m, s)) if shooting::distance(p, &s, &orbit.state) < 1e-8 => m,
+        _ => {
+            *periods += 1;
+            shooting::monodromy(p, &orbit.state)?
+        }
+    })
+}
+
+/// A stable periodic orbit at `n` steps a period: its gain, refined by
+/// Richardson extrapolation to `tolerance` where one is set. `work` is the
+/// (periods, Newton iterations) spent so far.
+#[allow(clippy::too_many_arguments)]
+fn settled<'p>(
+    at: &ProblemAt<'p>,
+    n: usize,
+    orbit: &shooting::Orbit,
+    mono: nalgebra::DMatrix<f64>,
+    rho: f64,
+    work: (usize, usize),
+    tolerance: Option<f64>,
+    gain_of: &dyn Fn(f64) -> f64,
+) -> Result<(f64, SteadyCase, usize), Error> {
+    let (mut periods, mut newton) = work;
+    let mut g = gain_of(shooting::amplitude_at_drive(&orbit.output, 1));
+    let mut error = None;
+    let mut steps = periods * n;
+    let mut finest = n;
+    let mut residual = orbit.residual;
+    if let Some(tol) = tolerance {
+        // Richardson: the scheme is second order, so the gain at step h is
+        // g + c h^2 + ...; halve h until the estimate of the error of the
+        // extrapolated value is below tol.
+        let (mut coarse, mut state) = (g, orbit.state.clone());
+        // The coarse monodromy serves as the fine solves' chord.
+        let chord = mono;
+        let mut extrapolated: Option<f64> = None;
+        for _ in 0..MAX_REFINE {
+            finest *= 2;
+            let q = at(finest);
+            let (fine, _) = shooting::solve(&q, Some(state), Some(&chord))?;
+            periods += fine.periods;
+            newton += fine.newton;
+            steps += fine.periods * finest;
+            residual = fine.residual;
+            let gf = gain_of(shooting::amplitude_at_drive(&fine.output, 1));
+            g = gf + (gf - coarse) / 3.0;
+            // The extrapolated value's error: its change from the previous
+            // extrapolation (the first time, the fine value's own error,
+            // which bounds it).
+            let e = match extrapolated {
+                Some(prev) => (g - prev).abs(),
+                None => (gf - coarse).abs() / 3.0,
+            };
+            extrapolated = Some(g);
+            error = Some(e);
+            state = fine.state;
+            coarse = gf;
+            if !fine.converged || e <= tol * g.abs() {
+                break;
+            }
+        }
+    }
+    let info = SteadyCase {
+        status: "periodic".into(),
+        order: 1,
+        residual,
+        periods,
+        newton,
+        spectral_radius: Some(rho),
+        error,
+        steps_per_period: finest,
+    };
+    Ok((g, info, steps))
+}
+
 /// A case that shooting did not settle: a long run from rest, examined.
-fn long_run(p: &Problem<'_>, gain_of: impl Fn(f64) -> f64, n: usize) -> Result<(f64, SteadyCase, usize), Error> {
+fn long_run(
+    p: &Problem<'_>,
+    gain_of: &dyn Fn(f64) -> f64,
+    n: usize,
+) -> Result<(f64, SteadyCase, usize, Vec<f64>), Error> {
     let rest = shooting::rest_state(p);
     let total = WARM_UP + SPREAD_PERIODS;
     let (ends, signal) = shooting::long_run(p, &rest, total, SPREAD_PERIODS)?;
@@ -244,7 +296,7 @@ fn long_run(p: &Problem<'_>, gain_of: impl Fn(f64) -> f64, n: usize) -> Result<(
                 error: None,
                 steps_per_period: n,
             };
-            return Ok((g, info, total * n));
+            return Ok((g, info, total * n, ends[last].clone()));
         }
     }
     // Aperiodic: the amplitude of each of the last periods.
@@ -261,7 +313,7 @@ fn long_run(p: &Problem<'_>, gain_of: impl Fn(f64) -> f64, n: usize) -> Result<(
         error: Some(0.5 * (hi - lo)),
         steps_per_period: n,
     };
-    Ok((mean, info, total * n))
+    Ok((mean, info, total * n, ends[last].clone()))
 }
 
 /// The fitness of a steady evaluation. Where a case is aperiodic its gain
