@@ -34,6 +34,13 @@ fn a_random_search_in_shards_merges_into_the_whole_search() {
     let err = grainlogic_fails(&["merge", out]);
     assert!(err.contains("shards/7: a shard of another split (the run has 4 shards"), "{err}");
     std::fs::remove_dir_all(split.join("shards/7")).unwrap();
+    // A shard.json whose counts are absurd: an error, not an allocation.
+    let s0 = split.join("shards/0/shard.json");
+    let good0 = std::fs::read_to_string(&s0).unwrap();
+    std::fs::write(&s0, good0.replace("\"total\": 30", "\"total\": 1000000000000000000")).unwrap();
+    let err = grainlogic_fails(&["merge", out]);
+    assert!(err.contains("shards/0/shard.json: shards 4, items 0..7 of 1000000000000000000"), "{err}");
+    std::fs::write(&s0, good0).unwrap();
     let text = grainlogic_ok(&["merge", out]);
     assert!(text.contains("and-ness  mean"), "{text}");
     assert_same_run(&one, &split, &["shards"]);
@@ -263,6 +270,11 @@ fn slurm_scripts_run_each_task_and_resubmit_only_what_is_unfinished() {
         tasks.contains("#SBATCH --array=0-19\n") && tasks.contains("--quick --task \"$SLURM_ARRAY_TASK_ID\" --resume"),
         "{tasks}"
     );
+    // A folder whose path Slurm's #SBATCH lines cannot hold is refused.
+    let spaced = dir.join("with space");
+    let err =
+        grainlogic_fails(&["slurm", "random-search", "--shards", "2", "--out", spaced.to_str().unwrap(), "--dry-run"]);
+    assert!(err.contains("cannot hold a path with spaces"), "{err}");
     // A value that would break the script is refused.
     let err = grainlogic_fails(&[&run[..], &["--dry-run", "--partition", "a\nb"]].concat());
     assert!(err.contains("--partition \"a\\nb\": not a value for an #SBATCH line"), "{err}");

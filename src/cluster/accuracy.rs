@@ -51,7 +51,7 @@ pub fn merge(out: &Path, shards: &[(ShardFile, Vec<u8>)]) -> Result<Report, Erro
     let origin = format!("{}/shards/0/shard.json", out.display());
     let scene = crate::scene::Scene::from_toml(&like.scene_toml, &origin)?;
     let base = LoadedScene { scene, source: like.scene_toml.clone(), preset: None, origin: origin.clone() };
-    let mut outcomes = Vec::with_capacity(like.total);
+    let mut outcomes = Vec::with_capacity(like.total.min(1024));
     let mut genomes: Option<Vec<String>> = None;
     for (f, data) in shards {
         let path = f.of().dir(out).join("runs.json");

@@ -73,7 +73,8 @@ pub fn read_shards(out: &Path) -> Result<Vec<(ShardFile, Vec<u8>)>, Error> {
         .ok_or_else(|| Error::Invalid(format!("{}: no shard has finished (no shard.json)", root.display())))?;
     let like: ShardFile = io::read_json(&first)?;
     let n = like.shards;
-    if n == 0 || n > super::MAX_SHARDS || like.start > like.end || like.end > like.total {
+    let most = crate::scene::limits::SAMPLES;
+    if n == 0 || n > super::MAX_SHARDS || like.total > most || like.start > like.end || like.end > like.total {
         return Err(Error::Invalid(format!(
             "{}: shards {n}, items {}..{} of {}",
             first.display(),

@@ -182,6 +182,13 @@ fn sbatch_value(flag: &str, v: &str) -> Result<String, Error> {
 
 fn header(job: &Job, name: &str, log: &Path, cpus: usize) -> Result<String, Error> {
     let o = &job.options;
+    if job.out.display().to_string().chars().any(char::is_whitespace) {
+        return Err(Error::Invalid(format!(
+            "--out {:?}: an #SBATCH line cannot hold a path with spaces (the tasks' logs go under it); \
+             use another --out",
+            job.out.display().to_string()
+        )));
+    }
     let mut s = String::from("#!/bin/bash\n");
     s += &format!(
         "# grainlogic {}: {} of `grainlogic {} ... --out {}`\n",
