@@ -103,6 +103,14 @@ fn a_task_cancelled_mid_run_is_resubmitted_alone_and_resumes_from_its_checkpoint
     assert!(o.status.success(), "{}", text(&o));
     let j = jobs(&cl);
     let (array, merge) = (j["array"].as_str().unwrap().to_string(), j["merge"].as_str().unwrap().to_string());
+    // While they run, the same command submits nothing twice.
+    let o = slurm(&run);
+    assert!(
+        !o.status.success() && text(&o).contains("the earlier submission is still queued or running"),
+        "{}",
+        text(&o)
+    );
+    assert_eq!(jobs(&cl), j, "the job ids of the running submission are kept");
     // Cancel replicate 1 once it has checkpointed a few generations.
     let log = cl.join("replicate-1/log.jsonl");
     wait_for(Duration::from_secs(300), "replicate 1 to checkpoint 3 generations", || {
