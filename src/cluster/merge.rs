@@ -5,7 +5,7 @@
 //! paper's parts its `results.md` and `results.json`. A task missing,
 //! half-written or of another run is named, never skipped.
 
-use super::{data_file, Shard, ShardFile};
+use super::{Shard, ShardFile};
 use crate::error::Error;
 use crate::io;
 use crate::search::{self, EvolveSummary, RandomSummary, Record};
@@ -41,7 +41,7 @@ pub fn merge(out: &Path) -> Result<Merged, Error> {
     if out.join(paper::TASKS_FILE).exists() {
         return Ok(Merged::Paper(paper::publish(out)?));
     }
-    if out.join("replicate-0").is_dir() {
+    if out.join(search::replicate_folder(0)).is_dir() {
         io::unpublish(&out.join("summary.json"))?;
         let runs = search::read_replicates(out)?;
         return Ok(Merged::Evolve(search::publish_evolution(out, &runs)?));
@@ -92,56 +92,7 @@ pub fn read_shards(out: &Path) -> Result<Vec<(ShardFile, Vec<u8>)>, Error> {
     }
     let mut shards = Vec::with_capacity(n.min(found.len()));
     for i in 0..n {
-        let dir = root.join(i.to_string());
-        let path = dir.join("shard.json");
-        if !path.exists() {
-            return Err(Error::Invalid(format!(
-                "{}: missing: shard {i} of {n} has not finished{}",
-                path.display(),
-                if dir.is_dir() { " (its folder holds a part-written run)" } else { "" }
-            )));
-        }
-        let f: ShardFile = io::read_json(&path)?;
-        let bad = |what: String| Error::Invalid(format!("{}: {what}", path.display()));
-        let key = |f: &ShardFile| {
-            (f.kind.clone(), f.scene.clone(), f.scene_toml.clone(), f.fitness.clone(), f.seed, f.total, f.shards)
-        };
-        if key(&f) != key(&like) {
-            return Err(bad(format!(
-                "of another run ({} of scene {}, seed {}, {} items in {} shards) than {} ({} of scene {}, seed {}, \
-                 {} items in {} shards)",
-                f.kind,
-                f.scene,
-                f.seed,
-                f.total,
-                f.shards,
-                first.display(),
-                like.kind,
-                like.scene,
-                like.seed,
-                like.total,
-                like.shards
-            )));
-        }
-        let want = Shard { index: i, count: n }.range(f.total);
-        if f.shard != i || (f.start..f.end) != want {
-            return Err(bad(format!(
-                "shard {} holding items {}..{}, where shard {i} of {n} holds {}..{}",
-                f.shard, f.start, f.end, want.start, want.end
-            )));
-        }
-        let data_path = dir.join(data_file(&f.kind));
-        let data =
-            std::fs::read(&data_path).map_err(|e| Error::Io { path: data_path.display().to_string(), source: e })?;
-        if io::digest(&data) != f.digest {
-            return Err(Error::Invalid(format!(
-                "{}: not the data {} was written with (digest {} against {}): run shard {i} again",
-                data_path.display(),
-                path.display(),
-                io::digest(&data),
-                f.digest
-            )));
-        }
+        let (f, data) = super::read_shard(out, Shard { index: i, count: n }, Some((&like, &first)))?;
         shards.push((f, data));
     }
     Ok(shards)

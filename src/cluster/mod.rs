@@ -134,6 +134,65 @@ pub fn data_file(kind: &str) -> &'static str {
     }
 }
 
+/// Shard `shard`'s `shard.json` and data in the run folder `out`, checked:
+/// finished, the shard it says, its data unchanged since, and (given `like`,
+/// a shard file of the run and its path) of the same run.
+pub fn read_shard(out: &Path, shard: Shard, like: Option<(&ShardFile, &Path)>) -> Result<(ShardFile, Vec<u8>), Error> {
+    let (i, n) = (shard.index, shard.count);
+    let dir = shard.dir(out);
+    let path = dir.join("shard.json");
+    if !path.exists() {
+        return Err(Error::Invalid(format!(
+            "{}: missing: shard {i} of {n} has not finished{}",
+            path.display(),
+            if dir.is_dir() { " (its folder holds a part-written run)" } else { "" }
+        )));
+    }
+    let f: ShardFile = io::read_json(&path)?;
+    let bad = |what: String| Error::Invalid(format!("{}: {what}", path.display()));
+    if let Some((like, first)) = like {
+        let key = |f: &ShardFile| {
+            (f.kind.clone(), f.scene.clone(), f.scene_toml.clone(), f.fitness.clone(), f.seed, f.total, f.shards)
+        };
+        if key(&f) != key(like) {
+            return Err(bad(format!(
+                "of another run ({} of scene {}, seed {}, {} items in {} shards) than {} ({} of scene {}, seed {}, \
+                 {} items in {} shards)",
+                f.kind,
+                f.scene,
+                f.seed,
+                f.total,
+                f.shards,
+                first.display(),
+                like.kind,
+                like.scene,
+                like.seed,
+                like.total,
+                like.shards
+            )));
+        }
+    }
+    let want = shard.range(f.total);
+    if f.of() != shard || (f.start..f.end) != want {
+        return Err(bad(format!(
+            "shard {} of {} holding items {}..{}, where shard {i} of {n} holds {}..{}",
+            f.shard, f.shards, f.start, f.end, want.start, want.end
+        )));
+    }
+    let data_path = dir.join(data_file(&f.kind));
+    let data = std::fs::read(&data_path).map_err(|e| Error::Io { path: data_path.display().to_string(), source: e })?;
+    if io::digest(&data) != f.digest {
+        return Err(Error::Invalid(format!(
+            "{}: not the data {} was written with (digest {} against {}): run shard {i} again",
+            data_path.display(),
+            path.display(),
+            io::digest(&data),
+            f.digest
+        )));
+    }
+    Ok((f, data))
+}
+
 /// Write a shard's data file, then its `shard.json`.
 pub(crate) fn publish_shard(out: &Path, mut file: ShardFile, data: &[u8]) -> Result<ShardFile, Error> {
     let dir = file.of().dir(out);

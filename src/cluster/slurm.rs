@@ -106,14 +106,8 @@ pub struct Prepared {
 /// there and, for a shard, agrees with its data).
 pub fn task_done(kind: Kind, out: &Path, tasks: usize, k: usize) -> bool {
     match kind {
-        Kind::RandomSearch => {
-            let shard = Shard { index: k, count: tasks };
-            let dir = shard.dir(out);
-            let Ok(f) = io::read_json::<super::ShardFile>(&dir.join("shard.json")) else { return false };
-            let Ok(data) = std::fs::read(dir.join(super::data_file(&f.kind))) else { return false };
-            f.of() == shard && io::digest(&data) == f.digest
-        }
-        Kind::Evolve => out.join(format!("replicate-{k}")).join("result.json").exists(),
+        Kind::RandomSearch => super::read_shard(out, Shard { index: k, count: tasks }, None).is_ok(),
+        Kind::Evolve => search::replicate_result(out, k).exists(),
         Kind::Paper => paper::task_done(out, k),
     }
 }
@@ -156,17 +150,10 @@ fn quote(s: &str) -> String {
 /// A task argument for the script: quoted, with [`TASK`] as the array
 /// task's number.
 fn task_word(s: &str) -> String {
+    let part = |p: &str| if p.is_empty() { String::new() } else { quote(p) };
     match s.split_once(TASK) {
-        Some((a, b)) => format!("{}\"$SLURM_ARRAY_TASK_ID\"{}", quote_or_empty(a), quote_or_empty(b)),
+        Some((a, b)) => format!("{}\"$SLURM_ARRAY_TASK_ID\"{}", part(a), part(b)),
         None => quote(s),
-    }
-}
-
-fn quote_or_empty(s: &str) -> String {
-    if s.is_empty() {
-        String::new()
-    } else {
-        quote(s)
     }
 }
 
@@ -297,19 +284,7 @@ fn job_id(s: &str) -> Result<String, Error> {
 /// Submit what [`prepare`] wrote: the array job, then the merge job after
 /// it. Refuses while an earlier submission of the run is still queued.
 pub fn submit(job: &Job, p: &Prepared) -> Result<Jobs, Error> {
-    let path = job.out.join("slurm").join("jobs.json");
-    if let Ok(before) = io::read_json::<Jobs>(&path) {
-        let ids: Vec<&str> = before.array.iter().chain(before.merge.iter()).map(String::as_str).collect();
-        let q = queued(&ids)?;
-        if !q.is_empty() {
-            return Err(Error::Invalid(format!(
-                "{}: the earlier submission is still queued or running ({}); wait for it, or `scancel {}`",
-                path.display(),
-                q.join(", "),
-                ids.join(" ")
-            )));
-        }
-    }
+    ensure_idle(job)?;
     if p.merged {
         return Ok(Jobs::default());
     }
@@ -324,8 +299,27 @@ pub fn submit(job: &Job, p: &Prepared) -> Result<Jobs, Error> {
     }
     let merge = Some(job_id(&run(merge.arg(&p.merge_script))?)?);
     let jobs = Jobs { array, tasks: p.todo.clone(), merge };
-    io::write_json(&path, &jobs)?;
+    io::write_json(&job.out.join("slurm").join("jobs.json"), &jobs)?;
     Ok(jobs)
+}
+
+/// An error if the run's previous submission (`OUT/slurm/jobs.json`) is
+/// still queued or running: call it before [`prepare`] rewrites the scripts.
+pub fn ensure_idle(job: &Job) -> Result<(), Error> {
+    let path = job.out.join("slurm").join("jobs.json");
+    if let Ok(before) = io::read_json::<Jobs>(&path) {
+        let ids: Vec<&str> = before.array.iter().chain(before.merge.iter()).map(String::as_str).collect();
+        let q = queued(&ids)?;
+        if !q.is_empty() {
+            return Err(Error::Invalid(format!(
+                "{}: the earlier submission is still queued or running ({}); wait for it, or `scancel {}`",
+                path.display(),
+                q.join(", "),
+                ids.join(" ")
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// How a waited-for submission ended.

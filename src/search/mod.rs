@@ -508,7 +508,7 @@ pub struct ReplicateResult {
     /// Wall time (seconds, resumed runs included).
     pub seconds: f64,
     /// Its folder, relative to the run's folder (`replicate-R`; summaries
-    /// written before 0.2 hold the path as the run was given it).
+    /// written by earlier builds hold the path as the run was given it).
     pub dir: PathBuf,
 }
 
@@ -560,8 +560,18 @@ pub struct EvolveConfig {
 impl EvolveConfig {
     /// The folder of replicate `r`.
     pub fn replicate_dir(&self, r: usize) -> PathBuf {
-        self.out.join(format!("replicate-{r}"))
+        self.out.join(replicate_folder(r))
     }
+}
+
+/// Replicate `r`'s folder, relative to the run's folder.
+pub fn replicate_folder(r: usize) -> PathBuf {
+    PathBuf::from(format!("replicate-{r}"))
+}
+
+/// Replicate `r`'s completion mark in the run folder `out`.
+pub fn replicate_result(out: &Path, r: usize) -> PathBuf {
+    out.join(replicate_folder(r)).join("result.json")
 }
 
 /// Which designs an evolution archives as recordings.
@@ -748,7 +758,7 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
             evaluations: state.log.iter().map(|l| l.evaluations).sum(),
             cache_hits: state.log.iter().map(|l| l.cache_hits).sum(),
             seconds: state.seconds,
-            dir: PathBuf::from(format!("replicate-{r}")),
+            dir: replicate_folder(r),
         })
     }
 
@@ -810,7 +820,7 @@ pub fn evolve_replicate(
         )));
     }
     let dir = cfg.replicate_dir(r);
-    let mark = dir.join("result.json");
+    let mark = replicate_result(&cfg.out, r);
     io::unpublish(&mark)?;
     let algo = Afpo { population: cfg.population, mutation_rate: ev.scene().search.mutation_rate };
     let res = Evolution::new(ev, algo).run(cfg, r, obs)?;
@@ -901,14 +911,14 @@ pub fn publish_evolution(out: &Path, runs: &[ReplicateFile]) -> Result<EvolveSum
 /// run and complete: a replicate missing, unfinished or of another run is
 /// named.
 pub fn read_replicates(out: &Path) -> Result<Vec<ReplicateFile>, Error> {
-    let path0 = out.join("replicate-0").join("result.json");
+    let path0 = replicate_result(out, 0);
     let first: ReplicateFile = read_replicate(&path0, out, 0, None)?;
     let n = first.replicates;
     crate::scene::limits::at_most(&format!("{}: replicates", path0.display()), n, crate::scene::limits::REPLICATES)
         .map_err(Error::Invalid)?;
     let mut runs = vec![first];
     for r in 1..n {
-        let path = out.join(format!("replicate-{r}")).join("result.json");
+        let path = replicate_result(out, r);
         let f = read_replicate(&path, out, r, Some(&runs[0]))?;
         runs.push(f);
     }
@@ -931,7 +941,7 @@ fn read_replicate(path: &Path, out: &Path, r: usize, like: Option<&ReplicateFile
     }
     let f: ReplicateFile = io::read_json(path)?;
     let bad = |what: String| Error::Invalid(format!("{}: {what}", path.display()));
-    if f.result.replicate != r || f.result.dir != Path::new(&format!("replicate-{r}")) {
+    if f.result.replicate != r || f.result.dir != replicate_folder(r) {
         return Err(bad(format!("holds replicate {} ({}), not {r}", f.result.replicate, f.result.dir.display())));
     }
     if f.result.generations != f.generations {

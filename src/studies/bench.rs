@@ -388,8 +388,7 @@ pub struct SteadyBench {
     pub seconds_all_periodic: crate::search::Stats,
     /// Seconds per evaluation under the paper preset, same genomes.
     pub paper_seconds: crate::search::Stats,
-    /// Mean steady cost over mean paper cost: all genomes, and the designs
-    /// whose cases are all periodic.
+    /// Mean steady cost over mean paper cost, over all genomes.
     pub ratio: f64,
     /// The same for the all-periodic designs.
     pub ratio_all_periodic: f64,

@@ -114,6 +114,13 @@ pub fn tasks() -> Result<Vec<Task>, Error> {
     Ok(t)
 }
 
+/// Experiment `k`'s seeds in a paper run of seed `base`: its random
+/// search's and its evolution's.
+fn experiment_seeds(base: u64, k: usize) -> (u64, u64) {
+    let seed = base + 1000 * k as u64;
+    (seed, seed + 100)
+}
+
 /// An experiment's evaluator, random-search samples and seed, and its
 /// evolution's settings.
 fn experiment_setup(
@@ -125,13 +132,13 @@ fn experiment_setup(
     let exp = &experiments()[k];
     let loaded = Scene::load(&exp.preset)?;
     let s = loaded.scene.search.clone();
-    let seed = base_seed + 1000 * k as u64;
+    let (seed, evolve_seed) = experiment_seeds(base_seed, k);
     let samples = if quick { s.samples / 25 } else { s.samples };
     let ecfg = EvolveConfig {
         population: if quick { 10 } else { s.population },
         generations: if quick { 10 } else { s.generations },
         replicates: s.replicates,
-        seed: seed + 100,
+        seed: evolve_seed,
         out: out.join(&exp.preset).join("evolve"),
         resume: false,
         stop_after: None,
@@ -186,7 +193,7 @@ pub fn task_done(out: &Path, k: usize) -> bool {
     let dir = out.join(&experiments()[t.experiment].preset);
     match t.replicate {
         None => super::figures::read_random_search(&dir.join("random")).is_ok(),
-        Some(r) => dir.join("evolve").join(format!("replicate-{r}")).join("result.json").exists(),
+        Some(r) => search::replicate_result(&dir.join("evolve"), r).exists(),
     }
 }
 
@@ -225,7 +232,7 @@ pub fn publish(out: &Path) -> Result<Vec<ExperimentResult>, Error> {
             let first = all.iter().position(|t| t.experiment == k).unwrap_or(0);
             Error::Invalid(format!("part {first} (the random search of {}) has not finished: {e}", exp.preset))
         })?;
-        let seed = run.seed + 1000 * k as u64;
+        let (seed, evolve_seed) = experiment_seeds(run.seed, k);
         if random.seed != seed {
             return Err(Error::Invalid(format!(
                 "{}: seed {}, where this paper run's is {seed}",
@@ -235,12 +242,11 @@ pub fn publish(out: &Path) -> Result<Vec<ExperimentResult>, Error> {
         }
         let edir = dir.join("evolve");
         let runs = search::read_replicates(&edir)?;
-        if runs[0].seed != seed + 100 {
+        if runs[0].seed != evolve_seed {
             return Err(Error::Invalid(format!(
-                "{}: seed {}, where this paper run's is {}",
-                edir.join("replicate-0").join("result.json").display(),
-                runs[0].seed,
-                seed + 100
+                "{}: seed {}, where this paper run's is {evolve_seed}",
+                search::replicate_result(&edir, 0).display(),
+                runs[0].seed
             )));
         }
         let evolved = search::publish_evolution(&edir, &runs)?;
@@ -337,7 +343,11 @@ pub fn results_markdown(results: &[ExperimentResult], quick: bool) -> String {
                 rep.seconds
             );
         }
-        let _ = writeln!(s, "- experiment wall time {:.1} s; figures: `grainlogic report` on this folder\n", r.seconds);
+        let _ = writeln!(
+            s,
+            "- experiment time {:.1} s (its parts' wall times summed); figures: `grainlogic report` on this folder\n",
+            r.seconds
+        );
     }
     let _ = writeln!(
         s,

@@ -115,6 +115,10 @@ pub fn run(which: Which) -> Result<ExitCode> {
             sbatch_args: s.sbatch_args,
         },
     };
+    if !s.dry_run {
+        // Before the scripts are rewritten: a running submission keeps its own.
+        slurm::ensure_idle(&job)?;
+    }
     let p = slurm::prepare(&job)?;
     let list = |v: &[usize]| if v.is_empty() { "none".to_string() } else { slurm::array_spec(v) };
     println!(
