@@ -129,7 +129,7 @@ fn recordings_whose_messages_disagree_are_refused_by_the_analyser_and_the_replay
         damage(&mut rec);
         let err = analyse(&rec, AnalyseOptions::default()).expect_err(what).to_string();
         assert!(err.contains("golden-v1-drive-output.mcap"), "{what}: {err}");
-        assert!(EvaluationView::from_recording(rec, None).is_err(), "{what}: replayed");
+        assert!(EvaluationView::from_recording(rec, Default::default()).is_err(), "{what}: replayed");
     }
 }
 

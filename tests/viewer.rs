@@ -42,6 +42,62 @@ fn rows(text: &str, entity: &str, component: &str) -> usize {
         .sum()
 }
 
+/// The views of the blueprint in `file`: (name, origin) of each, and the
+/// query of each view's contents, from `rerun rrd print -vvv`.
+fn blueprint_views(text: &str) -> (Vec<(String, String)>, Vec<String>) {
+    let (mut views, mut queries) = (Vec::new(), Vec::new());
+    let mut chunk = "";
+    for line in text.lines() {
+        if line.starts_with("Chunk(") {
+            chunk = line;
+            continue;
+        }
+        if !chunk.contains(" - /view/") || !line.contains('┆') {
+            continue;
+        }
+        let cells: Vec<&str> =
+            line.trim_matches(|c| c == '│' || c == ' ').split('┆').map(|c| c.trim().trim_end_matches(" │")).collect();
+        let last = cells.last().unwrap().trim();
+        if !(last.starts_with('[') && last.ends_with(']')) {
+            continue;
+        }
+        let inner = |c: &str| c.trim().trim_start_matches('[').trim_end_matches(']').to_string();
+        if chunk.contains("/ViewContents") {
+            queries.push(inner(last));
+        } else if cells.len() >= 2 {
+            views.push((inner(cells[cells.len() - 2]), inner(last)));
+        }
+    }
+    (views, queries)
+}
+
+/// The blueprint in `file` holds the views of `layout` (names and
+/// origins), each showing its origin's tree, and every origin is an entity
+/// the recording logs.
+fn check_blueprint(rerun: &str, file: &std::path::Path, layout: &grainlogic::viewer::layout::Panel) {
+    let out = Command::new(rerun).args(["rrd", "print", "-vvv"]).arg(file).output().unwrap();
+    assert!(out.status.success(), "rerun rrd print -vvv {}", file.display());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let (views, queries) = blueprint_views(&text);
+    let mut got: Vec<(String, String)> = views.clone();
+    let mut want: Vec<(String, String)> =
+        layout.views().iter().map(|v| (v.1.to_string(), format!("/{}", v.2))).collect();
+    got.sort();
+    want.sort();
+    assert_eq!(got, want, "{}: the blueprint's views", file.display());
+    assert_eq!(queries.len(), want.len());
+    assert!(queries.iter().all(|q| q == "+ $origin/**"), "{queries:?}");
+    let out = Command::new(rerun).args(["rrd", "print"]).arg(file).output().unwrap();
+    let listing = String::from_utf8_lossy(&out.stdout);
+    for (name, origin) in &views {
+        assert!(
+            listing.contains(&format!(" - {origin} - ")) || listing.contains(&format!(" - {origin}/")),
+            "{}: view {name:?} shows {origin}, which nothing is logged under",
+            file.display()
+        );
+    }
+}
+
 #[test]
 fn saved_rrd_files_verify_and_replays_match_live_runs() {
     let Some(rerun) = rerun_cli() else { return };
@@ -66,19 +122,28 @@ fn saved_rrd_files_verify_and_replays_match_live_runs() {
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     for entity in [
-        "/case/11/disks",
-        "/case/10/ports",
+        "/case/11/packing/disks",
+        "/case/10/packing/ports",
+        "/case/10/response/contacts",
+        "/case/10/response/legend/contacts",
+        "/case/11/packing/legend/materials",
         "/case/01/signals",
         "/case/11/spectrum/output",
         "/case/11/spectrum/drive_frequency",
-        "/case/11/walls",
-        "/case/11/periodic_box",
-        "/packing/relaxed",
-        "/modes/eigenfrequencies",
-        "/modes/band_gap",
+        "/case/11/response/disks",
+        "/case/11/response/phase",
+        "/case/11/packing/walls",
+        "/case/11/packing/periodic_box",
+        "/modes/frequencies/modes",
+        "/modes/frequencies/band_gap",
+        "/modes/shape/near_drive/arrows",
         "/evaluation",
     ] {
-        assert!(text.contains(entity), "{entity} missing from the .rrd");
+        assert!(text.contains(&format!(" - {entity} - ")), "{entity} missing from the .rrd");
+    }
+    for f in [&live, &replay] {
+        let labels: Vec<String> = ["11", "10", "01"].iter().map(|s| s.to_string()).collect();
+        check_blueprint(&rerun, f, &grainlogic::viewer::layout::evaluation(&labels, true));
     }
     // Frames are drawn about 30 times per drive period: every k-th of the 10^4 steps.
     let json = grainlogic(&["evaluate", "--scene", "and-stiffness", "--genome", g, "--format", "json"]);
@@ -89,9 +154,11 @@ fn saved_rrd_files_verify_and_replays_match_live_runs() {
     assert!((30.0..33.0).contains(&per_period), "{per_period} frames per period");
     let frames = (0..10_000u64).filter(|s| s % k == 0).count();
     for case in ["11", "10", "01"] {
-        for (entity, component) in
-            [("disks", "Points2D:positions"), ("ports", "Points2D:positions"), ("signals", "Scalars:scalars")]
-        {
+        for (entity, component) in [
+            ("packing/disks", "Points2D:positions"),
+            ("packing/ports", "Points2D:positions"),
+            ("signals", "Scalars:scalars"),
+        ] {
             let path = format!("/case/{case}/{entity}");
             assert_eq!(rows(&text, &path, component), frames, "{path}");
         }
@@ -101,7 +168,7 @@ fn saved_rrd_files_verify_and_replays_match_live_runs() {
     grainlogic(&["evaluate", "--scene", "and-stiffness", "--genome", g, "--rerun", &save(&all), "--rerun-every", "1"]);
     let out = Command::new(&rerun).args(["rrd", "print", "--verbose"]).arg(&all).output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(rows(&text, "/case/10/disks", "Points2D:positions"), 10_000);
+    assert_eq!(rows(&text, "/case/10/packing/disks", "Points2D:positions"), 10_000);
     assert_eq!(rows(&text, "/case/10/signals", "Scalars:scalars"), 10_000);
     // The live run logs its frames while it simulates, the replay after
     // reading them: the same data, in another order.
@@ -142,11 +209,14 @@ fn evolve_logs_generations_to_an_rrd_file() {
     for e in [
         "/evolve/replicate_0/fitness/best",
         "/evolve/replicate_0/fitness/mean",
-        "/evolve/replicate_0/best_design",
-        "/evolve/replicate_0/age_fitness",
+        "/evolve/replicate_0/best_design/disks",
+        "/evolve/replicate_0/best_gains/G11",
+        "/evolve/replicate_0/age_fitness/front",
+        "/evolve/replicate_0/age_fitness/axes/labels",
     ] {
-        assert!(text.contains(e), "{e} missing");
+        assert!(text.contains(&format!(" - {e} - ")), "{e} missing");
     }
+    check_blueprint(&rerun, &rrd, &grainlogic::viewer::layout::evolution(1));
 }
 
 #[test]
@@ -155,4 +225,19 @@ fn bad_rerun_targets_fail_clearly() {
         Command::new(env!("CARGO_BIN_EXE_grainlogic")).args(["evaluate", "--rerun", "sideways"]).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("sideways") && err.contains("save:FILE.rrd"), "{err}");
+}
+
+#[test]
+fn bad_magnifications_fail_clearly() {
+    for m in ["0", "-3", "NaN", "inf", "1e9", "five"] {
+        for cmd in [&["evaluate", "--rerun", "save:x.rrd"][..], &["replay", "none.mcap", "--rerun", "save:x.rrd"]] {
+            let out =
+                Command::new(env!("CARGO_BIN_EXE_grainlogic")).args(cmd).args(["--rerun-magnify", m]).output().unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{cmd:?} --rerun-magnify {m}: {err}");
+            assert!(err.contains("--rerun-magnify"), "{cmd:?} --rerun-magnify {m}: {err}");
+            assert!(err.contains("from 1 to 1000") || err.contains(&format!("'{m}'")), "{m}: {err}");
+            assert!(!std::path::Path::new("x.rrd").exists());
+        }
+    }
 }

@@ -340,7 +340,8 @@ pub fn viewer(
         let (t, c) = (Instant::now(), cpu_seconds());
         for (k, g) in gs.iter().enumerate() {
             let path = dir.join(format!("{k}.rrd"));
-            crate::viewer::show_live(&crate::viewer::Target::Save(path.clone()), ev, g, false, every)?;
+            let options = crate::viewer::ViewOptions { every, ..Default::default() };
+            crate::viewer::show_live(&crate::viewer::Target::Save(path.clone()), ev, g, false, options)?;
             bytes += std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
         }
         Ok((t.elapsed().as_secs_f64() / count as f64, per_evaluation(c, cpu_seconds(), count)))

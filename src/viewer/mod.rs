@@ -5,11 +5,46 @@
 //! replay and a live evaluation of the same genome log the same data.
 //! Trajectories and time series go out column by column (`send_columns`).
 
+pub mod draw;
+pub mod layout;
+
 use crate::error::Error;
 use crate::recording::{Recording, Track};
-use crate::scene::Case;
+use crate::scene::{Case, Named, PairRule};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+
+/// How an evaluation is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewOptions {
+    /// Steps between drawn frames (default: [`frame_every`]).
+    pub every: Option<u64>,
+    /// Factor by which the disks' displacements from their relaxed
+    /// positions are drawn enlarged (`--rerun-magnify`); 1 draws them as
+    /// they are. Contacts and the response are computed from the true
+    /// positions.
+    pub magnify: f64,
+}
+
+impl Default for ViewOptions {
+    fn default() -> Self {
+        ViewOptions { every: None, magnify: 1.0 }
+    }
+}
+
+impl ViewOptions {
+    /// Checked options: `magnify` a finite number from 1 to 1000.
+    pub fn new(every: Option<u64>, magnify: Option<f64>) -> Result<ViewOptions, Error> {
+        let magnify = magnify.unwrap_or(1.0);
+        if !(magnify.is_finite() && (1.0..=1000.0).contains(&magnify)) {
+            return Err(Error::Invalid(format!("--rerun-magnify {magnify}: expected a number from 1 to 1000")));
+        }
+        if every == Some(0) {
+            return Err(Error::Invalid("--rerun-every 0: expected a number of steps of at least 1".into()));
+        }
+        Ok(ViewOptions { every, magnify })
+    }
+}
 
 /// Where the data goes.
 #[derive(Debug, Clone, PartialEq)]
@@ -104,6 +139,8 @@ pub struct CaseView {
     pub spectrum: (Vec<f64>, Vec<f64>),
     /// The gain of this case.
     pub gain: f64,
+    /// Each disk's response at the drive frequency, from the drawn frames.
+    pub response: draw::Response,
 }
 
 /// Everything an evaluation shows.
@@ -143,6 +180,24 @@ pub struct EvaluationView {
     pub band_gap: Option<(f64, f64, f64)>,
     /// Fitness name and value.
     pub fitness: (String, f64),
+    /// Disk masses.
+    pub mass: Vec<f64>,
+    /// Disk stiffnesses.
+    pub stiffness: Vec<f64>,
+    /// How stiffnesses combine for a contact.
+    pub pair_rule: Option<PairRule>,
+    /// Whether x is periodic.
+    pub periodic_x: bool,
+    /// Whether the drive is along y (else x).
+    pub along_y: bool,
+    /// The drive amplitude.
+    pub drive_amplitude: f64,
+    /// Whether the modes are (or will be) computed.
+    pub with_modes: bool,
+    /// Mass-weighted mode shapes as columns of `2n` rows (x, y per disk), column-major.
+    pub mode_shapes: Option<Vec<f64>>,
+    /// How it is drawn.
+    pub options: ViewOptions,
 }
 
 impl CaseView {
@@ -169,11 +224,57 @@ impl EvaluationView {
         self.inputs.iter().copied().chain([self.output]).collect()
     }
 
+    /// What the contact network needs of the packing.
+    pub fn contacts(&self) -> draw::Contacts {
+        draw::Contacts {
+            radius: self.radius.clone(),
+            stiffness: self.stiffness.clone(),
+            pair_rule: self.pair_rule,
+            lx: self.lx,
+            periodic_x: self.periodic_x,
+        }
+    }
+
+    /// The material values of bits 0 and 1 that the genome switches, by
+    /// the disks that have them.
+    pub fn material_values(&self) -> [Option<f64>; 2] {
+        let values = if self.contrast == "stiffness" { &self.stiffness } else { &self.mass };
+        let mut out = [None, None];
+        for (&b, &v) in self.bits.iter().zip(values) {
+            out[usize::from(b != 0)].get_or_insert(v);
+        }
+        out
+    }
+
+    /// The drawn position of disk `i` at `p`: its displacement from the
+    /// relaxed position enlarged by the magnification.
+    pub fn drawn(&self, i: usize, p: [f32; 2]) -> [f32; 2] {
+        let m = self.options.magnify;
+        if m == 1.0 {
+            return p;
+        }
+        let (x0, y0) = (self.x0.get(i).copied().unwrap_or(0.0), self.y0.get(i).copied().unwrap_or(0.0));
+        [(x0 + m * (f64::from(p[0]) - x0)) as f32, (y0 + m * (f64::from(p[1]) - y0)) as f32]
+    }
+
+    /// The response of the disks of case view `c` at the drive frequency.
+    fn response_of(&self, c: &CaseView) -> draw::Response {
+        let f = &c.frames;
+        let n = f.particles;
+        let rest = if self.along_y { &self.y0 } else { &self.x0 };
+        let axis = usize::from(self.along_y);
+        if rest.len() != n {
+            return draw::Response::default();
+        }
+        draw::response(&f.times, n, self.omega, |k, i| f64::from(f.positions[k * n + i][axis]) - rest[i])
+    }
+
     /// The view of a recording, archived or gathered live (no simulation):
     /// what is drawn every `every` steps (by default [`frame_every`]; a
     /// multiple of the recording's own decimation), the spectrum and gains
     /// from every sample.
-    pub fn from_recording(mut rec: Recording, every_asked: Option<u64>) -> Result<EvaluationView, Error> {
+    pub fn from_recording(mut rec: Recording, options: ViewOptions) -> Result<EvaluationView, Error> {
+        let every_asked = options.every;
         let bad = |what: &str| Error::Invalid(format!("{}: the recording has no {what}", rec.path.display()));
         let scene = rec.scene.clone().ok_or_else(|| bad("/scene"))?;
         let p = rec.packing.clone().ok_or_else(|| bad("/packing"))?;
@@ -206,10 +307,15 @@ impl EvaluationView {
             let frames = rec.track(&label, p.x.len(), drawn).unwrap_or_default();
             let gain = Case::from_label(&label).and_then(|c| analysed.gains.get(c)).unwrap_or(0.0);
             let (drive, output) = (drive.iter().map(|d| thin(d)).collect(), thin(&output));
-            cases.insert(label, CaseView { steps, times, frames, spectrum, drive, output, gain });
+            cases.insert(label, CaseView { steps, times, frames, spectrum, drive, output, gain, ..Default::default() });
         }
         let bits = scene.genome.bytes().map(|b| b - b'0').collect();
-        Ok(EvaluationView {
+        let n2 = 2 * p.x.len();
+        let mode_shapes = rec.modes.as_ref().map(|m| m.shapes.clone()).filter(|s| {
+            let cols = rec.modes.as_ref().map_or(0, |m| m.frequencies.len());
+            !s.is_empty() && s.len() == n2 * cols && s.iter().all(|v| v.is_finite())
+        });
+        let mut view = EvaluationView {
             scene: analysed.scene.clone(),
             labels: cases.keys().cloned().collect(),
             genome: scene.genome.clone(),
@@ -227,14 +333,33 @@ impl EvaluationView {
             eigenfrequencies: rec.modes.as_ref().map(|m| m.frequencies.clone()),
             band_gap: rec.modes.as_ref().and_then(|m| m.band_gap.as_ref()).map(|b| (b.width, b.low, b.high)),
             fitness: (e.fitness_name.clone(), analysed.fitness.value),
-        })
+            mass: p.mass.clone(),
+            stiffness: p.stiffness.clone(),
+            pair_rule: PairRule::from_name(&p.pair_rule),
+            periodic_x: p.periodic_x,
+            along_y,
+            drive_amplitude: e.amplitude,
+            with_modes: rec.modes.is_some(),
+            mode_shapes,
+            options,
+        };
+        view.respond();
+        Ok(view)
+    }
+
+    /// Each case's response at the drive, from its frames.
+    fn respond(&mut self) {
+        let responses: Vec<draw::Response> = self.cases.values().map(|c| self.response_of(c)).collect();
+        for (c, r) in self.cases.values_mut().zip(responses) {
+            c.response = r;
+        }
     }
 }
 
-/// Show a recording (read back or gathered live) at `target`, drawn every
-/// `every` steps (default [`frame_every`]); returns its number of cases.
-pub fn show(target: &Target, rec: Recording, every: Option<u64>) -> Result<usize, Error> {
-    let view = EvaluationView::from_recording(rec, every)?;
+/// Show a recording (read back or gathered live) at `target`, drawn as
+/// `options` say; returns its number of cases.
+pub fn show(target: &Target, rec: Recording, options: ViewOptions) -> Result<usize, Error> {
+    let view = EvaluationView::from_recording(rec, options)?;
     let viewer = Viewer::open(target, &format!("{} {}", view.scene, view.genome))?;
     viewer.log_evaluation(&view)?;
     viewer.close()?;
@@ -247,12 +372,30 @@ pub fn design_view(ev: &crate::Evaluator, genome: &str) -> Result<EvaluationView
     let g = ev.genome(genome)?;
     let e = ev.evaluate(&g, crate::Options::default())?;
     let sys = crate::physics::system::System::new(ev.scene(), &g);
+    let cases = e
+        .gains
+        .iter()
+        .map(|(c, gain)| (c.label().to_string(), CaseView { gain, ..Default::default() }))
+        .collect::<BTreeMap<_, _>>();
     Ok(EvaluationView {
+        scene: ev.scene().name.clone(),
+        labels: cases.keys().cloned().collect(),
         genome: e.genome,
         x0: e.relaxed.x,
         y0: e.relaxed.y,
-        radius: sys.radius,
+        radius: sys.radius.clone(),
         bits: g.bits,
+        contrast: ev.scene().material.contrast.name(),
+        inputs: ev.scene().ports.inputs.to_vec(),
+        output: ev.scene().ports.output,
+        lx: sys.boundary.lx,
+        ly: sys.boundary.ly,
+        cases,
+        fitness: (e.fitness.name.clone(), e.fitness.value),
+        mass: sys.mass,
+        stiffness: sys.stiffness,
+        pair_rule: Some(sys.pair_rule),
+        periodic_x: sys.boundary.periodic_x,
         ..Default::default()
     })
 }
@@ -264,17 +407,25 @@ pub struct LiveLogger<'a> {
     viewer: &'a Viewer,
     /// The packing part of the view, completed when the run starts.
     view: EvaluationView,
-    asked: Option<u64>,
+    asked: ViewOptions,
     every: u64,
     info: Option<crate::physics::dynamics::RunInfo>,
     blocks: Vec<Block>,
+    /// Every drawn frame per lane, for the response at the drive.
+    kept: Vec<Track>,
     error: Option<Error>,
 }
 
 impl<'a> LiveLogger<'a> {
-    /// A logger of `genome` in `ev`'s scene, drawn every `every` steps
-    /// (default [`frame_every`]).
-    pub fn new(viewer: &'a Viewer, ev: &crate::Evaluator, genome: &crate::Genome, every: Option<u64>) -> Self {
+    /// A logger of `genome` in `ev`'s scene, drawn as `options` say, with
+    /// room for the modes if they are computed.
+    pub fn new(
+        viewer: &'a Viewer,
+        ev: &crate::Evaluator,
+        genome: &crate::Genome,
+        with_modes: bool,
+        options: ViewOptions,
+    ) -> Self {
         let scene = ev.scene();
         let sys = crate::physics::system::System::new(scene, genome);
         let view = EvaluationView {
@@ -286,9 +437,25 @@ impl<'a> LiveLogger<'a> {
             output: scene.ports.output,
             lx: sys.boundary.lx,
             ly: sys.boundary.ly,
+            contrast: scene.material.contrast.name(),
+            mass: sys.mass.clone(),
+            stiffness: sys.stiffness.clone(),
+            pair_rule: Some(sys.pair_rule),
+            periodic_x: sys.boundary.periodic_x,
+            with_modes,
+            options,
             ..EvaluationView::default()
         };
-        LiveLogger { viewer, view, asked: every, every: 1, info: None, blocks: Vec::new(), error: None }
+        LiveLogger {
+            viewer,
+            view,
+            asked: options,
+            every: 1,
+            info: None,
+            blocks: Vec::new(),
+            kept: Vec::new(),
+            error: None,
+        }
     }
 
     fn flush(&mut self, lane: usize) {
@@ -302,21 +469,28 @@ impl<'a> LiveLogger<'a> {
         self.blocks[lane].clear();
     }
 
-    /// Log what is left of the run; the first error of the run, if any.
-    pub fn finish(mut self) -> Result<(), Error> {
+    /// Log what is left of the run; the first error of the run, if any,
+    /// or the frames drawn, by case label.
+    pub fn finish(mut self) -> Result<BTreeMap<String, Track>, Error> {
         for lane in 0..self.blocks.len() {
             self.flush(lane);
         }
-        self.error.map_or(Ok(()), Err)
+        if let Some(e) = self.error {
+            return Err(e);
+        }
+        let labels = self.info.map(|i| i.labels).unwrap_or_default();
+        Ok(labels.into_iter().zip(self.kept).collect())
     }
 }
 
 impl crate::physics::dynamics::Observer for LiveLogger<'_> {
     fn start(&mut self, info: &crate::physics::dynamics::RunInfo) {
-        self.every = self.asked.unwrap_or_else(|| frame_every(info.dt, info.omega, 1)).max(1);
+        self.every = self.asked.every.unwrap_or_else(|| frame_every(info.dt, info.omega, 1)).max(1);
         self.view.x0 = info.x0.clone();
         self.view.y0 = info.y0.clone();
         self.view.labels = info.labels.clone();
+        self.view.omega = info.omega;
+        self.view.along_y = info.direction == crate::scene::Direction::Y;
         let n = info.x0.len();
         let block = Block {
             frames: Track::new(n),
@@ -324,6 +498,7 @@ impl crate::physics::dynamics::Observer for LiveLogger<'_> {
             ..Block::default()
         };
         self.blocks = vec![block; info.labels.len()];
+        self.kept = vec![Track::new(n); info.labels.len()];
         self.info = Some(info.clone());
         if let Err(e) = self.viewer.log_packing(&self.view) {
             self.error.get_or_insert(e);
@@ -342,6 +517,7 @@ impl crate::physics::dynamics::Observer for LiveLogger<'_> {
         let (along, rest) = if info.direction == crate::scene::Direction::Y { (y, &info.y0) } else { (x, &info.x0) };
         let b = &mut self.blocks[lane];
         b.frames.push(step as u64, step as f64 * info.dt, x, y);
+        self.kept[lane].push(step as u64, step as f64 * info.dt, x, y);
         for (d, &i) in b.drive.iter_mut().zip(&info.inputs) {
             d.push(along[i] - rest[i]);
         }
@@ -352,20 +528,28 @@ impl crate::physics::dynamics::Observer for LiveLogger<'_> {
     }
 }
 
-/// Evaluate `genome` and show it at `target` while it runs (drawn every
-/// `every` steps, default [`frame_every`]); the evaluation and its number of cases.
+/// Evaluate `genome` and show it at `target` while it runs (drawn as
+/// `options` say); the evaluation and its number of cases.
 pub fn show_live(
     target: &Target,
     ev: &crate::Evaluator,
     genome: &crate::Genome,
     modes: bool,
-    every: Option<u64>,
+    options: ViewOptions,
 ) -> Result<(crate::Evaluation, usize), Error> {
     let viewer = Viewer::open(target, &format!("{} {genome}", ev.scene().name))?;
-    let mut logger = LiveLogger::new(&viewer, ev, genome, every);
+    let mut logger = LiveLogger::new(&viewer, ev, genome, modes, options);
     let (e, rec) = crate::recording::in_memory(ev, genome, modes, Some(&mut logger))?;
-    logger.finish()?;
-    let view = EvaluationView::from_recording(rec, every)?;
+    let frames = logger.finish()?;
+    let mut view = EvaluationView::from_recording(rec, options)?;
+    // The recording in memory holds the signals only; the frames are those
+    // the logger drew, the same a replay of a recording draws.
+    for (label, track) in frames {
+        if let Some(c) = view.cases.get_mut(&label) {
+            c.frames = track;
+        }
+    }
+    view.respond();
     viewer.log_results(&view)?;
     viewer.close()?;
     Ok((e, view.cases.len()))

@@ -39,6 +39,10 @@ impl Viewer {
         Ok(())
     }
     /// Unreachable without a viewer.
+    pub fn send_evolution_layout(&self, _replicates: usize) -> Result<(), Error> {
+        Ok(())
+    }
+    /// Unreachable without a viewer.
     pub fn close(self) -> Result<(), Error> {
         Ok(())
     }

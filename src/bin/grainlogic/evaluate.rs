@@ -40,9 +40,8 @@ pub struct Args {
     /// Show the evaluation in Rerun: save:FILE.rrd, spawn, connect or connect:URL.
     #[arg(long, value_name = "TARGET")]
     rerun: Option<String>,
-    /// Log every K-th step to Rerun (default: about 30 frames per drive period).
-    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
-    rerun_every: Option<u64>,
+    #[command(flatten)]
+    view: crate::replay::ViewFlags,
     /// Record every K-th step only.
     #[arg(long, value_name = "K", default_value_t = 1)]
     record_every: usize,
@@ -50,6 +49,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<ExitCode> {
     let target = a.rerun.as_deref().map(Target::parse).transpose()?;
+    let view = a.view.options()?;
     let mut loaded = Scene::load(&a.scene)?;
     if let Some(t) = a.tolerance {
         loaded.scene.integration.tolerance = Some(t);
@@ -66,9 +66,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
     };
     let e = match &target {
         // For the viewer alone: logged while it runs.
-        Some(t) if recorder.is_none() && a.twin.is_none() => {
-            viewer::show_live(t, &ev, &genome, a.modes, a.rerun_every)?.0
-        }
+        Some(t) if recorder.is_none() && a.twin.is_none() => viewer::show_live(t, &ev, &genome, a.modes, view)?.0,
         _ => {
             let opts = Options {
                 modes: a.modes,
@@ -84,10 +82,10 @@ pub fn run(a: Args) -> Result<ExitCode> {
                 eprintln!("recorded {}", path.display());
                 if let Some(t) = &target {
                     // The view of the archive: what a replay shows.
-                    viewer::show(t, Recording::read(&path)?, a.rerun_every)?;
+                    viewer::show(t, Recording::read(&path)?, view)?;
                 }
             } else if let Some(t) = &target {
-                viewer::show_live(t, &ev, &genome, a.modes, a.rerun_every)?;
+                viewer::show_live(t, &ev, &genome, a.modes, view)?;
             }
             e
         }

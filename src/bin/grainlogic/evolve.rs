@@ -184,6 +184,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
         None => grainlogic::search::evolve(&ev, &cfg, &mut bars)?,
         Some(t) => {
             let viewer = Viewer::open(&Target::parse(t)?, &format!("evolve {}", ev.scene().name))?;
+            viewer.send_evolution_layout(cfg.replicates)?;
             let mut obs = ViewerObserver { bars: &mut bars, viewer: &viewer, ev: &ev, error: None };
             let s = grainlogic::search::evolve(&ev, &cfg, &mut obs)?;
             if let Some(e) = obs.error.take() {
