@@ -131,6 +131,14 @@ fn recordings_whose_messages_disagree_are_refused_by_the_analyser_and_the_replay
         assert!(err.contains("golden-v1-drive-output.mcap"), "{what}: {err}");
         assert!(EvaluationView::from_recording(rec, Default::default()).is_err(), "{what}: replayed");
     }
+    // A frame with fewer positions than disks: the analyser does not read
+    // frames, the replay does and refuses it.
+    let mut rec = good.clone();
+    let frames = rec.frames.values_mut().next().expect("the golden recording has frames");
+    frames[0].x.truncate(5);
+    frames[0].y.truncate(5);
+    let err = EvaluationView::from_recording(rec, Default::default()).expect_err("short frame").to_string();
+    assert!(err.contains("golden-v1-drive-output.mcap") && err.contains("one position per disk"), "{err}");
 }
 
 /// A short evolution into `out`, with `extra` flags.

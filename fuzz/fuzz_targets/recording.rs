@@ -26,7 +26,7 @@ fuzz_target!(|data: &[u8]| {
             assert!(e.fitness.value.is_finite(), "fitness {} reported as a result", e.fitness.value);
         }
         if !signals_only {
-            let _ = EvaluationView::from_recording(rec, None);
+            let _ = EvaluationView::from_recording(rec, Default::default());
         }
     }
 });

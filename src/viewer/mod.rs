@@ -263,7 +263,7 @@ impl EvaluationView {
         let n = f.particles;
         let rest = if self.along_y { &self.y0 } else { &self.x0 };
         let axis = usize::from(self.along_y);
-        if rest.len() != n {
+        if rest.len() != n || f.positions.len() != f.len() * n {
             return draw::Response::default();
         }
         draw::response(&f.times, n, self.omega, |k, i| f64::from(f.positions[k * n + i][axis]) - rest[i])
@@ -305,6 +305,14 @@ impl EvaluationView {
             let steps: Vec<u64> = (0..output.len() as u64).step_by(stride).map(|k| k * every).collect();
             let times = steps.iter().map(|&s| s as f64 * e.dt).collect();
             let frames = rec.track(&label, p.x.len(), drawn).unwrap_or_default();
+            if frames.positions.len() != frames.len() * p.x.len() {
+                return Err(Error::Invalid(format!(
+                    "{}: a frame of {} does not hold one position per disk ({})",
+                    rec.path.display(),
+                    crate::recording::topics::frames(&label),
+                    p.x.len()
+                )));
+            }
             let gain = Case::from_label(&label).and_then(|c| analysed.gains.get(c)).unwrap_or(0.0);
             let (drive, output) = (drive.iter().map(|d| thin(d)).collect(), thin(&output));
             cases.insert(label, CaseView { steps, times, frames, spectrum, drive, output, gain, ..Default::default() });
