@@ -224,6 +224,49 @@ impl EvaluationView {
         self.inputs.iter().copied().chain([self.output]).collect()
     }
 
+    /// The relaxed positions, as drawn.
+    pub fn rest(&self) -> Vec<[f32; 2]> {
+        self.x0.iter().zip(&self.y0).map(|(&x, &y)| [x as f32, y as f32]).collect()
+    }
+
+    /// The smallest and largest stiffness a contact between two of the
+    /// packing's disks can have (from the disks' distinct stiffnesses).
+    pub fn contact_stiffness_range(&self) -> (f64, f64) {
+        let rule = self.pair_rule.unwrap_or(PairRule::Series);
+        let mut ks: Vec<f64> = self.stiffness.iter().copied().filter(|k| k.is_finite()).collect();
+        ks.sort_by(f64::total_cmp);
+        ks.dedup();
+        let all: Vec<f64> = ks.iter().flat_map(|&a| ks.iter().map(move |&b| rule.combine(a, b))).collect();
+        let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = all.iter().copied().fold(0.0, f64::max);
+        if lo.is_finite() {
+            (lo, hi)
+        } else {
+            (1.0, 1.0)
+        }
+    }
+
+    /// The packing part of the view of `genome` in `scene`, whose system is
+    /// `sys`: what a live run and an evolution's best design share.
+    fn packing(scene: &crate::scene::Scene, sys: &crate::physics::system::System, genome: &crate::Genome) -> Self {
+        EvaluationView {
+            scene: scene.name.clone(),
+            genome: genome.to_string(),
+            radius: sys.radius.clone(),
+            bits: genome.bits.clone(),
+            contrast: scene.material.contrast.name(),
+            inputs: scene.ports.inputs.to_vec(),
+            output: scene.ports.output,
+            lx: sys.boundary.lx,
+            ly: sys.boundary.ly,
+            mass: sys.mass.clone(),
+            stiffness: sys.stiffness.clone(),
+            pair_rule: Some(sys.pair_rule),
+            periodic_x: sys.boundary.periodic_x,
+            ..EvaluationView::default()
+        }
+    }
+
     /// What the contact network needs of the packing.
     pub fn contacts(&self) -> draw::Contacts {
         draw::Contacts {
@@ -386,25 +429,12 @@ pub fn design_view(ev: &crate::Evaluator, genome: &str) -> Result<EvaluationView
         .map(|(c, gain)| (c.label().to_string(), CaseView { gain, ..Default::default() }))
         .collect::<BTreeMap<_, _>>();
     Ok(EvaluationView {
-        scene: ev.scene().name.clone(),
         labels: cases.keys().cloned().collect(),
-        genome: e.genome,
         x0: e.relaxed.x,
         y0: e.relaxed.y,
-        radius: sys.radius.clone(),
-        bits: g.bits,
-        contrast: ev.scene().material.contrast.name(),
-        inputs: ev.scene().ports.inputs.to_vec(),
-        output: ev.scene().ports.output,
-        lx: sys.boundary.lx,
-        ly: sys.boundary.ly,
         cases,
         fitness: (e.fitness.name.clone(), e.fitness.value),
-        mass: sys.mass,
-        stiffness: sys.stiffness,
-        pair_rule: Some(sys.pair_rule),
-        periodic_x: sys.boundary.periodic_x,
-        ..Default::default()
+        ..EvaluationView::packing(ev.scene(), &sys, &g)
     })
 }
 
@@ -415,7 +445,6 @@ pub struct LiveLogger<'a> {
     viewer: &'a Viewer,
     /// The packing part of the view, completed when the run starts.
     view: EvaluationView,
-    asked: ViewOptions,
     every: u64,
     info: Option<crate::physics::dynamics::RunInfo>,
     blocks: Vec<Block>,
@@ -434,36 +463,9 @@ impl<'a> LiveLogger<'a> {
         with_modes: bool,
         options: ViewOptions,
     ) -> Self {
-        let scene = ev.scene();
-        let sys = crate::physics::system::System::new(scene, genome);
-        let view = EvaluationView {
-            scene: scene.name.clone(),
-            genome: genome.to_string(),
-            radius: sys.radius.clone(),
-            bits: genome.bits.clone(),
-            inputs: scene.ports.inputs.to_vec(),
-            output: scene.ports.output,
-            lx: sys.boundary.lx,
-            ly: sys.boundary.ly,
-            contrast: scene.material.contrast.name(),
-            mass: sys.mass.clone(),
-            stiffness: sys.stiffness.clone(),
-            pair_rule: Some(sys.pair_rule),
-            periodic_x: sys.boundary.periodic_x,
-            with_modes,
-            options,
-            ..EvaluationView::default()
-        };
-        LiveLogger {
-            viewer,
-            view,
-            asked: options,
-            every: 1,
-            info: None,
-            blocks: Vec::new(),
-            kept: Vec::new(),
-            error: None,
-        }
+        let sys = crate::physics::system::System::new(ev.scene(), genome);
+        let view = EvaluationView { with_modes, options, ..EvaluationView::packing(ev.scene(), &sys, genome) };
+        LiveLogger { viewer, view, every: 1, info: None, blocks: Vec::new(), kept: Vec::new(), error: None }
     }
 
     fn flush(&mut self, lane: usize) {
@@ -493,7 +495,7 @@ impl<'a> LiveLogger<'a> {
 
 impl crate::physics::dynamics::Observer for LiveLogger<'_> {
     fn start(&mut self, info: &crate::physics::dynamics::RunInfo) {
-        self.every = self.asked.every.unwrap_or_else(|| frame_every(info.dt, info.omega, 1)).max(1);
+        self.every = self.view.options.every.unwrap_or_else(|| frame_every(info.dt, info.omega, 1)).max(1);
         self.view.x0 = info.x0.clone();
         self.view.y0 = info.y0.clone();
         self.view.labels = info.labels.clone();

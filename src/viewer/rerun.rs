@@ -173,7 +173,7 @@ impl Viewer {
             text = vec![([x, row(0) - 0.9 * r], name(0)), ([x, row(1) - 0.9 * r], name(1))];
         }
         if contacts {
-            let (lo, hi) = self.pair_range(v);
+            let (lo, hi) = v.contact_stiffness_range();
             let at = |j: usize| [(0.2 + 0.5 * j as f32) * v.lx as f32, -1.8 * r];
             let strip = |j: usize| [[at(j)[0] - 0.6 * r, at(j)[1]], [at(j)[0] + 0.6 * r, at(j)[1]]];
             let mut strips = vec![strip(0)];
@@ -192,26 +192,6 @@ impl Viewer {
             )?;
         }
         self.labels(format!("{path}/legend/text"), &text, draw::TEXT, false)
-    }
-
-    /// The smallest and largest contact stiffness two disks of the packing can have.
-    fn pair_range(&self, v: &EvaluationView) -> (f64, f64) {
-        let rule = v.pair_rule.unwrap_or(crate::scene::PairRule::Series);
-        let ks: Vec<f64> = v.material_values().iter().flatten().copied().collect();
-        let (values, stiff) = (ks.clone(), v.contrast == "stiffness");
-        let mut all = Vec::new();
-        for &a in &values {
-            for &b in &values {
-                all.push(if stiff { rule.combine(a, b) } else { 1.0 });
-            }
-        }
-        let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = all.iter().copied().fold(0.0, f64::max);
-        if lo.is_finite() {
-            (lo, hi)
-        } else {
-            (1.0, 1.0)
-        }
     }
 
     /// Ports' marks and labels (inputs red and orange, the output green), once.
@@ -372,7 +352,7 @@ impl Viewer {
         }
         self.box_lines(path, v.lx, v.ly)?;
         let a0 = if v.drive_amplitude > 0.0 { v.drive_amplitude } else { 1.0 };
-        let rest: Vec<[f32; 2]> = v.x0.iter().zip(&v.y0).map(|(&x, &y)| [x as f32, y as f32]).collect();
+        let rest = v.rest();
         let colours: Vec<Rgba> = r.amplitude.iter().map(|&a| draw::response_colour(a / a0)).collect();
         self.put2d(
             format!("{path}/disks"),
@@ -399,7 +379,7 @@ impl Viewer {
         self.port_marks(format!("{path}/ports"), v, Some(ports.iter().map(|&i| rest[i]).collect()))?;
         // The contact network of the relaxed packing: a strip per contact,
         // as wide as the overlap, coloured by the contact's stiffness.
-        let (lo, hi) = self.pair_range(v);
+        let (lo, hi) = v.contact_stiffness_range();
         let (mut strips, mut widths, mut colours) = (Vec::new(), Vec::new(), Vec::new());
         for c in v.contacts().of(&rest) {
             for seg in draw::contact_segments(&c, rest[c.i], rest[c.j]) {
@@ -479,7 +459,7 @@ impl Viewer {
                 .with_show_labels(true),
         )?;
         let n = v.x0.len();
-        let rest: Vec<[f32; 2]> = v.x0.iter().zip(&v.y0).map(|(&x, &y)| [x as f32, y as f32]).collect();
+        let rest = v.rest();
         for (role, k) in draw::picked_modes(&f, v.band_gap, v.omega) {
             let base = format!("modes/shape/{role}");
             self.put2d(
@@ -581,7 +561,7 @@ impl Viewer {
                 self.legend(&path, v, true, false)?;
             }
             let colours: Vec<Rgba> = v.bits.iter().map(|&b| material_colour(b)).collect();
-            let pos: Vec<[f32; 2]> = v.x0.iter().zip(&v.y0).map(|(&x, &y)| [x as f32, y as f32]).collect();
+            let pos = v.rest();
             self.log2d(
                 format!("{path}/disks"),
                 &rerun::Points2D::new(pos.clone())
