@@ -121,25 +121,28 @@ fn saved_rrd_files_verify_and_replays_match_live_runs() {
     let out = Command::new(&rerun).args(["rrd", "print", "--verbose"]).arg(&live).output().unwrap();
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    for entity in [
-        "/case/11/packing/disks",
-        "/case/10/packing/ports",
-        "/case/10/response/contacts",
-        "/case/10/response/legend/contacts",
-        "/case/11/packing/legend/materials",
-        "/case/01/signals",
-        "/case/11/spectrum/output",
-        "/case/11/spectrum/drive_frequency",
-        "/case/11/response/disks",
-        "/case/11/response/phase",
-        "/case/11/packing/walls",
-        "/case/11/packing/periodic_box",
-        "/modes/frequencies/modes",
-        "/modes/frequencies/band_gap",
-        "/modes/shape/near_drive/arrows",
-        "/evaluation",
+    // Each entity with the parts drawn in it (an entity may hold several:
+    // a box with its legend, the disks with their phase arrows).
+    for (entity, component) in [
+        ("/case/11/packing/disks", "Points2D:positions"),
+        ("/case/10/packing/ports", "Points2D:labels"),
+        ("/case/11/packing/frame", "LineStrips2D:strips"),
+        ("/case/11/packing/frame", "Points2D:labels"),
+        ("/case/01/signals", "Scalars:scalars"),
+        ("/case/11/spectrum/axes", "LineStrips2D:strips"),
+        ("/case/11/spectrum/axes", "Points2D:labels"),
+        ("/case/11/spectrum/output", "LineStrips2D:strips"),
+        ("/case/10/response/frame", "LineStrips2D:radii"),
+        ("/case/10/response/frame", "Points2D:labels"),
+        ("/case/11/response/disks", "Points2D:colors"),
+        ("/case/11/response/disks", "Arrows2D:vectors"),
+        ("/modes/frequencies/modes", "Points2D:positions"),
+        ("/modes/frequencies/band_gap", "LineStrips2D:strips"),
+        ("/modes/shape/near_drive/disks", "Arrows2D:vectors"),
+        ("/modes/shape/near_drive/title", "Points2D:labels"),
+        ("/evaluation", "TextDocument:text"),
     ] {
-        assert!(text.contains(&format!(" - {entity} - ")), "{entity} missing from the .rrd");
+        assert!(rows(&text, entity, component) > 0, "{entity} with {component} missing from the .rrd");
     }
     for f in [&live, &replay] {
         let labels: Vec<String> = ["11", "10", "01"].iter().map(|s| s.to_string()).collect();
@@ -212,7 +215,7 @@ fn evolve_logs_generations_to_an_rrd_file() {
         "/evolve/replicate_0/best_design/disks",
         "/evolve/replicate_0/best_gains/G11",
         "/evolve/replicate_0/age_fitness/front",
-        "/evolve/replicate_0/age_fitness/axes/labels",
+        "/evolve/replicate_0/age_fitness/axes",
     ] {
         assert!(text.contains(&format!(" - {e} - ")), "{e} missing");
     }

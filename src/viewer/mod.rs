@@ -98,8 +98,11 @@ pub fn frame_every(dt: f64, omega: f64, record_every: u64) -> u64 {
 }
 
 /// Drawn frames logged in one go: a live run logs its frames in blocks of
-/// this many as it goes, and a replay in the same blocks.
-pub const BLOCK_FRAMES: usize = 512;
+/// this many as it goes, and a replay in the same blocks. Each block is a
+/// chunk per entity to encode, which costs more than its frames (a paper
+/// run, about 900 frames a case, is one block); a long run still reaches
+/// the viewer as it goes, every 2048 frames (about 70 drive periods).
+pub const BLOCK_FRAMES: usize = 2048;
 
 /// Drawn frames of a case, with their samples of the time series.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -40,8 +40,125 @@ fn material_colour(bit: u8) -> Rgba {
     }
 }
 
+/// Each port's disk, mark radius, colour (inputs red and orange, the
+/// output green) and label.
+fn port_marks(v: &EvaluationView) -> Vec<(usize, f32, Rgba, String)> {
+    v.ports()
+        .into_iter()
+        .enumerate()
+        .map(|(k, i)| {
+            let r = 0.4 * v.radius.get(i).copied().unwrap_or(0.05) as f32;
+            if i == v.output {
+                (i, r, OUTPUT, format!("out {i}"))
+            } else {
+                (i, r, INPUT[k % 2], format!("in {} ({i})", ["A", "B"][k % 2]))
+            }
+        })
+        .collect()
+}
+
 fn f32s(v: &[f64]) -> Vec<f32> {
     v.iter().map(|&x| x as f32).collect()
+}
+
+/// Lines and marked or labelled points logged as one entity. A stream's
+/// cost is counted in entities (each is a chunk to encode and index: about
+/// a quarter of a millisecond apiece in `bench viewer`), so what is drawn
+/// together and never picked apart (a box with its legend, a plot's axes
+/// with their labels) is one layer.
+#[derive(Default)]
+struct Layer {
+    strips: Vec<Vec<[f32; 2]>>,
+    strip_colours: Vec<Rgba>,
+    strip_radii: Vec<f32>,
+    points: Vec<[f32; 2]>,
+    point_colours: Vec<Rgba>,
+    point_radii: Vec<f32>,
+    labels: Vec<String>,
+}
+
+impl Layer {
+    fn line(&mut self, strip: Vec<[f32; 2]>, colour: Rgba, radius: f32) {
+        self.strips.push(strip);
+        self.strip_colours.push(colour);
+        self.strip_radii.push(radius);
+    }
+
+    /// A point drawn as a disk of `radius`, labelled unless `label` is empty.
+    fn point(&mut self, at: [f32; 2], radius: f32, colour: Rgba, label: String) {
+        self.points.push(at);
+        self.point_radii.push(radius);
+        self.point_colours.push(colour);
+        self.labels.push(label);
+    }
+
+    /// The ports' marks and labels at the disks' positions `pos`.
+    fn ports(&mut self, v: &EvaluationView, pos: &[[f32; 2]]) {
+        for (i, r, colour, label) in port_marks(v) {
+            if let Some(&at) = pos.get(i) {
+                self.point(at, r, colour, label);
+            }
+        }
+    }
+
+    /// Text anchored at `at`.
+    fn text(&mut self, at: [f32; 2], label: String, colour: Rgba) {
+        self.point(at, 0.0005, colour, label);
+    }
+
+    /// A plot's axes: lines, ticks and their labels.
+    fn axes(plot: &Plot) -> Layer {
+        let Sketch { strips, labels } = plot.axes();
+        let mut l = Layer::default();
+        for strip in strips {
+            l.line(strip, INK, 0.002);
+        }
+        for (at, label) in labels {
+            l.text(at, label, draw::TEXT);
+        }
+        l
+    }
+
+    /// The walls (top and bottom) and the periodic box's sides of an
+    /// `lx` by `ly` packing.
+    fn walls(&mut self, lx: f64, ly: f64) {
+        let (lx, ly) = (lx as f32, ly as f32);
+        self.line(vec![[0.0, 0.0], [lx, 0.0]], INK, 0.003);
+        self.line(vec![[0.0, ly], [lx, ly]], INK, 0.003);
+        self.line(vec![[0.0, 0.0], [0.0, ly]], [120, 120, 120, 255], 0.001);
+        self.line(vec![[lx, 0.0], [lx, ly]], [120, 120, 120, 255], 0.001);
+    }
+
+    /// The legend of a packing: the two materials to the right of the
+    /// box, the contacts beneath it.
+    fn legend(&mut self, v: &EvaluationView, materials: bool, contacts: bool) {
+        let r = v.radius.first().copied().unwrap_or(0.05) as f32;
+        let x = v.lx as f32 + 2.0 * r;
+        let row = |k: usize| v.ly as f32 - r - 2.4 * r * k as f32;
+        if materials {
+            let what = if v.contrast == "stiffness" { "k" } else { "m" };
+            let values = v.material_values();
+            for (b, colour) in [LIGHT, HEAVY].into_iter().enumerate() {
+                let name = match values[b] {
+                    Some(x) => format!("bit {b}: {what} = {x}"),
+                    None => format!("bit {b}: none"),
+                };
+                self.point([x, row(b)], 0.6 * r, colour, String::new());
+                self.text([x, row(b) - 0.9 * r], name, draw::TEXT);
+            }
+        }
+        if contacts {
+            let (lo, hi) = v.contact_stiffness_range();
+            let at = |j: usize| [(0.2 + 0.5 * j as f32) * v.lx as f32, -1.8 * r];
+            let ks = if hi > lo { vec![lo, hi] } else { vec![lo] };
+            for (j, k) in ks.into_iter().enumerate() {
+                let [cx, cy] = at(j);
+                self.line(vec![[cx - 0.6 * r, cy], [cx + 0.6 * r, cy]], draw::stiffness_colour(k, lo, hi), 0.15 * r);
+                let width = if j == 0 { " (width: overlap)" } else { "" };
+                self.text([cx, cy - 0.6 * r], format!("contact k = {k:.3}{width}"), draw::TEXT);
+            }
+        }
+    }
 }
 
 impl Viewer {
@@ -89,131 +206,72 @@ impl Viewer {
         self.rec.log_static(path, a).map_err(rr_err)
     }
 
-    /// A 2D leaf entity's data, static, with its y flipped (see the module's note).
-    fn put2d(&self, path: impl Into<rerun::EntityPath>, a: &impl rerun::AsComponents) -> Result<(), Error> {
-        // One call for both: each call costs a chunk to encode.
+    /// A 2D leaf entity's data (one or more archetypes), with its y
+    /// flipped (see the module's note); static, or at the current time if
+    /// `timed`. One call for all: each call costs a chunk to encode.
+    fn draw2d(
+        &self,
+        path: impl Into<rerun::EntityPath>,
+        parts: &[&dyn rerun::AsComponents],
+        timed: bool,
+    ) -> Result<(), Error> {
         let flip = rerun::Transform3D::from_scale((1.0, -1.0, 1.0));
-        self.rec.log_static(path, &[a as &dyn rerun::AsComponents, &flip]).map_err(rr_err)
+        let mut all: Vec<&dyn rerun::AsComponents> = vec![&flip];
+        all.extend_from_slice(parts);
+        if timed {
+            self.rec.log(path, &all).map_err(rr_err)
+        } else {
+            self.rec.log_static(path, &all).map_err(rr_err)
+        }
+    }
+
+    /// A 2D leaf entity's data, static, with its y flipped.
+    fn put2d(&self, path: impl Into<rerun::EntityPath>, a: &impl rerun::AsComponents) -> Result<(), Error> {
+        self.draw2d(path, &[a], false)
     }
 
     /// A 2D leaf entity's data at the current time, with its y flipped.
     fn log2d(&self, path: impl Into<rerun::EntityPath>, a: &impl rerun::AsComponents) -> Result<(), Error> {
-        let path = path.into();
-        self.rec.log(path.clone(), a).map_err(rr_err)?;
-        self.y_up(path)
+        self.draw2d(path, &[a], true)
     }
 
-    /// Flip y of the 2D leaf entity `path` (see the module's note).
-    fn y_up(&self, path: impl Into<rerun::EntityPath>) -> Result<(), Error> {
-        self.static_(path, &rerun::Transform3D::from_scale((1.0, -1.0, 1.0)))
-    }
-
-    fn box_lines(&self, prefix: &str, lx: f64, ly: f64) -> Result<(), Error> {
-        let (lx, ly) = (lx as f32, ly as f32);
-        let walls = [[[0.0, 0.0], [lx, 0.0]], [[0.0, ly], [lx, ly]]];
-        self.put2d(
-            format!("{prefix}/walls"),
-            &rerun::LineStrips2D::new(walls).with_colors([INK]).with_radii([0.003]).with_draw_order(ORDER_CONTACTS),
-        )?;
-        let sides = [[[0.0, 0.0], [0.0, ly]], [[lx, 0.0], [lx, ly]]];
-        self.put2d(
-            format!("{prefix}/periodic_box"),
-            &rerun::LineStrips2D::new(sides).with_colors([[120, 120, 120, 255]]).with_radii([0.001]),
-        )
-    }
-
-    /// Text at points, drawn above everything else.
-    fn labels(&self, path: String, at: &[([f32; 2], String)], colour: Rgba, timed: bool) -> Result<(), Error> {
-        let p = rerun::Points2D::new(at.iter().map(|a| a.0))
-            .with_labels(at.iter().map(|a| a.1.clone()))
-            .with_colors([colour])
-            .with_radii([0.0005])
+    /// Log `layer` at `path`: its lines under the disks' contacts' draw
+    /// order, its points and text above everything; static, or at the
+    /// current time if `timed`.
+    fn layer(&self, path: impl Into<rerun::EntityPath>, layer: &Layer, timed: bool) -> Result<(), Error> {
+        let lines = rerun::LineStrips2D::new(layer.strips.iter().cloned())
+            .with_colors(layer.strip_colours.clone())
+            .with_radii(layer.strip_radii.clone())
+            .with_draw_order(ORDER_CONTACTS);
+        let points = rerun::Points2D::new(layer.points.iter().copied())
+            .with_colors(layer.point_colours.clone())
+            .with_radii(layer.point_radii.clone())
+            .with_labels(layer.labels.clone())
             .with_show_labels(true)
             .with_draw_order(ORDER_TEXT);
-        if timed {
-            self.log2d(path, &p)
-        } else {
-            self.put2d(path, &p)
+        let mut parts: Vec<&dyn rerun::AsComponents> = Vec::new();
+        if !layer.strips.is_empty() {
+            parts.push(&lines);
         }
+        if !layer.points.is_empty() {
+            parts.push(&points);
+        }
+        self.draw2d(path, &parts, timed)
     }
 
-    /// A plot's axes (lines, ticks and their labels) at `path`.
-    fn axes(&self, path: &str, plot: &Plot, timed: bool) -> Result<(), Error> {
-        let Sketch { strips, labels } = plot.axes();
-        let lines = rerun::LineStrips2D::new(strips).with_colors([INK]).with_radii([0.002]);
-        if timed {
-            self.log2d(format!("{path}/lines"), &lines)?;
-        } else {
-            self.put2d(format!("{path}/lines"), &lines)?;
-        }
-        self.labels(format!("{path}/labels"), &labels, draw::TEXT, timed)
-    }
-
-    /// A legend of a packing at `path`: the two materials to the right of
-    /// the box, the contacts beneath it.
-    fn legend(&self, path: &str, v: &EvaluationView, materials: bool, contacts: bool) -> Result<(), Error> {
-        let r = v.radius.first().copied().unwrap_or(0.05) as f32;
-        let x = v.lx as f32 + 2.0 * r;
-        let row = |k: usize| v.ly as f32 - r - 2.4 * r * k as f32;
-        let mut text = Vec::new();
-        if materials {
-            let what = if v.contrast == "stiffness" { "k" } else { "m" };
-            let values = v.material_values();
-            let name = |b: usize| match values[b] {
-                Some(x) => format!("bit {b}: {what} = {x}"),
-                None => format!("bit {b}: none"),
-            };
-            self.put2d(
-                format!("{path}/legend/materials"),
-                &rerun::Points2D::new([[x, row(0)], [x, row(1)]])
-                    .with_radii([0.6 * r])
-                    .with_colors([LIGHT, HEAVY])
-                    .with_draw_order(ORDER_DISKS),
-            )?;
-            text = vec![([x, row(0) - 0.9 * r], name(0)), ([x, row(1) - 0.9 * r], name(1))];
-        }
-        if contacts {
-            let (lo, hi) = v.contact_stiffness_range();
-            let at = |j: usize| [(0.2 + 0.5 * j as f32) * v.lx as f32, -1.8 * r];
-            let strip = |j: usize| [[at(j)[0] - 0.6 * r, at(j)[1]], [at(j)[0] + 0.6 * r, at(j)[1]]];
-            let mut strips = vec![strip(0)];
-            let mut labels = vec![format!("contact k = {lo:.3}")];
-            let mut colours = vec![draw::stiffness_colour(lo, lo, hi)];
-            if hi > lo {
-                strips.push(strip(1));
-                labels.push(format!("contact k = {hi:.3}"));
-                colours.push(draw::stiffness_colour(hi, lo, hi));
-            }
-            labels[0].push_str(" (width: overlap)");
-            text.extend(labels.into_iter().enumerate().map(|(j, l)| ([at(j)[0], at(j)[1] - 0.6 * r], l)));
-            self.put2d(
-                format!("{path}/legend/contacts"),
-                &rerun::LineStrips2D::new(strips).with_radii([0.15 * r]).with_colors(colours),
-            )?;
-        }
-        self.labels(format!("{path}/legend/text"), &text, draw::TEXT, false)
-    }
-
-    /// Ports' marks and labels (inputs red and orange, the output green), once.
-    fn port_marks(&self, path: String, v: &EvaluationView, pos: Option<Vec<[f32; 2]>>) -> Result<(), Error> {
-        let ports = v.ports();
-        let colours: Vec<Rgba> =
-            ports.iter().enumerate().map(|(k, &i)| if i == v.output { OUTPUT } else { INPUT[k % 2] }).collect();
-        let names: Vec<String> = ports
-            .iter()
-            .enumerate()
-            .map(|(k, &i)| if i == v.output { format!("out {i}") } else { format!("in {} ({i})", ["A", "B"][k % 2]) })
-            .collect();
-        let mut p = rerun::Points2D::update_fields()
-            .with_radii(ports.iter().map(|&i| 0.4 * v.radius[i] as f32).collect::<Vec<_>>())
-            .with_colors(colours)
-            .with_labels(names)
-            .with_show_labels(true)
-            .with_draw_order(ORDER_PORTS);
-        if let Some(pos) = pos {
-            p = p.with_positions(pos);
-        }
-        self.put2d(path, &p)
+    /// Ports' marks and labels (inputs red and orange, the output green),
+    /// once; their positions come with the disks' frames.
+    fn port_marks(&self, path: String, v: &EvaluationView) -> Result<(), Error> {
+        let marks = port_marks(v);
+        self.put2d(
+            path,
+            &rerun::Points2D::update_fields()
+                .with_radii(marks.iter().map(|m| m.1).collect::<Vec<_>>())
+                .with_colors(marks.iter().map(|m| m.2).collect::<Vec<_>>())
+                .with_labels(marks.into_iter().map(|m| m.3))
+                .with_show_labels(true)
+                .with_draw_order(ORDER_PORTS),
+        )
     }
 
     /// Log an evaluation: per case on the `time` timeline (simulated
@@ -231,17 +289,23 @@ impl Viewer {
     }
 
     /// Send the layout and log what is drawn before the packing moves: per
-    /// case the box and walls, the disks' radii and colours, the ports'
-    /// marks, the legend and the signals' names. Uses the view's packing
-    /// fields and case labels only.
+    /// case the box, walls and legend, the disks' radii and colours, the
+    /// ports' marks and the signals' names; the parts of the response view
+    /// that the run does not change (box, contact network, ports, legend
+    /// and colour scale). Uses the view's packing fields and case labels
+    /// only. The stream is flushed without waiting, so that these are
+    /// written while the packing is simulated.
     pub fn log_packing(&self, v: &EvaluationView) -> Result<(), Error> {
         self.send_layout(&layout::evaluation(&v.labels, v.with_modes), "time")?;
         let colours: Vec<Rgba> = v.bits.iter().map(|&b| material_colour(b)).collect();
         let radii = f32s(&v.radius);
+        let mut frame = Layer::default();
+        frame.walls(v.lx, v.ly);
+        frame.legend(v, true, false);
         for label in &v.labels {
             let base = layout::case_entity(label);
             let packing = format!("{base}/packing");
-            self.box_lines(&packing, v.lx, v.ly)?;
+            self.layer(format!("{packing}/frame"), &frame, false)?;
             // Disks: radii and colours once; positions come in blocks of frames.
             self.put2d(
                 format!("{packing}/disks"),
@@ -250,8 +314,7 @@ impl Viewer {
                     .with_colors(colours.clone())
                     .with_draw_order(ORDER_DISKS),
             )?;
-            self.port_marks(format!("{packing}/ports"), v, None)?;
-            self.legend(&packing, v, true, false)?;
+            self.port_marks(format!("{packing}/ports"), v)?;
             let names: Vec<String> = v
                 .inputs
                 .iter()
@@ -264,8 +327,9 @@ impl Viewer {
                 format!("{base}/signals"),
                 &rerun::SeriesLines::new().with_names(names).with_colors(series_colours),
             )?;
+            self.response_frame(&format!("{base}/response"), v)?;
         }
-        Ok(())
+        self.rec.flush_async().map_err(rr_err)
     }
 
     /// Log a block of drawn frames of case `label`: the disks' and ports'
@@ -328,19 +392,48 @@ impl Viewer {
             width: PLOT_W,
             height: 0.7 * PLOT_H,
         };
-        self.axes(&format!("{path}/axes"), &plot, false)?;
+        let (a, b) = (plot.at(omega, plot.y.lo), plot.at(omega, plot.y.hi));
+        let mut axes = Layer::axes(&plot);
+        axes.line(vec![a, b], draw::DRIVE, 0.004);
+        axes.text([b[0] + 0.1 * PLOT_W as f32, 0.8 * b[1]], format!("drive ω = {omega:.4}"), draw::DRIVE);
+        self.layer(format!("{path}/axes"), &axes, false)?;
         let line: Vec<[f32; 2]> = w.iter().zip(m).map(|(&w, &m)| plot.at(w, m.max(plot.y.lo))).collect();
         self.put2d(
             format!("{path}/output"),
             &rerun::LineStrips2D::new([line]).with_colors([OUTPUT]).with_radii([0.004]),
-        )?;
-        let (a, b) = (plot.at(omega, plot.y.lo), plot.at(omega, plot.y.hi));
-        self.put2d(
-            format!("{path}/drive_frequency"),
-            &rerun::LineStrips2D::new([[a, b]]).with_colors([draw::DRIVE]).with_radii([0.004]),
-        )?;
-        let at = [b[0] + 0.1 * PLOT_W as f32, 0.8 * b[1]];
-        self.labels(format!("{path}/drive_label"), &[(at, format!("drive ω = {omega:.4}"))], draw::DRIVE, false)
+        )
+    }
+
+    /// The parts of the response view that do not depend on the run: the
+    /// box, the contact network of the relaxed packing (a strip per
+    /// contact, as wide as the overlap, coloured by the contact's
+    /// stiffness), the ports, the legend and the colour scale.
+    fn response_frame(&self, path: &str, v: &EvaluationView) -> Result<(), Error> {
+        let rest = v.rest();
+        let mut frame = Layer::default();
+        frame.walls(v.lx, v.ly);
+        let (lo, hi) = v.contact_stiffness_range();
+        for c in v.contacts().of(&rest) {
+            for seg in draw::contact_segments(&c, rest[c.i], rest[c.j]) {
+                frame.line(seg.to_vec(), draw::stiffness_colour(c.k, lo, hi), 0.5 * c.overlap as f32);
+            }
+        }
+        frame.ports(v, &rest);
+        frame.legend(v, false, true);
+        // The colour scale to the right of the box, 1e-3 at the bottom.
+        let rad = v.radius.first().copied().unwrap_or(0.05) as f32;
+        let steps = 7;
+        let x = v.lx as f32 + 2.0 * rad;
+        let ratio = |k: usize| 10f64.powf(-draw::RESPONSE_DECADES * (1.0 - k as f64 / (steps - 1) as f64));
+        for k in 0..steps {
+            let at = [x, k as f32 * (v.ly as f32 - rad) / (steps - 1) as f32 + 0.5 * rad];
+            frame.point(at, 0.35 * rad, draw::response_colour(ratio(k)), String::new());
+            if k % 2 == 0 {
+                frame.text([at[0] + 2.2 * rad, at[1]], format!("{:.0e}", ratio(k)), draw::TEXT);
+            }
+        }
+        frame.text([x + rad, v.ly as f32 + 1.2 * rad], "|u|/A at ω; arrows: phase".into(), draw::TEXT);
+        self.layer(format!("{path}/frame"), &frame, false)
     }
 
     /// Each disk's response at the drive frequency: colour for the
@@ -350,66 +443,25 @@ impl Viewer {
         if r.amplitude.len() != v.x0.len() {
             return Ok(());
         }
-        self.box_lines(path, v.lx, v.ly)?;
         let a0 = if v.drive_amplitude > 0.0 { v.drive_amplitude } else { 1.0 };
         let rest = v.rest();
         let colours: Vec<Rgba> = r.amplitude.iter().map(|&a| draw::response_colour(a / a0)).collect();
-        self.put2d(
-            format!("{path}/disks"),
-            &rerun::Points2D::new(rest.clone())
-                .with_radii(f32s(&v.radius))
-                .with_colors(colours)
-                .with_draw_order(ORDER_DISKS),
-        )?;
+        let disks = rerun::Points2D::new(rest.clone())
+            .with_radii(f32s(&v.radius))
+            .with_colors(colours)
+            .with_draw_order(ORDER_DISKS);
         let arrows: Vec<[f32; 2]> = r
             .phase
             .iter()
             .zip(&v.radius)
             .map(|(&p, &rad)| [(0.8 * rad * p.cos()) as f32, (0.8 * rad * p.sin()) as f32])
             .collect();
-        self.put2d(
-            format!("{path}/phase"),
-            &rerun::Arrows2D::from_vectors(arrows)
-                .with_origins(rest.clone())
-                .with_colors([[255, 255, 255, 255]])
-                .with_radii([0.003])
-                .with_draw_order(ORDER_ARROWS),
-        )?;
-        let ports = v.ports();
-        self.port_marks(format!("{path}/ports"), v, Some(ports.iter().map(|&i| rest[i]).collect()))?;
-        // The contact network of the relaxed packing: a strip per contact,
-        // as wide as the overlap, coloured by the contact's stiffness.
-        let (lo, hi) = v.contact_stiffness_range();
-        let (mut strips, mut widths, mut colours) = (Vec::new(), Vec::new(), Vec::new());
-        for c in v.contacts().of(&rest) {
-            for seg in draw::contact_segments(&c, rest[c.i], rest[c.j]) {
-                strips.push(seg);
-                widths.push(0.5 * c.overlap as f32);
-                colours.push(draw::stiffness_colour(c.k, lo, hi));
-            }
-        }
-        self.put2d(
-            format!("{path}/contacts"),
-            &rerun::LineStrips2D::new(strips).with_radii(widths).with_colors(colours).with_draw_order(ORDER_CONTACTS),
-        )?;
-        self.legend(path, v, false, true)?;
-        // The colour scale to the right of the box, 1e-3 at the bottom.
-        let rad = v.radius.first().copied().unwrap_or(0.05) as f32;
-        let steps = 7;
-        let x = v.lx as f32 + 2.0 * rad;
-        let pos: Vec<[f32; 2]> =
-            (0..steps).map(|k| [x, k as f32 * (v.ly as f32 - rad) / (steps - 1) as f32 + 0.5 * rad]).collect();
-        let ratio = |k: usize| 10f64.powf(-draw::RESPONSE_DECADES * (1.0 - k as f64 / (steps - 1) as f64));
-        self.put2d(
-            format!("{path}/scale"),
-            &rerun::Points2D::new(pos.clone())
-                .with_radii([0.35 * rad])
-                .with_colors((0..steps).map(|k| draw::response_colour(ratio(k))).collect::<Vec<_>>()),
-        )?;
-        let mut text: Vec<([f32; 2], String)> =
-            (0..steps).step_by(2).map(|k| ([pos[k][0] + 2.2 * rad, pos[k][1]], format!("{:.0e}", ratio(k)))).collect();
-        text.push(([x + rad, v.ly as f32 + 1.2 * rad], "|u|/A at ω; arrows: phase".into()));
-        self.labels(format!("{path}/scale_text"), &text, draw::TEXT, false)
+        let phase = rerun::Arrows2D::from_vectors(arrows)
+            .with_origins(rest)
+            .with_colors([[255, 255, 255, 255]])
+            .with_radii([0.003])
+            .with_draw_order(ORDER_ARROWS);
+        self.draw2d(format!("{path}/disks"), &[&disks, &phase], false)
     }
 
     /// The eigenfrequencies against the mode index with the band gap and
@@ -425,7 +477,7 @@ impl Viewer {
             height: PLOT_H,
         };
         let path = "modes/frequencies";
-        self.axes(&format!("{path}/axes"), &plot, false)?;
+        self.layer(format!("{path}/axes"), &Layer::axes(&plot), false)?;
         let pts: Vec<[f32; 2]> = f.iter().enumerate().map(|(k, &w)| plot.at(k as f64 + 1.0, w)).collect();
         self.put2d(
             format!("{path}/modes"),
@@ -462,21 +514,18 @@ impl Viewer {
         let rest = v.rest();
         for (role, k) in draw::picked_modes(&f, v.band_gap, v.omega) {
             let base = format!("modes/shape/{role}");
-            self.put2d(
-                format!("{base}/disks"),
-                &rerun::Points2D::new(rest.clone())
-                    .with_radii(f32s(&v.radius))
-                    .with_colors(
-                        v.bits
-                            .iter()
-                            .map(|&b| {
-                                let [r, g, bl, _] = material_colour(b);
-                                [r, g, bl, 110]
-                            })
-                            .collect::<Vec<_>>(),
-                    )
-                    .with_draw_order(ORDER_DISKS),
-            )?;
+            let disks = rerun::Points2D::new(rest.clone())
+                .with_radii(f32s(&v.radius))
+                .with_colors(
+                    v.bits
+                        .iter()
+                        .map(|&b| {
+                            let [r, g, bl, _] = material_colour(b);
+                            [r, g, bl, 110]
+                        })
+                        .collect::<Vec<_>>(),
+                )
+                .with_draw_order(ORDER_DISKS);
             // Displacements u = M^-1/2 v, scaled so that the largest is 0.8 radius.
             let vectors: Vec<[f64; 2]> = match &v.mode_shapes {
                 Some(s) if s.len() >= (k + 1) * 2 * n => (0..n)
@@ -489,17 +538,21 @@ impl Viewer {
             };
             let big = vectors.iter().map(|u| u[0].hypot(u[1])).fold(0.0, f64::max);
             let scale = if big > 0.0 { 0.8 * v.radius.first().copied().unwrap_or(0.05) / big } else { 0.0 };
-            self.put2d(
-                format!("{base}/arrows"),
-                &rerun::Arrows2D::from_vectors(vectors.iter().map(|u| [(scale * u[0]) as f32, (scale * u[1]) as f32]))
+            let arrows =
+                rerun::Arrows2D::from_vectors(vectors.iter().map(|u| [(scale * u[0]) as f32, (scale * u[1]) as f32]))
                     .with_origins(rest.clone())
                     .with_colors([[255, 255, 255, 255]])
                     .with_radii([0.004])
-                    .with_draw_order(ORDER_ARROWS),
-            )?;
+                    .with_draw_order(ORDER_ARROWS);
+            self.draw2d(format!("{base}/disks"), &[&disks, &arrows], false)?;
             let r = v.radius.first().copied().unwrap_or(0.05) as f32;
-            let title = [([0.5 * v.lx as f32, v.ly as f32 + 1.6 * r], format!("mode {} · ω = {:.4}", k + 1, f[k]))];
-            self.labels(format!("{base}/title"), &title, draw::TEXT, false)?;
+            let mut title = Layer::default();
+            title.text(
+                [0.5 * v.lx as f32, v.ly as f32 + 1.6 * r],
+                format!("mode {} · ω = {:.4}", k + 1, f[k]),
+                draw::TEXT,
+            );
+            self.layer(format!("{base}/title"), &title, false)?;
         }
         Ok(())
     }
@@ -542,7 +595,7 @@ impl Viewer {
             height: PLOT_H,
         };
         let path = format!("{base}/age_fitness");
-        self.axes(&format!("{path}/axes"), &plot, true)?;
+        self.layer(format!("{path}/axes"), &Layer::axes(&plot), true)?;
         let dominated = |p: &(f64, f64)| finite.iter().any(|q| q.0 <= p.0 && q.1 >= p.1 && (q.0 < p.0 || q.1 > p.1));
         let (front, rest): (Vec<_>, Vec<_>) = finite.iter().partition(|p| !dominated(p));
         let pts = |s: &[(f64, f64)]| s.iter().map(|p| plot.at(p.0, p.1)).collect::<Vec<_>>();
@@ -557,8 +610,10 @@ impl Viewer {
         if let Some(v) = best {
             let path = format!("{base}/best_design");
             if log.generation == 0 {
-                self.box_lines(&path, v.lx, v.ly)?;
-                self.legend(&path, v, true, false)?;
+                let mut frame = Layer::default();
+                frame.walls(v.lx, v.ly);
+                frame.legend(v, true, false);
+                self.layer(format!("{path}/frame"), &frame, false)?;
             }
             let colours: Vec<Rgba> = v.bits.iter().map(|&b| material_colour(b)).collect();
             let pos = v.rest();
@@ -569,10 +624,9 @@ impl Viewer {
                     .with_colors(colours)
                     .with_draw_order(ORDER_DISKS),
             )?;
-            let ports = v.ports();
-            if ports.iter().all(|&i| i < pos.len()) {
-                self.port_marks(format!("{path}/ports"), v, Some(ports.iter().map(|&i| pos[i]).collect()))?;
-            }
+            let mut ports = Layer::default();
+            ports.ports(v, &pos);
+            self.layer(format!("{path}/ports"), &ports, true)?;
             for (label, c) in &v.cases {
                 if log.generation == 0 {
                     let colour = match label.as_str() {
