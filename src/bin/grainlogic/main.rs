@@ -20,6 +20,11 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+/// mimalloc rather than the system allocator: the Rerun stream encodes
+/// every chunk in fresh buffers, which glibc maps and unmaps anew each time.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(name = "grainlogic", version, about = "Evolve acoustic logic gates in simulated granular metamaterials")]
 struct Cli {
