@@ -27,6 +27,9 @@ pub enum Measure {
     LockIn,
     /// The adaptive mode: the run doubled until the lock-in gains settle.
     Adaptive,
+    /// The steady-state estimator: the periodic orbit by shooting, with
+    /// Richardson extrapolation where the setting has a tolerance.
+    Steady,
 }
 
 impl Named for Measure {}
@@ -37,6 +40,7 @@ impl Measure {
         match self {
             Measure::Paper => Estimator::Paper,
             Measure::LockIn | Measure::Adaptive => Estimator::LockIn,
+            Measure::Steady => Estimator::Steady,
         }
     }
 }
@@ -52,7 +56,8 @@ pub struct Setting {
     pub scheme: Scheme,
     /// Time step as a fraction of D (0 for adaptive).
     pub dt_over_d: f64,
-    /// Steps per case (initial steps for adaptive).
+    /// Steps per case (initial steps for adaptive; 0 for steady, which
+    /// integrates whole drive periods until it has the orbit).
     pub steps: usize,
     /// Neighbour list.
     pub neighbor_list: NeighborList,
@@ -164,7 +169,9 @@ pub struct Report {
 fn scene_with(base: &LoadedScene, s: &Setting) -> LoadedScene {
     let mut l = base.clone();
     let i = &mut l.scene.integration;
-    i.dt = if s.tolerance.is_some() { TimeStep::Auto } else { TimeStep::Fraction(s.dt_over_d) };
+    // The adaptive mode picks its own step; the steady estimator reads the
+    // tolerance as the Richardson extrapolation's and `dt` as its largest step.
+    i.dt = if s.estimator == Measure::Adaptive { TimeStep::Auto } else { TimeStep::Fraction(s.dt_over_d) };
     i.steps = s.steps;
     i.scheme = s.scheme;
     i.neighbor_list = s.neighbor_list;
@@ -439,8 +446,21 @@ pub fn plan(base: &LoadedScene, count: usize, seed: u64) -> Result<Plan, Error> 
         s.tolerance = Some(tol);
         settings.push(s);
     }
+    // The steady state at the steady presets' largest step (D/40): the
+    // orbit at that step alone, and extrapolated to 1e-6 as the presets do.
+    for tol in [None, Some(1e-6)] {
+        let label = match tol {
+            None => "steady, D/40".to_string(),
+            Some(t) => format!("steady, Richardson {t:.0e}"),
+        };
+        let mut s = setting(&label, Measure::Steady, Scheme::SecondOrder, 1.0 / 40.0, 0, NeighborList::Exact);
+        s.tolerance = tol;
+        settings.push(s);
+    }
     runs.extend(settings.into_iter().map(|s| {
-        let twin = s.steps <= 100_000 && s.tolerance.is_none();
+        // A perturbed twin tells chaos in a run of fixed length; the
+        // steady estimator classifies its cases itself.
+        let twin = s.steps <= 100_000 && s.tolerance.is_none() && s.estimator != Measure::Steady;
         (s, twin)
     }));
     Ok(Plan { genomes, reference, runs })
@@ -632,7 +652,7 @@ pub fn table(r: &Report) -> String {
             st.label,
             st.estimator.name(),
             st.scheme.name(),
-            st.steps,
+            if st.steps == 0 { "-".to_string() } else { st.steps.to_string() },
             row.seconds_per_eval * 1e3,
             row.chaotic.map(|c| c.to_string()).unwrap_or_else(|| "-".into())
         );
@@ -705,8 +725,8 @@ pub fn plot(r: &Report) -> Result<String, Error> {
             .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()
             .map_err(|e| err(&e))?;
-        let palette = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44)];
-        for (k, est) in [Measure::Paper, Measure::LockIn, Measure::Adaptive].iter().enumerate() {
+        let palette = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
+        for (k, est) in [Measure::Paper, Measure::LockIn, Measure::Adaptive, Measure::Steady].iter().enumerate() {
             let c = palette[k];
             let mut p: Vec<(f64, f64)> = r
                 .rows
