@@ -63,7 +63,7 @@ fn f32s(v: &[f64]) -> Vec<f32> {
 
 /// Lines and marked or labelled points logged as one entity. A stream's
 /// cost is counted in entities (each is a chunk to encode and index: about
-/// a quarter of a millisecond apiece in `bench viewer`), so what is drawn
+/// a fifth of a millisecond apiece in `bench viewer`), so what is drawn
 /// together and never picked apart (a box with its legend, a plot's axes
 /// with their labels) is one layer.
 #[derive(Default)]
@@ -127,6 +127,15 @@ impl Layer {
         self.line(vec![[0.0, ly], [lx, ly]], INK, 0.003);
         self.line(vec![[0.0, 0.0], [0.0, ly]], [120, 120, 120, 255], 0.001);
         self.line(vec![[lx, 0.0], [lx, ly]], [120, 120, 120, 255], 0.001);
+    }
+
+    /// A packing's box with the legend of its two materials, as the
+    /// packing views and an evolution's best design draw it.
+    fn packing_frame(v: &EvaluationView) -> Layer {
+        let mut l = Layer::default();
+        l.walls(v.lx, v.ly);
+        l.legend(v, true, false);
+        l
     }
 
     /// The legend of a packing: the two materials to the right of the
@@ -235,8 +244,8 @@ impl Viewer {
         self.draw2d(path, &[a], true)
     }
 
-    /// Log `layer` at `path`: its lines under the disks' contacts' draw
-    /// order, its points and text above everything; static, or at the
+    /// Log `layer` at `path`: its lines at the contacts' draw order (above
+    /// the disks), its points and text above everything; static, or at the
     /// current time if `timed`.
     fn layer(&self, path: impl Into<rerun::EntityPath>, layer: &Layer, timed: bool) -> Result<(), Error> {
         let lines = rerun::LineStrips2D::new(layer.strips.iter().cloned())
@@ -299,9 +308,7 @@ impl Viewer {
         self.send_layout(&layout::evaluation(&v.labels, v.with_modes), "time")?;
         let colours: Vec<Rgba> = v.bits.iter().map(|&b| material_colour(b)).collect();
         let radii = f32s(&v.radius);
-        let mut frame = Layer::default();
-        frame.walls(v.lx, v.ly);
-        frame.legend(v, true, false);
+        let frame = Layer::packing_frame(v);
         for label in &v.labels {
             let base = layout::case_entity(label);
             let packing = format!("{base}/packing");
@@ -610,10 +617,7 @@ impl Viewer {
         if let Some(v) = best {
             let path = format!("{base}/best_design");
             if log.generation == 0 {
-                let mut frame = Layer::default();
-                frame.walls(v.lx, v.ly);
-                frame.legend(v, true, false);
-                self.layer(format!("{path}/frame"), &frame, false)?;
+                self.layer(format!("{path}/frame"), &Layer::packing_frame(v), false)?;
             }
             let colours: Vec<Rgba> = v.bits.iter().map(|&b| material_colour(b)).collect();
             let pos = v.rest();
