@@ -125,7 +125,7 @@ fn without_drive_or_damping_energy_stays_in_a_band_without_drift() {
             drive: None,
         };
         let r = dynamics::run::<1>(&sys, &relaxed.x, &relaxed.y, &cfg, [[0.0, 0.0]], ["none"], None).unwrap();
-        let [x, y, u, w] = &r.final_state;
+        let [x, y, u, w] = &r.final_states[0];
         band.push((energy(x, y, u, w) - e0) / e0);
     }
     // Velocity Verlet: bounded O(dt^2) fluctuation, no secular drift.
@@ -168,7 +168,7 @@ fn a_disk_sent_from_the_interior_bounces_off_the_wall() {
         drive: None,
     };
     let r = dynamics::run::<1>(&sys, &x0, &y0, &cfg, [[0.0, 0.0]], ["none"], None).unwrap();
-    let [x, y, u, w] = &r.final_state;
+    let [x, y, u, w] = &r.final_states[0];
     let lowest = r.lanes[0].output.iter().fold(f64::INFINITY, |a, &b| a.min(b));
     assert!(lowest > 0.0 && lowest < sys.radius[7], "it touched the wall and stayed in the box: lowest y {lowest}");
     assert!(

@@ -190,7 +190,7 @@ fn a_precomputed_drive_table_changes_nothing() {
     for (a, b) in plain.lanes.iter().zip(&tabled.lanes) {
         assert!(a.output.iter().zip(&b.output).all(|(u, v)| u.to_bits() == v.to_bits()));
     }
-    assert_eq!(plain.final_state, tabled.final_state);
+    assert_eq!(plain.final_states, tabled.final_states);
     // And the run reads the table: a table of another drive moves the disks
     // differently.
     cfg.drive = Some(dynamics::drive_table(cfg.omega * 1.5, cfg.dt, cfg.steps));

@@ -133,20 +133,21 @@ fn periodic_cases_agree_with_long_brute_force_runs() {
 
 #[test]
 fn a_case_newton_misses_but_a_long_run_settles_is_polished_and_agrees_with_brute_force() {
-    // C11 of this design: Newton from the linear response and after the
-    // warm-ups finds only an unstable orbit; the long run from rest settles
-    // on a stable one, which Newton then reaches from the run's end.
-    let (preset, genome) = ("and-mass-steady", "100000010001100000110111100001");
+    // C01 of this design: Newton from the linear response and after the
+    // warm-ups finds no orbit (or only an unstable one); the long run from
+    // rest settles on a stable one, which Newton then reaches from the
+    // run's end.
+    let (preset, genome) = ("and-mass-steady", "111001001100011000000001110011");
     let n = 136;
     let steady = evaluate(at_steps_per_period(preset, genome, n, Estimator::Steady, 1), genome);
-    let info = &steady.steady.as_ref().unwrap()["11"];
+    let info = &steady.steady.as_ref().unwrap()["01"];
     let long_run = grainlogic::evaluate::steady::WARM_UP + grainlogic::evaluate::steady::SPREAD_PERIODS;
     assert_eq!(info.status, "periodic", "{info:?}");
     assert!(info.periods > long_run, "reached through the long run: {info:?}");
     assert!(info.residual < 1e-9, "polished by Newton: {info:?}");
     assert!(info.spectral_radius.is_some_and(|r| r < 1.0), "its own, stable orbit's radius: {info:?}");
     let long = evaluate(at_steps_per_period(preset, genome, n, Estimator::LockIn, 1200), genome);
-    let (got, want) = (steady.gains[Case::C11], long.gains[Case::C11]);
+    let (got, want) = (steady.gains[Case::C01], long.gains[Case::C01]);
     let rel = ((got - want) / want).abs();
     assert!(rel < 1e-6, "steady {got}, 1200 periods of brute force {want} ({rel:e})");
 }

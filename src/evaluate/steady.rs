@@ -98,21 +98,56 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
         steps_per_period: n,
         dt: 2.0 * std::f64::consts::PI / scene.drive.omega / n as f64,
     };
-    for &case in cases {
-        let amps = crate::evaluate::case_amplitudes(case, scene.drive.amplitude);
-        let problem = |steps| Problem {
-            sys,
-            x0,
-            y0,
-            inputs: scene.ports.inputs,
-            output: scene.ports.output,
-            direction: scene.ports.direction,
-            omega: scene.drive.omega,
-            amps,
-            steps,
-        };
-        let driven: Vec<f64> = amps.iter().copied().filter(|a| *a > 0.0).collect();
-        let (g, info, steps) = one_case(&problem(n), &problem, n, &driven, scene.integration.tolerance)?;
+    let tolerance = scene.integration.tolerance;
+    let amps: Vec<[f64; 2]> =
+        cases.iter().map(|&c| crate::evaluate::case_amplitudes(c, scene.drive.amplitude)).collect();
+    let problem = |amps: [f64; 2], steps: usize| Problem {
+        sys,
+        x0,
+        y0,
+        inputs: scene.ports.inputs,
+        output: scene.ports.output,
+        direction: scene.ports.direction,
+        omega: scene.drive.omega,
+        amps,
+        steps,
+    };
+    let problems: Vec<Problem<'_>> = amps.iter().map(|&a| problem(a, n)).collect();
+    // Newton from the linear response, which reaches the orbit of a
+    // weakly nonlinear case in a step or two.
+    let mut work = Vec::with_capacity(cases.len());
+    for p in &problems {
+        let solved = shooting::solve(p, None, None)?;
+        let (periods, newton) = (solved.orbit.periods, solved.orbit.newton);
+        work.push(Work { solved, periods, newton, warm: (shooting::rest_state(p), 0) });
+    }
+    // Globalisation by the dynamics itself: where Newton did not reach an
+    // orbit from the linear response, run from rest for a while (the cases
+    // that need it together, as lanes of one run) and try again from
+    // there, in the basin of the orbit a long run settles on.
+    let mut from_rest = 0;
+    for stage in WARM_STAGES {
+        let open: Vec<usize> = (0..work.len()).filter(|&c| !work[c].solved.orbit.converged).collect();
+        if open.is_empty() {
+            break;
+        }
+        from_rest += stage;
+        let some: Vec<Problem<'_>> = open.iter().map(|&c| problems[c].clone()).collect();
+        let states = shooting::warm_up(&some, from_rest)?;
+        for (&c, state) in open.iter().zip(states) {
+            let w = &mut work[c];
+            w.periods += from_rest;
+            w.warm = (state.clone(), from_rest);
+            let o = shooting::solve(&problems[c], Some(state), None)?;
+            w.periods += o.orbit.periods;
+            w.newton += o.orbit.newton;
+            w.solved = o;
+        }
+    }
+    for ((&case, w), p) in cases.iter().zip(work).zip(&problems) {
+        let driven: Vec<f64> = p.amps.iter().copied().filter(|a| *a > 0.0).collect();
+        let at = |steps| problem(p.amps, steps);
+        let (g, info, steps) = one_case(p, &at, n, &driven, tolerance, w)?;
         out.steps += steps;
         out.gains.insert(case, g);
         out.cases.insert(case.label().to_string(), info);
@@ -120,63 +155,55 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
     Ok(out)
 }
 
+/// A case's shooting so far.
+struct Work {
+    /// Newton's last outcome.
+    solved: shooting::Solved,
+    /// Periods simulated and Newton iterations.
+    periods: usize,
+    newton: usize,
+    /// Where a run from rest has got to: its state and periods.
+    warm: (Vec<f64>, usize),
+}
+
 type ProblemAt<'p> = dyn Fn(usize) -> Problem<'p> + 'p;
 
+/// A case after Newton and the warm-ups: its orbit checked for stability
+/// and refined, or its long run examined.
 fn one_case<'p>(
     p: &Problem<'p>,
     at: &ProblemAt<'p>,
     n: usize,
     driven: &[f64],
     tolerance: Option<f64>,
+    work: Work,
 ) -> Result<(f64, SteadyCase, usize), Error> {
     let gain_of = |amplitude: f64| gains::gain(amplitude, driven.iter().copied());
-    // Newton from the linear response, which reaches the orbit of a
-    // weakly nonlinear case in a step or two.
-    let (mut orbit, mut mono_at) = shooting::solve(p, None, None)?;
-    let mut periods = orbit.periods;
-    let mut newton = orbit.newton;
-    // Globalisation by the dynamics itself: where Newton did not reach an
-    // orbit from the linear response, run from rest for a while and try
-    // again from there, in the basin of the orbit a long run settles on.
-    let mut from = shooting::rest_state(p);
-    for warm in WARM_STAGES {
-        if orbit.converged {
-            break;
-        }
-        let (ends, _) = shooting::long_run(p, &from, warm, 0)?;
-        periods += warm;
-        from = ends.last().cloned().unwrap_or(from);
-        let (o, m) = shooting::solve(p, Some(from.clone()), None)?;
-        periods += o.periods;
-        newton += o.newton;
-        (orbit, mono_at) = (o, m);
-    }
+    let Work { solved, mut periods, newton, warm } = work;
     let mut unstable = None;
-    if orbit.converged {
-        let mono = monodromy_at(p, &orbit, mono_at, &mut periods)?;
-        let rho = shooting::spectral_radius(&mono);
+    if solved.orbit.converged {
+        let (mono, rho) = stability(p, &solved, &mut periods)?;
         if rho < 1.0 {
-            return settled(at, n, &orbit, mono, rho, (periods, newton), tolerance, &gain_of);
+            return settled(at, n, solved, mono, rho, (periods, newton), tolerance, &gain_of);
         }
         // An unstable orbit is not the response: run long from rest.
         unstable = Some(rho);
     }
-    let (g, mut info, steps, last) = long_run(p, &gain_of, n)?;
+    let (g, mut info, steps, last) = long_run(p, &gain_of, n, warm)?;
     info.periods += periods;
     info.newton = newton;
     if info.status == "periodic" {
         // The long run settled on a period-1 orbit: Newton from its end
         // reaches it to the residual tolerance, and it is refined like any
         // periodic case.
-        let (o, m) = shooting::solve(p, Some(last), None)?;
-        info.periods += o.periods;
-        info.newton += o.newton;
-        if o.converged {
+        let o = shooting::solve(p, Some(last), None)?;
+        info.periods += o.orbit.periods;
+        info.newton += o.orbit.newton;
+        if o.orbit.converged {
             let mut periods = info.periods;
-            let mono = monodromy_at(p, &o, m, &mut periods)?;
-            let rho = shooting::spectral_radius(&mono);
+            let (mono, rho) = stability(p, &o, &mut periods)?;
             if rho < 1.0 {
-                return settled(at, n, &o, mono, rho, (periods, info.newton), tolerance, &gain_of);
+                return settled(at, n, o, mono, rho, (periods, info.newton), tolerance, &gain_of);
             }
         }
     }
@@ -187,21 +214,24 @@ fn one_case<'p>(
     Ok((g, info, steps + periods * n))
 }
 
-/// The monodromy at an orbit: the last Newton one if the orbit is that
-/// close to where it was taken, else one more tangent period.
-fn monodromy_at(
+/// The monodromy at a converged orbit and its spectral radius: the last
+/// Newton monodromy if it was taken that close to the orbit, else one more
+/// tangent period at the orbit. (A monodromy taken even 1e-4 away, scaled,
+/// can have a radius 6e-3 off in a stiffness scene.)
+fn stability(
     p: &Problem<'_>,
-    orbit: &shooting::Orbit,
-    mono_at: Option<(nalgebra::DMatrix<f64>, Vec<f64>)>,
+    solved: &shooting::Solved,
     periods: &mut usize,
-) -> Result<nalgebra::DMatrix<f64>, Error> {
-    Ok(match mono_at {
-        Some((m, s)) if shooting::distance(p, &s, &orbit.state) < 1e-8 => m,
+) -> Result<(nalgebra::DMatrix<f64>, f64), Error> {
+    let m = match &solved.monodromy {
+        Some((m, s)) if shooting::distance(p, s, &solved.orbit.state) < 1e-8 => m.clone(),
         _ => {
             *periods += 1;
-            shooting::monodromy(p, &orbit.state)?
+            shooting::monodromy(p, &solved.orbit.state)?
         }
-    })
+    };
+    let rho = shooting::spectral_radius(&m);
+    Ok((m, rho))
 }
 
 /// A stable periodic orbit at `n` steps a period: its gain, refined by
@@ -211,13 +241,14 @@ fn monodromy_at(
 fn settled<'p>(
     at: &ProblemAt<'p>,
     n: usize,
-    orbit: &shooting::Orbit,
+    solved: shooting::Solved,
     mono: nalgebra::DMatrix<f64>,
     rho: f64,
     work: (usize, usize),
     tolerance: Option<f64>,
     gain_of: &dyn Fn(f64) -> f64,
 ) -> Result<(f64, SteadyCase, usize), Error> {
+    let orbit = solved.orbit;
     let (mut periods, mut newton) = work;
     let mut g = gain_of(shooting::amplitude_at_drive(&orbit.output, 1));
     let mut error = None;
@@ -228,14 +259,17 @@ fn settled<'p>(
         // Richardson: the scheme is second order, so the gain at step h is
         // g + c h^2 + ...; halve h until the estimate of the error of the
         // extrapolated value is below tol.
-        let (mut coarse, mut state) = (g, orbit.state.clone());
-        // The coarse monodromy serves as the fine solves' chord.
-        let chord = mono;
+        let (mut coarse, mut state) = (g, orbit.state);
+        // The coarse monodromy (with Broyden's updates from each level's
+        // steps) serves as the fine solves' chord.
+        let mut chord = Some(shooting::Chord::from_monodromy(&mono));
         let mut extrapolated: Option<f64> = None;
         for _ in 0..MAX_REFINE {
             finest *= 2;
             let q = at(finest);
-            let (fine, _) = shooting::solve(&q, Some(state), Some(&chord))?;
+            let solved = shooting::solve(&q, Some(state), chord.take())?;
+            let fine = solved.orbit;
+            chord = solved.chord;
             periods += fine.periods;
             newton += fine.newton;
             steps += fine.periods * finest;
@@ -272,14 +306,17 @@ fn settled<'p>(
 }
 
 /// A case that shooting did not settle: a long run from rest, examined.
+/// `warm` is the state a run from rest has reached and after how many
+/// periods; the run goes on from there to [`WARM_UP`] periods and then
+/// [`SPREAD_PERIODS`] more.
 fn long_run(
     p: &Problem<'_>,
     gain_of: &dyn Fn(f64) -> f64,
     n: usize,
+    warm: (Vec<f64>, usize),
 ) -> Result<(f64, SteadyCase, usize, Vec<f64>), Error> {
-    let rest = shooting::rest_state(p);
-    let total = WARM_UP + SPREAD_PERIODS;
-    let (ends, signal) = shooting::long_run(p, &rest, total, SPREAD_PERIODS)?;
+    let total = WARM_UP.saturating_sub(warm.1) + SPREAD_PERIODS;
+    let (ends, signal) = shooting::long_run(p, &warm.0, total, SPREAD_PERIODS)?;
     let last = ends.len() - 1;
     for k in 1..=MAX_ORDER {
         let d = shooting::distance(p, &ends[last], &ends[last - k]);

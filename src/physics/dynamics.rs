@@ -123,8 +123,8 @@ pub struct RunResult {
     pub lanes: Vec<LaneResult>,
     /// Neighbour-list builds.
     pub list_builds: usize,
-    /// Final positions and velocities, lane 0 (for tests and diagnostics).
-    pub final_state: [Vec<f64>; 4],
+    /// Final positions and velocities (x, y, vx, vy) of every lane.
+    pub final_states: Vec<[Vec<f64>; 4]>,
 }
 
 /// One lane of a run: which system it integrates, from which packing, with
@@ -310,13 +310,17 @@ fn run_impl<const L: usize, V: Lane<L>>(
             st.run::<V, WALLS, TETHER, _>(&Trapezoidal { b, implicit: im })
         }
     })?;
-    let final_state = [
-        crate::physics::kernel::lane(&x, 0),
-        crate::physics::kernel::lane(&y, 0),
-        motion.iter().map(|m| m.vx[0]).collect(),
-        motion.iter().map(|m| m.vy[0]).collect(),
-    ];
-    Ok(RunResult { lanes, list_builds: nb.builds, final_state })
+    let final_states = (0..L)
+        .map(|l| {
+            [
+                crate::physics::kernel::lane(&x, l),
+                crate::physics::kernel::lane(&y, l),
+                motion.iter().map(|m| m.vx[l]).collect(),
+                motion.iter().map(|m| m.vy[l]).collect(),
+            ]
+        })
+        .collect();
+    Ok(RunResult { lanes, list_builds: nb.builds, final_states })
 }
 
 /// Velocity Verlet's position step `p + v dt + a dt^2/2`, as two fused

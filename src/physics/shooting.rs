@@ -75,6 +75,14 @@ pub struct Orbit {
 /// The largest number of Newton iterations.
 const MAX_NEWTON: usize = 8;
 
+/// A pass with a fresh Jacobian is poor when it leaves more than this
+/// fraction of the residual, and Newton from the linear response gives up
+/// after [`POOR_PASSES`] such passes (the caller then lets the dynamics
+/// bring the state closer).
+const POOR_CONTRACTION: f64 = 0.5;
+/// Poor passes after which Newton gives up.
+const POOR_PASSES: usize = 2;
+
 /// Residual (scaled) below which the orbit is taken as found.
 pub const RESIDUAL_TOLERANCE: f64 = 1e-10;
 
@@ -88,8 +96,8 @@ struct Model<'a> {
     /// Free particle indices, and each particle's free index.
     free: Vec<usize>,
     slot: Vec<Option<usize>>,
-    /// Contact pairs within reach: (i, j, k, d).
-    pairs: Vec<(usize, usize, f64, f64)>,
+    /// Contact pairs within reach.
+    pairs: Vec<Pair>,
     /// Positions the list was built at, and its skin.
     built_x: Vec<f64>,
     built_y: Vec<f64>,
@@ -101,6 +109,26 @@ struct Model<'a> {
     inv_m: Vec<f64>,
     /// `sin(omega dt n)`, n = 0..=N.
     phase: Vec<f64>,
+}
+
+/// A pair within reach, with what its force needs that does not change
+/// between list builds.
+#[derive(Clone, Copy)]
+struct Pair {
+    i: usize,
+    j: usize,
+    /// Contact stiffness and distance.
+    k: f64,
+    d: f64,
+    /// `k * (1/d)`, `1/d` and `d^2`.
+    k_over_d: f64,
+    inv_d: f64,
+    d2: f64,
+    /// The periodic image: `x_i - x_j + shift` is the wrapped separation.
+    /// A disk moves less than half the skin between builds, so the image
+    /// of a pair within reach cannot change before the next build, and
+    /// adding the shift is the same operation as the box's wrap.
+    shift: f64,
 }
 
 /// Positions, velocities and accelerations of every particle.
@@ -155,11 +183,19 @@ impl<'a> Model<'a> {
             for i in 0..sys.n {
                 for j in i + 1..sys.n {
                     let d = sys.pair_d(i, j);
-                    let dx = sys.boundary.wrap(x[i] - x[j]);
+                    let raw = x[i] - x[j];
+                    let dx = sys.boundary.wrap(raw);
                     let dy = y[i] - y[j];
                     let reach = d + self.skin;
                     if dx * dx + dy * dy < reach * reach {
-                        self.pairs.push((i, j, sys.pair_k(i, j), d));
+                        let k = sys.pair_k(i, j);
+                        let inv_d = 1.0 / d;
+                        let shift = match dx - raw {
+                            s if s > 0.0 => sys.boundary.lx,
+                            s if s < 0.0 => -sys.boundary.lx,
+                            _ => 0.0,
+                        };
+                        self.pairs.push(Pair { i, j, k, d, k_over_d: k * inv_d, inv_d, d2: d * d, shift });
                     }
                 }
             }
@@ -206,11 +242,16 @@ impl<'a> Model<'a> {
         let b = &sys.boundary;
         fx.fill(0.0);
         fy.fill(0.0);
-        for &(i, j, k, d) in &self.pairs {
-            let dx = b.wrap(x[i] - x[j]);
+        for p in &self.pairs {
+            let (i, j) = (p.i, p.j);
+            let dx = x[i] - x[j] + p.shift;
             let dy = y[i] - y[j];
-            let inv_d = 1.0 / d;
-            let f = effects::contact_force_factor(k * inv_d, inv_d, dx * dx + dy * dy);
+            let r2 = dx * dx + dy * dy;
+            if r2 >= p.d2 {
+                // Apart: no force (the factor's positive part is 0).
+                continue;
+            }
+            let f = effects::contact_force_factor(p.k_over_d, p.inv_d, r2);
             fx[i] += f * dx;
             fy[i] += f * dy;
             fx[j] -= f * dx;
@@ -295,10 +336,14 @@ impl<'a> Model<'a> {
         let b = &sys.boundary;
         let row = |r: usize| r * m..(r + 1) * m;
         let mut diff = vec![0.0; 2 * m];
-        for &(i, j, k, d) in &self.pairs {
-            let dx = b.wrap(x[i] - x[j]);
+        for p in &self.pairs {
+            let (i, j) = (p.i, p.j);
+            let dx = x[i] - x[j] + p.shift;
             let dy = y[i] - y[j];
-            let h = effects::contact_hessian(k, d, dx, dy);
+            if dx * dx + dy * dy >= p.d2 {
+                continue;
+            }
+            let h = effects::contact_hessian(p.k, p.d, dx, dy);
             if h == [0.0; 3] {
                 continue;
             }
@@ -515,32 +560,99 @@ pub fn linear_response(p: &Problem<'_>) -> Result<Vec<f64>, Error> {
     Ok(s)
 }
 
-/// Solve `J x = r` for the Newton step; where `J` is singular (a direction
-/// the map leaves neutral) in the least-squares sense.
-fn newton_step(j: &DMatrix<f64>, r: &DVector<f64>) -> DVector<f64> {
-    if let Some(x) = j.clone().lu().solve(r) {
-        if x.iter().all(|v| v.is_finite()) {
-            return x;
+/// An approximate inverse of the shooting Jacobian `M - I`, from a
+/// monodromy `M`, improved by Broyden's ("good") rank-one updates as the
+/// steps taken with it show how the map really responds. Passed from a
+/// solve to the next finer one (a chord), it saves the tangent there.
+///
+/// Products with it are loops in a fixed order, so they give the same
+/// bits on every machine.
+#[derive(Debug, Clone)]
+pub struct Chord {
+    /// The inverse, row-major.
+    inv: Vec<f64>,
+    dim: usize,
+}
+
+impl Chord {
+    /// The inverse of `m - I`; where that is singular (a direction the map
+    /// leaves neutral, such as a disk with no contact) the least-squares
+    /// (pseudo-) inverse.
+    pub fn from_monodromy(m: &DMatrix<f64>) -> Chord {
+        let dim = m.nrows();
+        let mut j = m.clone();
+        for k in 0..dim {
+            j[(k, k)] -= 1.0;
+        }
+        let inv = j.clone().try_inverse().filter(|h| h.iter().all(|v| v.is_finite())).unwrap_or_else(|| {
+            let svd = j.svd(true, true);
+            let eps = 1e-12 * svd.singular_values.max();
+            svd.pseudo_inverse(eps).unwrap_or_else(|_| DMatrix::zeros(dim, dim))
+        });
+        Chord { inv: (0..dim * dim).map(|k| inv[(k / dim, k % dim)]).collect(), dim }
+    }
+
+    /// `H v`.
+    fn apply(&self, v: &[f64]) -> Vec<f64> {
+        self.inv.chunks(self.dim).map(|row| row.iter().zip(v).map(|(a, b)| a * b).sum()).collect()
+    }
+
+    /// The Newton step `-H f`.
+    fn step(&self, f: &[f64]) -> Vec<f64> {
+        self.apply(f).into_iter().map(|v| -v).collect()
+    }
+
+    /// Broyden's update of the inverse from a step `ds` that changed the
+    /// residual by `df`: `H += (ds - H df) (ds^T H) / (ds^T H df)`, which
+    /// makes `H df = ds`. Skipped where the denominator is not safely
+    /// away from 0.
+    fn update(&mut self, ds: &[f64], df: &[f64]) {
+        let n = self.dim;
+        let hdf = self.apply(df);
+        let denom: f64 = ds.iter().zip(&hdf).map(|(a, b)| a * b).sum();
+        let scale = ds.iter().map(|v| v * v).sum::<f64>().sqrt() * hdf.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let safe = denom.is_finite() && scale.is_finite() && denom.abs() > 1e-6 * scale;
+        if !safe {
+            return;
+        }
+        // ds^T H (a row vector).
+        let mut dsh = vec![0.0; n];
+        for (row, d) in self.inv.chunks(n).zip(ds) {
+            for (o, h) in dsh.iter_mut().zip(row) {
+                *o += d * h;
+            }
+        }
+        for (r, row) in self.inv.chunks_mut(n).enumerate() {
+            let u = (ds[r] - hdf[r]) / denom;
+            for (h, b) in row.iter_mut().zip(&dsh) {
+                *h += u * b;
+            }
         }
     }
-    let svd = j.clone().svd(true, true);
-    let eps = 1e-12 * svd.singular_values.max();
-    svd.solve(r, eps).unwrap_or_else(|_| DVector::zeros(r.len()))
+}
+
+/// What [`solve`] found.
+pub struct Solved {
+    /// The orbit.
+    pub orbit: Orbit,
+    /// The last monodromy integrated, with the state it was taken at.
+    pub monodromy: Option<(DMatrix<f64>, Vec<f64>)>,
+    /// The Jacobian's inverse as the last step left it, for a finer solve.
+    pub chord: Option<Chord>,
 }
 
 /// Find the periodic orbit from `start` (the linear response when `None`).
-/// `chord`, a monodromy from a coarser solve of the same map, is tried
-/// first as the Jacobian (chord steps), before any tangent is integrated.
-///
-/// Returns the orbit and the last monodromy integrated, with the state it
-/// was taken at.
-#[allow(clippy::type_complexity)]
-pub fn solve(
-    p: &Problem<'_>,
-    start: Option<Vec<f64>>,
-    chord: Option<&DMatrix<f64>>,
-) -> Result<(Orbit, Option<(DMatrix<f64>, Vec<f64>)>), Error> {
+/// `chord`, from a coarser solve of the same map, is tried first as the
+/// Jacobian (chord steps with Broyden updates), before any tangent is
+/// integrated.
+pub fn solve(p: &Problem<'_>, start: Option<Vec<f64>>, chord: Option<Chord>) -> Result<Solved, Error> {
     let mut model = Model::new(p);
+    // From the linear response Newton gives up early (the caller's
+    // fallback, a warm-up, is cheaper than a string of poor Jacobians);
+    // from any other start it keeps going to the last iteration, as an
+    // orbit found there may be one a long run approaches too slowly to be
+    // seen settling.
+    let impatient = start.is_none();
     let mut s = match start {
         Some(s) => s,
         None => linear_response(p)?,
@@ -554,16 +666,11 @@ pub fn solve(
     let mut f: Vec<f64> = end.iter().zip(&s).map(|(e, s)| e - s).collect();
     let mut norm = model.scaled_norm(&f);
     let mut last_mono = None;
-    let minus_identity = |m: &DMatrix<f64>| {
-        let mut j = m.clone();
-        for k in 0..dim {
-            j[(k, k)] -= 1.0;
-        }
-        j
-    };
-    let mut jac = chord.filter(|m| m.nrows() == dim).map(minus_identity);
+    let mut jac = chord.filter(|c| c.dim == dim);
     let mut fresh = false;
+    let mut poor = 0;
     while norm >= tol && newton < MAX_NEWTON {
+        let before = norm;
         if jac.is_none() {
             // A fresh Jacobian: the monodromy at the current state.
             let (_, o2, mono) = model.period(&s, true)?;
@@ -571,22 +678,21 @@ pub fn solve(
             newton += 1;
             out = o2;
             let mono = mono.expect("asked for");
-            jac = Some(minus_identity(&mono));
+            jac = Some(Chord::from_monodromy(&mono));
             last_mono = Some((mono, s.clone()));
             fresh = true;
         }
-        // Chord steps with it while they contract well.
+        // Chord steps with it, updated, while they contract well.
         let mut first = true;
         let mut stuck = false;
         loop {
-            let j = jac.as_ref().expect("set");
-            let rhs = DVector::from_iterator(dim, f.iter().map(|v| -v));
-            let delta = newton_step(j, &rhs);
+            let j = jac.as_mut().expect("set");
+            let delta = j.step(&f);
             // Backtracking line search on the scaled residual.
             let mut lambda = 1.0;
             let mut accepted = None;
             for _ in 0..8 {
-                let trial: Vec<f64> = s.iter().zip(delta.iter()).map(|(s, d)| s + lambda * d).collect();
+                let trial: Vec<f64> = s.iter().zip(&delta).map(|(s, d)| s + lambda * d).collect();
                 let (e, o, _) = model.period(&trial, false)?;
                 periods += 1;
                 let ft: Vec<f64> = e.iter().zip(&trial).map(|(e, s)| e - s).collect();
@@ -605,19 +711,39 @@ pub fn solve(
             };
             first = false;
             let contraction = nt / norm;
+            let ds: Vec<f64> = trial.iter().zip(&s).map(|(a, b)| a - b).collect();
+            let df: Vec<f64> = ft.iter().zip(&f).map(|(a, b)| a - b).collect();
             (s, out, f, norm) = (trial, o, ft, nt);
-            if norm < tol || contraction > 0.25 || lambda < 1.0 {
+            if norm < tol {
+                break;
+            }
+            j.update(&ds, &df);
+            if contraction > 0.25 || lambda < 1.0 {
                 break;
             }
         }
         if stuck {
             break;
         }
-        // The next pass integrates a fresh Jacobian.
-        jac = None;
+        if impatient && fresh && norm > POOR_CONTRACTION * before {
+            // A fresh Jacobian that did not even halve the residual: far
+            // from the orbit, or no orbit near. Twice is enough to say so.
+            poor += 1;
+            if poor >= POOR_PASSES {
+                break;
+            }
+        }
+        if norm >= tol {
+            // The next pass integrates a fresh Jacobian.
+            jac = None;
+        }
     }
     let converged = norm < tol;
-    Ok((Orbit { state: s, output: out, residual: norm, newton, periods, converged }, last_mono))
+    Ok(Solved {
+        orbit: Orbit { state: s, output: out, residual: norm, newton, periods, converged },
+        monodromy: last_mono,
+        chord: jac,
+    })
 }
 
 /// The packing at rest as a shooting state.
@@ -629,6 +755,64 @@ pub fn rest_state(p: &Problem<'_>) -> Vec<f64> {
         s[2 * f + 1] = p.y0[i];
     }
     s
+}
+
+/// Several cases of one packing (the same system, packing, ports, drive
+/// frequency and steps per period; their amplitudes differ) run together
+/// from rest for `periods` whole periods, as a shooting state each: a warm
+/// start for Newton where the linear response is no start at all. They
+/// run as lanes of the driven dynamics (`dynamics::run_lanes`, four at a
+/// time), with the same scheme and step as the period map and the drive
+/// table of one period repeated, so each lane follows the period map's
+/// trajectory from rest up to the rounding of the dynamics' fused
+/// multiply-adds (the same on every machine). That run costs about what
+/// one case's periods cost here alone.
+pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>, Error> {
+    use crate::physics::dynamics::{run_lanes, LaneSpec, RunConfig};
+    let Some(p) = problems.first() else { return Ok(Vec::new()) };
+    let n = p.steps;
+    let dt = 2.0 * std::f64::consts::PI / p.omega / n as f64;
+    // Sample k of the dynamics sets the inputs after the drift to
+    // (k + 1) dt: the period map's phase k + 1.
+    let phase: Vec<f64> = (0..=n).map(|k| ((p.omega * dt) * k as f64).sin()).collect();
+    let table: std::sync::Arc<[f64]> = (0..periods * n).map(|k| phase[k % n + 1]).collect();
+    let cfg = RunConfig {
+        dt,
+        steps: periods * n,
+        scheme: crate::scene::Scheme::SecondOrder,
+        neighbor_list: crate::scene::NeighborList::Exact,
+        omega: p.omega,
+        inputs: p.inputs,
+        output: p.output,
+        direction: p.direction,
+        initial_velocity: None,
+        drive: Some(table),
+    };
+    let free = p.free();
+    let nf = free.len();
+    let mut states = Vec::with_capacity(problems.len());
+    for group in problems.chunks(4) {
+        let labels: Vec<String> = group.iter().map(|q| format!("warm-up of the case {:?}", q.amps)).collect();
+        fn lane<'b>(q: &Problem<'b>, label: &'b str) -> LaneSpec<'b> {
+            LaneSpec { sys: q.sys, x0: q.x0, y0: q.y0, amps: q.amps, label }
+        }
+        let first = lane(&group[0], &labels[0]);
+        let specs: [LaneSpec<'_>; 4] =
+            std::array::from_fn(|l| group.get(l).map(|q| lane(q, &labels[l])).unwrap_or_else(|| first.at_rest()));
+        let run = run_lanes(specs, &cfg, None)?;
+        for fin in run.final_states.iter().take(group.len()) {
+            let [x, y, vx, vy] = fin;
+            let mut st = vec![0.0; 4 * nf];
+            for (f, &i) in free.iter().enumerate() {
+                st[2 * f] = x[i];
+                st[2 * f + 1] = y[i];
+                st[2 * nf + 2 * f] = vx[i];
+                st[2 * nf + 2 * f + 1] = vy[i];
+            }
+            states.push(st);
+        }
+    }
+    Ok(states)
 }
 
 /// The monodromy at an orbit's state (one more tangent period).
@@ -706,20 +890,32 @@ mod tests {
         (sys, r.x, r.y, scene)
     }
 
-    #[test]
-    fn the_monodromy_is_the_period_maps_derivative() {
-        let (sys, x, y, scene) = relaxed("and-mass", "111111111101000100101111100100");
-        let p = Problem {
-            sys: &sys,
-            x0: &x,
-            y0: &y,
+    /// A case of a relaxed packing at `steps` a period.
+    fn problem<'a>(
+        sys: &'a System,
+        x: &'a [f64],
+        y: &'a [f64],
+        scene: &Scene,
+        amps: [f64; 2],
+        steps: usize,
+    ) -> Problem<'a> {
+        Problem {
+            sys,
+            x0: x,
+            y0: y,
             inputs: scene.ports.inputs,
             output: scene.ports.output,
             direction: scene.ports.direction,
             omega: scene.drive.omega,
-            amps: [0.01, 0.01],
-            steps: 60,
-        };
+            amps,
+            steps,
+        }
+    }
+
+    #[test]
+    fn the_monodromy_is_the_period_maps_derivative() {
+        let (sys, x, y, scene) = relaxed("and-mass", "111111111101000100101111100100");
+        let p = problem(&sys, &x, &y, &scene, [0.01, 0.01], 60);
         let mut model = Model::new(&p);
         let s = linear_response(&p).unwrap();
         let (_, _, mono) = model.period(&s, true).unwrap();
@@ -740,5 +936,63 @@ mod tests {
             }
         }
         assert!(worst < 1e-5, "monodromy against central differences: {worst:e}");
+    }
+
+    #[test]
+    fn the_warm_up_in_lanes_follows_the_period_map_from_rest() {
+        let (sys, x, y, scene) = relaxed("and-mass-steady", "111111111101000100101111100100");
+        // Five cases: two runs of lanes, the second with three padded.
+        let cases = [[0.01, 0.0], [0.0, 0.01], [0.01, 0.01], [0.005, 0.01], [0.01, 0.002]];
+        let problems: Vec<Problem<'_>> = cases.iter().map(|&a| problem(&sys, &x, &y, &scene, a, 136)).collect();
+        let warm = warm_up(&problems, 20).unwrap();
+        assert_eq!(warm.len(), cases.len());
+        for (p, w) in problems.iter().zip(&warm) {
+            let (ends, _) = long_run(p, &rest_state(p), 20, 0).unwrap();
+            let by_map = ends.last().unwrap();
+            // The same scheme; only the rounding of fused multiply-adds
+            // differs. The response itself is of order 1 in these units.
+            let d = distance(p, w, by_map);
+            assert!(d < 1e-9, "case {:?}: warm-up {d:e} from the period map's run", p.amps);
+            assert!(distance(p, w, &rest_state(p)) > 1e-2, "case {:?} did not move", p.amps);
+        }
+    }
+
+    #[test]
+    fn broydens_update_makes_the_inverse_map_the_step_it_saw() {
+        // A monodromy with a known inverse of M - I, then one update.
+        let m = DMatrix::from_row_slice(3, 3, &[0.5, 0.1, 0.0, -0.2, 0.3, 0.1, 0.0, 0.05, 0.9]);
+        let mut chord = Chord::from_monodromy(&m);
+        let mut j = m.clone();
+        for k in 0..3 {
+            j[(k, k)] -= 1.0;
+        }
+        let f = [0.3, -0.1, 0.2];
+        let want = j.clone().lu().solve(&DVector::from_column_slice(&f)).unwrap();
+        for (a, b) in chord.step(&f).iter().zip(want.iter()) {
+            assert!((a + b).abs() < 1e-14, "chord step {a} against -J^-1 f {}", -b);
+        }
+        // A step ds that changed the residual by df, not what J predicts.
+        let (ds, df) = ([0.01, 0.02, -0.03], [0.004, -0.01, 0.02]);
+        chord.update(&ds, &df);
+        for (a, b) in chord.apply(&df).iter().zip(ds) {
+            assert!((a - b).abs() < 1e-15, "secant condition H df = ds: {a} against {b}");
+        }
+        // Directions orthogonal to H^T ds are left as they were.
+        let hds = {
+            let h0 = Chord::from_monodromy(&m);
+            let mut v = [0.0; 3];
+            for (r, row) in h0.inv.chunks(3).enumerate() {
+                for (c, h) in row.iter().enumerate() {
+                    v[c] += ds[r] * h;
+                }
+            }
+            v
+        };
+        // u orthogonal to hds: H u unchanged.
+        let u = [hds[1], -hds[0], 0.0];
+        let before = Chord::from_monodromy(&m).apply(&u);
+        for (a, b) in chord.apply(&u).iter().zip(before) {
+            assert!((a - b).abs() < 1e-14, "an orthogonal direction moved: {a} against {b}");
+        }
     }
 }
