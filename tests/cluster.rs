@@ -158,6 +158,37 @@ fn the_paper_run_as_tasks_merges_into_the_whole_run() {
     let text = grainlogic_ok(&["merge", out]);
     assert!(text.contains("results.md"), "{text}");
     assert_same_run(&one, &split, &[]);
+    // Each AND/XOR experiment's evolved best, re-scored in steady state, is
+    // what `evaluate` gives for it under the -steady preset.
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(one.join("results.json")).unwrap()).unwrap();
+    let md = std::fs::read_to_string(one.join("results.md")).unwrap();
+    let mut rescored = 0;
+    for r in results.as_array().unwrap() {
+        let preset = r["experiment"]["preset"].as_str().unwrap();
+        let st = &r["steady"];
+        if preset.starts_with("bandgap") {
+            assert!(st.is_null(), "{preset} has no steady preset: {st}");
+            continue;
+        }
+        let genome = r["evolved"]["best"]["genome"].as_str().unwrap();
+        assert_eq!(st["genome"], genome);
+        assert_eq!(st["preset"], format!("{preset}-steady"));
+        let e: serde_json::Value = serde_json::from_str(&grainlogic_ok(&[
+            "evaluate",
+            "--scene",
+            &format!("{preset}-steady"),
+            "--genome",
+            genome,
+            "--format",
+            "json",
+        ]))
+        .unwrap();
+        assert_eq!(st["fitness"], e["fitness"]["value"], "{preset}");
+        assert!(md.contains(&format!("{:.3} (`{preset}-steady`)", st["fitness"].as_f64().unwrap())), "{md}");
+        rescored += 1;
+    }
+    assert_eq!(rescored, 4);
     // A part of another paper run in the same folder is refused.
     let err = grainlogic_fails(&["paper", "--quick", "--seed", "2", "--out", out, "--task", "0"]);
     assert!(err.contains("paper.json: a paper run with quick = true, seed 1 is in this folder"), "{err}");

@@ -75,6 +75,39 @@ pub struct ExperimentResult {
     /// Wall time of the experiment (seconds): its random search and
     /// replicates, summed.
     pub seconds: f64,
+    /// The evolved best re-scored in steady state, where the experiment
+    /// has a `-steady` preset (absent in results written before it).
+    #[serde(default)]
+    pub steady: Option<SteadyRescore>,
+}
+
+/// An evolved best under the matching `-steady` preset: whether the
+/// design the paper numerics found is a gate once the drive has been on
+/// for a long time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SteadyRescore {
+    /// The steady preset.
+    pub preset: String,
+    /// The design.
+    pub genome: String,
+    /// Its fitness in steady state.
+    pub fitness: f64,
+    /// Per case, its class (`periodic`, `subharmonic`, `aperiodic`).
+    pub cases: std::collections::BTreeMap<String, String>,
+}
+
+/// The evolved best of experiment `exp` under its `-steady` preset, if it
+/// has one.
+fn steady_rescore(exp: &Experiment, genome: &str) -> Result<Option<SteadyRescore>, Error> {
+    let preset = format!("{}-steady", exp.preset);
+    if !crate::scene::PRESETS.iter().any(|(n, _)| *n == preset) {
+        return Ok(None);
+    }
+    let loaded = Scene::load(&preset)?;
+    let g = crate::Genome::parse(genome, &loaded.scene)?;
+    let e = Evaluator::new(loaded).evaluate(&g, crate::Options::default())?;
+    let cases = e.steady.unwrap_or_default().into_iter().map(|(k, c)| (k, c.status)).collect();
+    Ok(Some(SteadyRescore { preset, genome: genome.into(), fitness: e.fitness.value, cases }))
 }
 
 /// The file in a paper run's folder that says how it was run (`--quick`,
@@ -251,7 +284,8 @@ pub fn publish(out: &Path) -> Result<Vec<ExperimentResult>, Error> {
         }
         let evolved = search::publish_evolution(&edir, &runs)?;
         let seconds = random.seconds + evolved.replicates.iter().map(|r| r.seconds).sum::<f64>();
-        results.push(ExperimentResult { experiment: exp, random, evolved, seconds });
+        let steady = steady_rescore(&exp, &evolved.best.genome)?;
+        results.push(ExperimentResult { experiment: exp, random, evolved, seconds, steady });
     }
     let md = results_markdown(&results, run.quick);
     io::write_atomic(&out.join("results.md"), md.as_bytes())?;
@@ -317,6 +351,31 @@ pub fn results_markdown(results: &[ExperimentResult], quick: bool) -> String {
             e.paper_evolved_best,
             r.evolved.best.fitness
         );
+    }
+    let rescored: Vec<(&ExperimentResult, &SteadyRescore)> =
+        results.iter().filter_map(|r| r.steady.as_ref().map(|st| (r, st))).collect();
+    if !rescored.is_empty() {
+        let _ = writeln!(s, "\n## The evolved bests in steady state\n");
+        let _ = writeln!(
+            s,
+            "The paper numerics read the output while the packing still rings up. Each evolved best above, \
+             re-scored under its `-steady` preset (the periodic orbit the response settles on; `docs/model.md` §6):\n"
+        );
+        let _ = writeln!(s, "| experiment | evolved best (paper numerics) | in steady state | its cases | design |");
+        let _ = writeln!(s, "|---|---|---|---|---|");
+        for (r, st) in rescored {
+            let cases: Vec<String> = st.cases.iter().map(|(k, v)| format!("{k} {v}")).collect();
+            let _ = writeln!(
+                s,
+                "| {} | {:.3} | {:.3} (`{}`) | {} | `{}` |",
+                r.experiment.label,
+                r.evolved.best.fitness,
+                st.fitness,
+                st.preset,
+                cases.join(", "),
+                st.genome
+            );
+        }
     }
     let _ = writeln!(s, "\n## Details\n");
     for r in results {
