@@ -102,6 +102,10 @@ struct Model<'a> {
     built_x: Vec<f64>,
     built_y: Vec<f64>,
     skin: f64,
+    /// Whether a pair's periodic image is fixed between builds (see
+    /// [`Pair::shift`]); in a box so narrow that it is not, each
+    /// separation is wrapped anew.
+    image_fixed: bool,
     dt: f64,
     /// `1 / (1 + B dt / 2m)` per particle, and `B / m`.
     implicit: Vec<f64>,
@@ -125,9 +129,10 @@ struct Pair {
     inv_d: f64,
     d2: f64,
     /// The periodic image: `x_i - x_j + shift` is the wrapped separation.
-    /// A disk moves less than half the skin between builds, so the image
-    /// of a pair within reach cannot change before the next build, and
-    /// adding the shift is the same operation as the box's wrap.
+    /// A disk moves less than half the skin between builds, so in a box
+    /// wider than twice a pair's reach plus the skin the image of a pair
+    /// within reach cannot change before the next build, and adding the
+    /// shift is the same operation as the box's wrap.
     shift: f64,
 }
 
@@ -165,6 +170,9 @@ impl<'a> Model<'a> {
             built_x: Vec::new(),
             built_y: Vec::new(),
             skin: 0.3 * sys.diameter,
+            // A pair within reach moves apart by at most the skin before
+            // the next build: its separation stays below half the box.
+            image_fixed: !sys.boundary.periodic_x || 0.5 * sys.boundary.lx > sys.max_pair_d() + 1.3 * sys.diameter,
             dt,
             implicit,
             b_over_m,
@@ -202,6 +210,16 @@ impl<'a> Model<'a> {
         }
         self.built_x = x.to_vec();
         self.built_y = y.to_vec();
+    }
+
+    /// A pair's x separation, wrapped into the box.
+    #[inline(always)]
+    fn separation(&self, x: &[f64], p: &Pair) -> f64 {
+        if self.image_fixed {
+            x[p.i] - x[p.j] + p.shift
+        } else {
+            self.p.sys.boundary.wrap(x[p.i] - x[p.j])
+        }
     }
 
     /// Rebuild the list if some disk moved more than half the skin.
@@ -244,7 +262,7 @@ impl<'a> Model<'a> {
         fy.fill(0.0);
         for p in &self.pairs {
             let (i, j) = (p.i, p.j);
-            let dx = x[i] - x[j] + p.shift;
+            let dx = self.separation(x, p);
             let dy = y[i] - y[j];
             let r2 = dx * dx + dy * dy;
             if r2 >= p.d2 {
@@ -338,7 +356,7 @@ impl<'a> Model<'a> {
         let mut diff = vec![0.0; 2 * m];
         for p in &self.pairs {
             let (i, j) = (p.i, p.j);
-            let dx = x[i] - x[j] + p.shift;
+            let dx = self.separation(x, p);
             let dy = y[i] - y[j];
             if dx * dx + dy * dy >= p.d2 {
                 continue;
@@ -936,6 +954,38 @@ mod tests {
             }
         }
         assert!(worst < 1e-5, "monodromy against central differences: {worst:e}");
+    }
+
+    #[test]
+    fn the_period_maps_forces_are_the_systems_in_wide_and_narrow_boxes() {
+        for columns in [6, 4] {
+            let mut scene = Scene::load("and-mass-steady").unwrap().scene;
+            scene.lattice.columns = columns;
+            scene.ports.output = 5 * columns - 3;
+            let genome: String = (0..5 * columns).map(|k| if k % 3 == 0 { '1' } else { '0' }).collect();
+            let g = Genome::parse(&genome, &scene).unwrap();
+            let mut sys = System::new(&scene, &g);
+            let r = relax::relax(&sys, &scene.relaxation, System::min_pair_k(&scene), scene.integration.neighbor_list);
+            sys.set_anchors(&r.x, &r.y);
+            let p = problem(&sys, &r.x, &r.y, &scene, [0.01, 0.01], 60);
+            let mut model = Model::new(&p);
+            // A narrow box wraps every separation anew.
+            assert_eq!(model.image_fixed, columns == 6, "{columns} columns");
+            // Disks moved by up to a tenth of a diameter, some across the
+            // periodic edge: the list is rebuilt and the forces agree.
+            let x: Vec<f64> =
+                r.x.iter().enumerate().map(|(i, v)| v + 0.01 * ((i * 7 % 11) as f64 - 5.0) / 5.0).collect();
+            let y: Vec<f64> =
+                r.y.iter().enumerate().map(|(i, v)| v + 0.01 * ((i * 5 % 7) as f64 - 3.0) / 3.0).collect();
+            model.refresh(&x, &y);
+            let (mut fx, mut fy) = (vec![0.0; sys.n], vec![0.0; sys.n]);
+            model.forces(&x, &y, &mut fx, &mut fy);
+            let (gx, gy) = sys.forces(&x, &y, sys.dynamic_effects());
+            for i in 0..sys.n {
+                let scale = 1.0 + gx[i].abs() + gy[i].abs();
+                assert!((fx[i] - gx[i]).abs() + (fy[i] - gy[i]).abs() < 1e-12 * scale, "{columns} columns, disk {i}");
+            }
+        }
     }
 
     #[test]
