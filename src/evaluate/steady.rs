@@ -184,7 +184,7 @@ fn one_case<'p>(
     if solved.orbit.converged {
         let (mono, rho) = stability(p, &solved, &mut periods)?;
         if rho < 1.0 {
-            return settled(at, n, solved, mono, rho, (periods, newton), tolerance, &gain_of);
+            return settled(at, n, solved.orbit, mono, rho, (periods, newton), tolerance, &gain_of);
         }
         // An unstable orbit is not the response: run long from rest.
         unstable = Some(rho);
@@ -203,7 +203,7 @@ fn one_case<'p>(
             let mut periods = info.periods;
             let (mono, rho) = stability(p, &o, &mut periods)?;
             if rho < 1.0 {
-                return settled(at, n, o, mono, rho, (periods, info.newton), tolerance, &gain_of);
+                return settled(at, n, o.orbit, mono, rho, (periods, info.newton), tolerance, &gain_of);
             }
         }
     }
@@ -241,14 +241,13 @@ fn stability(
 fn settled<'p>(
     at: &ProblemAt<'p>,
     n: usize,
-    solved: shooting::Solved,
+    orbit: shooting::Orbit,
     mono: nalgebra::DMatrix<f64>,
     rho: f64,
     work: (usize, usize),
     tolerance: Option<f64>,
     gain_of: &dyn Fn(f64) -> f64,
 ) -> Result<(f64, SteadyCase, usize), Error> {
-    let orbit = solved.orbit;
     let (mut periods, mut newton) = work;
     let mut g = gain_of(shooting::amplitude_at_drive(&orbit.output, 1));
     let mut error = None;

@@ -51,6 +51,32 @@ impl Problem<'_> {
     pub fn free(&self) -> Vec<usize> {
         (0..self.sys.n).filter(|i| !self.inputs.contains(i)).collect()
     }
+
+    /// The time step, `T / N`.
+    fn dt(&self) -> f64 {
+        2.0 * std::f64::consts::PI / self.omega / self.steps as f64
+    }
+
+    /// The drive's phase factor `sin(omega dt k)` at the steps k = 0..=N of
+    /// a period.
+    fn phases(&self) -> Vec<f64> {
+        let dt = self.dt();
+        (0..=self.steps).map(|k| ((self.omega * dt) * k as f64).sin()).collect()
+    }
+}
+
+/// A shooting state (the free disks' x, y, then vx, vy) from every
+/// particle's positions and velocities.
+fn pack_free(free: &[usize], x: &[f64], y: &[f64], vx: &[f64], vy: &[f64]) -> Vec<f64> {
+    let nf = free.len();
+    let mut s = vec![0.0; 4 * nf];
+    for (f, &i) in free.iter().enumerate() {
+        s[2 * f] = x[i];
+        s[2 * f + 1] = y[i];
+        s[2 * nf + 2 * f] = vx[i];
+        s[2 * nf + 2 * f + 1] = vy[i];
+    }
+    s
 }
 
 /// How a case's steady state was found.
@@ -156,12 +182,12 @@ impl<'a> Model<'a> {
         for (f, &i) in free.iter().enumerate() {
             slot[i] = Some(f);
         }
-        let dt = 2.0 * std::f64::consts::PI / p.omega / p.steps as f64;
+        let dt = p.dt();
         let b = sys.damping().unwrap_or(0.0);
         let inv_m: Vec<f64> = sys.mass.iter().map(|m| 1.0 / m).collect();
         let implicit = inv_m.iter().map(|im| 1.0 / (1.0 + b * dt * 0.5 * im)).collect();
         let b_over_m = inv_m.iter().map(|im| b * im).collect();
-        let phase = (0..=p.steps).map(|k| ((p.omega * dt) * k as f64).sin()).collect();
+        let phase = p.phases();
         let mut m = Model {
             p,
             free,
@@ -315,15 +341,7 @@ impl<'a> Model<'a> {
     }
 
     fn pack(&self, st: &State) -> Vec<f64> {
-        let nf = self.free.len();
-        let mut s = vec![0.0; 4 * nf];
-        for (f, &i) in self.free.iter().enumerate() {
-            s[2 * f] = st.x[i];
-            s[2 * f + 1] = st.y[i];
-            s[2 * nf + 2 * f] = st.vx[i];
-            s[2 * nf + 2 * f + 1] = st.vy[i];
-        }
-        s
+        pack_free(&self.free, &st.x, &st.y, &st.vx, &st.vy)
     }
 
     /// One step, from step `k` to `k + 1`; the free disks only (the inputs
@@ -788,11 +806,10 @@ pub fn rest_state(p: &Problem<'_>) -> Vec<f64> {
 pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>, Error> {
     use crate::physics::dynamics::{run_lanes, LaneSpec, RunConfig};
     let Some(p) = problems.first() else { return Ok(Vec::new()) };
-    let n = p.steps;
-    let dt = 2.0 * std::f64::consts::PI / p.omega / n as f64;
+    let (n, dt) = (p.steps, p.dt());
     // Sample k of the dynamics sets the inputs after the drift to
     // (k + 1) dt: the period map's phase k + 1.
-    let phase: Vec<f64> = (0..=n).map(|k| ((p.omega * dt) * k as f64).sin()).collect();
+    let phase = p.phases();
     let table: std::sync::Arc<[f64]> = (0..periods * n).map(|k| phase[k % n + 1]).collect();
     let cfg = RunConfig {
         dt,
@@ -807,7 +824,6 @@ pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>
         drive: Some(table),
     };
     let free = p.free();
-    let nf = free.len();
     let mut states = Vec::with_capacity(problems.len());
     for group in problems.chunks(4) {
         let labels: Vec<String> = group.iter().map(|q| format!("warm-up of the case {:?}", q.amps)).collect();
@@ -818,16 +834,8 @@ pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>
         let specs: [LaneSpec<'_>; 4] =
             std::array::from_fn(|l| group.get(l).map(|q| lane(q, &labels[l])).unwrap_or_else(|| first.at_rest()));
         let run = run_lanes(specs, &cfg, None)?;
-        for fin in run.final_states.iter().take(group.len()) {
-            let [x, y, vx, vy] = fin;
-            let mut st = vec![0.0; 4 * nf];
-            for (f, &i) in free.iter().enumerate() {
-                st[2 * f] = x[i];
-                st[2 * f + 1] = y[i];
-                st[2 * nf + 2 * f] = vx[i];
-                st[2 * nf + 2 * f + 1] = vy[i];
-            }
-            states.push(st);
+        for [x, y, vx, vy] in run.final_states.iter().take(group.len()) {
+            states.push(pack_free(&free, x, y, vx, vy));
         }
     }
     Ok(states)
