@@ -13,10 +13,11 @@
 //! The forces come from [`crate::physics::effects`], the single definition
 //! of each effect.
 
+use crate::physics::cells;
 use crate::physics::effects;
 use crate::physics::simd::{Lane, Pack, Real};
 use crate::physics::system::{Boundary, System};
-use crate::scene::{Effect, NeighborList};
+use crate::scene::{Effect, NeighborList, PairRule};
 
 /// Positions or velocities of `L` lanes: `v[i][l]` is particle i in lane l.
 pub type Lanes<const L: usize> = Vec<[f64; L]>;
@@ -72,21 +73,28 @@ pub struct Neighbors<const L: usize> {
     /// the lattice first, in groups of four, up to the last group that holds
     /// a pair of neighbours; `mask` holds which lanes list a pair.
     all: Vec<Group<L>>,
-    /// The other pairs, taken one by one (their masks and listed
-    /// stiffnesses are not kept here but in `far_listed`).
-    far: Vec<Pair<L>>,
-    /// The particles of each pair of `far`, which a list build reads.
-    far_ij: Vec<(u32, u32)>,
-    /// Per lane, which pairs of `far` its list holds: bit `k % 64` of word
-    /// `k / 64` for pair k (so that a merge finds them without looking
-    /// through the others).
-    far_listed: [Vec<u64>; L],
+    /// Per particle i, the particles j > i of its pairs in `all` (a few):
+    /// a lane's build looks for its other pairs through the cell list and
+    /// skips these.
+    grouped: Vec<Vec<u32>>,
+    /// Per lane, the other pairs its list holds (`(i, j)`, `i < j`,
+    /// sorted), which a lane lists only when its packing is strongly
+    /// distorted; the merge takes them one by one.
+    far_listed: [Vec<(u32, u32)>; L],
+    /// Per particle, its stiffness in every lane, and the pair rule: the
+    /// constants of a pair of `far_listed`, made at the merge.
+    stiffness: Vec<[f64; L]>,
+    pair_rule: PairRule,
+    /// Per particle, its radius (the same in every lane).
+    radius: Vec<f64>,
+    /// Whether the system has contacts (else no lists are kept).
+    contacts: bool,
     /// The merged list: the groups with a pair some lane lists (a pair of
     /// such a group that no lane lists has mask and `k_listed` 0). Every
-    /// pair of `all`, `far`, `groups` and `singles` has both particles below
-    /// `n` (the force loop relies on it).
+    /// pair of `all`, `far_listed`, `groups` and `singles` has both
+    /// particles below `n` (the force loop relies on it).
     groups: Vec<Group<L>>,
-    /// The pairs of `far` some lane lists, in their fixed order, each with
+    /// The pairs of `far_listed` some lane lists, in the order of `(i, j)`, each with
     /// whether the force loop takes its minimum image.
     singles: Vec<(Pair<L>, bool)>,
     /// The x separation below which a pair's minimum image is the pair
@@ -124,35 +132,46 @@ impl<const L: usize> Neighbors<L> {
             NeighborList::Published => (1.2 * dmax, 0.2 * dmax),
         };
         let n = sys.n;
+        let contacts = sys.effects.contains(Effect::Contact);
         let mut pairs = Vec::new();
-        let mut far = Vec::new();
-        if sys.effects.contains(Effect::Contact) {
-            for i in 0..n {
-                for j in i + 1..n {
-                    let inv_d = 1.0 / sys.pair_d(i, j);
-                    pairs.push(Pair {
-                        i: i as u32,
-                        j: j as u32,
-                        k_over_d: systems.map(|s| s.pair_k(i, j) * inv_d),
-                        k_listed: [0.0; L],
-                        inv_d,
-                        mask: [0.0; L],
-                    });
-                }
-            }
-            // Neighbours on the lattice first, so that the groups of four
-            // hold the pairs that touch and the merged list little else.
+        let mut grouped = vec![Vec::new(); n];
+        if contacts {
+            // The pairs of neighbouring lattice sites, in the order of
+            // (i, j), so that the groups of four hold the pairs that touch
+            // and the merged list little else.
             let b = &sys.boundary;
-            let apart = |p: &Pair<L>| {
-                let (i, j) = (p.i as usize, p.j as usize);
+            let mut near = Vec::new();
+            cells::close_pairs(&sys.site_x, &sys.site_y, b, cutoff, |i, j| {
                 let (dx, dy) = (b.wrap(sys.site_x[j] - sys.site_x[i]), sys.site_y[j] - sys.site_y[i]);
-                dx * dx + dy * dy >= cutoff * cutoff
-            };
-            pairs.sort_by_key(apart);
-            // The groups of four end with the last one that holds a pair of
-            // neighbours; the pairs after it are taken one by one.
-            let lattice = pairs.iter().filter(|p| !apart(p)).count();
-            far = pairs.split_off((lattice.div_ceil(4) * 4).min(pairs.len()));
+                if dx * dx + dy * dy < cutoff * cutoff {
+                    near.push((i, j));
+                }
+            });
+            near.sort_unstable();
+            for &(i, j) in &near {
+                grouped[i].push(j as u32);
+            }
+            // The last group is filled up with the first other pairs in
+            // the order of (i, j), after the lattice's.
+            let fill = near.len().div_ceil(4) * 4 - near.len();
+            let first_others = (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j)));
+            let others: Vec<(usize, usize)> =
+                first_others.filter(|&(i, j)| !grouped[i].contains(&(j as u32))).take(fill).collect();
+            for &(i, j) in &others {
+                grouped[i].push(j as u32);
+            }
+            near.extend(others);
+            for (i, j) in near {
+                let inv_d = 1.0 / sys.pair_d(i, j);
+                pairs.push(Pair {
+                    i: i as u32,
+                    j: j as u32,
+                    k_over_d: systems.map(|s| s.pair_k(i, j) * inv_d),
+                    k_listed: [0.0; L],
+                    inv_d,
+                    mask: [0.0; L],
+                });
+            }
         }
         // The last group is padded with a pair of zero stiffness that no
         // lane ever lists.
@@ -165,7 +184,6 @@ impl<const L: usize> Neighbors<L> {
                 wrap: true,
             })
             .collect();
-        let far_words = far.len().div_ceil(64);
         let mut nb = Neighbors {
             mode,
             n,
@@ -174,9 +192,12 @@ impl<const L: usize> Neighbors<L> {
             saved_x: x.clone(),
             saved_y: y.clone(),
             all,
-            far_ij: far.iter().map(|p| (p.i, p.j)).collect(),
-            far,
-            far_listed: std::array::from_fn(|_| vec![0; far_words]),
+            grouped,
+            far_listed: std::array::from_fn(|_| Vec::new()),
+            stiffness: (0..n).map(|i| systems.map(|s| s.stiffness[i])).collect(),
+            pair_rule: sys.pair_rule,
+            radius: sys.radius.clone(),
+            contacts,
             groups: Vec::new(),
             singles: Vec::new(),
             // While a list is in use each particle is at most the trigger
@@ -190,7 +211,7 @@ impl<const L: usize> Neighbors<L> {
             wall_free: vec![false; n],
             builds: 0,
         };
-        if sys.effects.contains(Effect::Contact) {
+        if contacts {
             for l in 0..L {
                 nb.build_lane(sys, l, x, y);
             }
@@ -208,13 +229,17 @@ impl<const L: usize> Neighbors<L> {
                 p.set_listed(l, within(p.i as usize, p.j as usize, l, x, y, b, cutoff));
             }
         }
-        for (word, pairs) in self.far_listed[l].iter_mut().zip(self.far_ij.chunks(64)) {
-            let mut bits = 0;
-            for (k, &(i, j)) in pairs.iter().enumerate() {
-                bits |= (within(i as usize, j as usize, l, x, y, b, cutoff) as u64) << k;
+        // The other pairs within the cutoff, through the cell list.
+        let xl: Vec<f64> = x[..self.n].iter().map(|v| v[l]).collect();
+        let yl: Vec<f64> = y[..self.n].iter().map(|v| v[l]).collect();
+        let (grouped, far) = (&self.grouped, &mut self.far_listed[l]);
+        far.clear();
+        cells::close_pairs(&xl, &yl, b, cutoff.0, |i, j| {
+            if within(i, j, l, x, y, b, cutoff) && !grouped[i].contains(&(j as u32)) {
+                far.push((i as u32, j as u32));
             }
-            *word = bits;
-        }
+        });
+        far.sort_unstable();
         for i in 0..sys.n {
             self.saved_x[i][l] = x[i][l];
             self.saved_y[i][l] = y[i][l];
@@ -248,17 +273,25 @@ impl<const L: usize> Neighbors<L> {
             }
         }
         self.singles.clear();
-        for w in 0..self.far.len().div_ceil(64) {
-            let mut any = self.far_listed.iter().fold(0, |a, bits| a | bits[w]);
-            while any != 0 {
-                let k = any.trailing_zeros();
-                let mut p = self.far[w * 64 + k as usize];
-                for (l, bits) in self.far_listed.iter().enumerate() {
-                    p.set_listed(l, bits[w] & (1 << k) != 0);
-                }
-                self.singles.push((p, !image_free(&p)));
-                any &= any - 1;
+        let mut far: Vec<(u32, u32)> = self.far_listed.iter().flatten().copied().collect();
+        far.sort_unstable();
+        far.dedup();
+        for (i, j) in far {
+            let (iu, ju) = (i as usize, j as usize);
+            let inv_d = 1.0 / (self.radius[iu] + self.radius[ju]);
+            let (si, sj) = (&self.stiffness[iu], &self.stiffness[ju]);
+            let mut p = Pair {
+                i,
+                j,
+                k_over_d: std::array::from_fn(|l| self.pair_rule.combine(si[l], sj[l]) * inv_d),
+                k_listed: [0.0; L],
+                inv_d,
+                mask: [0.0; L],
+            };
+            for (l, listed) in self.far_listed.iter().enumerate() {
+                p.set_listed(l, listed.binary_search(&(i, j)).is_ok());
             }
+            self.singles.push((p, !image_free(&p)));
         }
     }
 
@@ -286,7 +319,7 @@ impl<const L: usize> Neighbors<L> {
         if !b.periodic_x {
             return true;
         }
-        if self.all.is_empty() && self.far.is_empty() {
+        if !self.contacts {
             return false;
         }
         let limit = 0.5 * b.lx - 2.0 * self.trigger2.sqrt();

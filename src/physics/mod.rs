@@ -5,10 +5,11 @@
 //! [`effects`] holds each effect's energy, force and Hessian once;
 //! [`system`] builds the disks and the box and sums the effects over them
 //! (the all-pairs reference); the force loop (`kernel.rs`) and its vector
-//! arithmetic (`simd.rs`) run the same definitions fast for the integrator
+//! arithmetic (`simd.rs`), with the contact search's cell list (`cells.rs`), run the same definitions fast for the integrator
 //! ([`dynamics`]) and the relaxers ([`relax`]); [`modes`] solves the
 //! Hessian's eigenproblem.
 
+pub(crate) mod cells;
 pub mod dynamics;
 pub mod effects;
 pub(crate) mod kernel;

@@ -1,7 +1,7 @@
 //! Vibrational modes of a relaxed packing and its band gap.
 
 use crate::error::Error;
-use crate::physics::system::System;
+use crate::physics::system::{HessianBlocks, System};
 use crate::scene::EffectSet;
 use serde::{Deserialize, Serialize};
 
@@ -87,30 +87,72 @@ fn weighted_hessian(sys: &System, x: &[f64], y: &[f64], which: EffectSet) -> nal
     k
 }
 
+/// The blocks of `M^-1/2 K M^-1/2`: K's blocks ([`System::hessian_blocks`])
+/// scaled by the masses (each block is symmetric, so K's block at `(j, i)`
+/// is the pair's block too).
+fn weighted_blocks(sys: &System, x: &[f64], y: &[f64], which: EffectSet) -> HessianBlocks {
+    let mut h = sys.hessian_blocks(x, y, which);
+    let w: Vec<f64> = sys.mass.iter().map(|m| 1.0 / m.sqrt()).collect();
+    for (i, d) in h.diagonal.iter_mut().enumerate() {
+        d.iter_mut().flatten().for_each(|v| *v *= w[i] * w[i]);
+    }
+    for (i, j, blk) in h.pairs.iter_mut() {
+        blk.iter_mut().flatten().for_each(|v| *v *= w[*i] * w[*j]);
+    }
+    h
+}
+
 /// An upper bound on the largest eigenfrequency of `M^-1/2 K M^-1/2`
-/// (Gershgorin's circles), without an eigensolve.
+/// (Gershgorin's circles), without an eigensolve; linear in the disks.
 pub fn max_frequency_upper(sys: &System, x: &[f64], y: &[f64], which: EffectSet) -> f64 {
-    let k = weighted_hessian(sys, x, y, which);
-    let n2 = k.nrows();
-    (0..n2).map(|a| (0..n2).map(|b| k[(a, b)].abs()).sum::<f64>()).fold(0.0, f64::max).sqrt()
+    let h = weighted_blocks(sys, x, y, which);
+    let mut rows: Vec<[f64; 2]> =
+        h.diagonal.iter().map(|d| [d[0][0].abs() + d[0][1].abs(), d[1][0].abs() + d[1][1].abs()]).collect();
+    for &(i, j, blk) in &h.pairs {
+        for a in 0..2 {
+            rows[i][a] += blk[a][0].abs() + blk[a][1].abs();
+            rows[j][a] += blk[a][0].abs() + blk[a][1].abs();
+        }
+    }
+    rows.iter().flatten().fold(0.0, |m: f64, &r| m.max(r)).sqrt()
 }
 
 /// A lower bound on the largest eigenfrequency: a power iteration, whose
-/// Rayleigh quotients never exceed the largest |eigenvalue| and converge to it.
+/// Rayleigh quotients never exceed the largest |eigenvalue| and converge to
+/// it; each product is a pass over the blocks.
 pub fn max_frequency_lower(sys: &System, x: &[f64], y: &[f64], which: EffectSet) -> f64 {
-    let k = weighted_hessian(sys, x, y, which);
-    let n2 = k.nrows();
-    let mut v = nalgebra::DVector::<f64>::from_fn(n2, |i, _| 1.0 + 0.37 * ((i * 7919) % 13) as f64);
-    v /= v.norm();
+    let h = weighted_blocks(sys, x, y, which);
+    let n = sys.n;
+    let product = |v: &[[f64; 2]], u: &mut [[f64; 2]]| {
+        for ((ui, d), vi) in u.iter_mut().zip(&h.diagonal).zip(v) {
+            *ui = [d[0][0] * vi[0] + d[0][1] * vi[1], d[1][0] * vi[0] + d[1][1] * vi[1]];
+        }
+        for &(i, j, b) in &h.pairs {
+            let (vi, vj) = (v[i], v[j]);
+            for a in 0..2 {
+                u[i][a] -= b[a][0] * vj[0] + b[a][1] * vj[1];
+                u[j][a] -= b[a][0] * vi[0] + b[a][1] * vi[1];
+            }
+        }
+    };
+    let norm = |v: &[[f64; 2]]| v.iter().flatten().map(|a| a * a).sum::<f64>().sqrt();
+    let mut v: Vec<[f64; 2]> =
+        (0..n).map(|i| [2 * i, 2 * i + 1].map(|d| 1.0 + 0.37 * ((d * 7919) % 13) as f64)).collect();
+    let v0 = norm(&v);
+    v.iter_mut().flatten().for_each(|a| *a /= v0);
+    let mut u = vec![[0.0; 2]; n];
     let mut lambda: f64 = 0.0;
     for _ in 0..300 {
-        let u = &k * &v;
-        let norm = u.norm();
-        if norm == 0.0 {
+        product(&v, &mut u);
+        let un = norm(&u);
+        if un == 0.0 {
             break;
         }
-        lambda = lambda.max(v.dot(&u).abs());
-        v = u / norm;
+        let dot: f64 = v.iter().flatten().zip(u.iter().flatten()).map(|(a, b)| a * b).sum();
+        lambda = lambda.max(dot.abs());
+        for (vi, ui) in v.iter_mut().zip(&u) {
+            *vi = [ui[0] / un, ui[1] / un];
+        }
     }
     lambda.sqrt()
 }

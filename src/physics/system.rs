@@ -37,6 +37,16 @@ impl Boundary {
     }
 }
 
+/// A Hessian as 2x2 blocks ([`System::hessian_blocks`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HessianBlocks {
+    /// Per disk, its diagonal block.
+    pub diagonal: Vec<[[f64; 2]; 2]>,
+    /// Per pair in contact `(i, j, H)`: K holds `-H` at `(i, j)` and
+    /// `(j, i)` (and `H` is summed into both diagonal blocks).
+    pub pairs: Vec<(usize, usize, [[f64; 2]; 2])>,
+}
+
 /// A packing's disks and the effects acting on them.
 #[derive(Debug, Clone)]
 pub struct System {
@@ -227,42 +237,73 @@ impl System {
     }
 
     /// The Hessian (stiffness matrix K, 2n x 2n, dof `2i` = x_i, `2i+1` = y_i)
-    /// of the chosen conservative effects.
+    /// of the chosen conservative effects, dense (assembled from
+    /// [`System::hessian_blocks`]).
     pub fn hessian(&self, x: &[f64], y: &[f64], which: EffectSet) -> nalgebra::DMatrix<f64> {
-        let n2 = 2 * self.n;
-        let mut k = nalgebra::DMatrix::<f64>::zeros(n2, n2);
+        let h = self.hessian_blocks(x, y, which);
+        let mut k = nalgebra::DMatrix::<f64>::zeros(2 * self.n, 2 * self.n);
+        for (i, blk) in h.diagonal.iter().enumerate() {
+            for a in 0..2 {
+                for c in 0..2 {
+                    k[(2 * i + a, 2 * i + c)] = blk[a][c];
+                }
+            }
+        }
+        for &(i, j, blk) in &h.pairs {
+            for a in 0..2 {
+                for c in 0..2 {
+                    k[(2 * i + a, 2 * j + c)] -= blk[a][c];
+                    k[(2 * j + a, 2 * i + c)] -= blk[a][c];
+                }
+            }
+        }
+        k
+    }
+
+    /// The Hessian of the chosen conservative effects as 2x2 blocks: per
+    /// disk its diagonal block, and per pair in contact (`i < j`, in the
+    /// order of `(i, j)`) the block `H` of the contact, which enters K as
+    /// `+H` on both diagonals and `-H` off them. Contacts are found through
+    /// a cell list, so this is linear in the number of disks.
+    pub fn hessian_blocks(&self, x: &[f64], y: &[f64], which: EffectSet) -> HessianBlocks {
+        let mut diagonal = vec![[[0.0; 2]; 2]; self.n];
+        let mut pairs = Vec::new();
         let b = &self.boundary;
         if which.contains(Effect::Contact) {
-            self.each_pair(x, y, |i, j, dx, dy| {
+            let mut touching = Vec::new();
+            // A pair touches only closer than its contact distance.
+            crate::physics::cells::close_pairs(x, y, b, self.max_pair_d(), |i, j| touching.push((i, j)));
+            touching.sort_unstable();
+            for (i, j) in touching {
+                let (dx, dy) = (b.wrap(x[i] - x[j]), y[i] - y[j]);
                 let h = effects::contact_hessian(self.pair_k(i, j), self.pair_d(i, j), dx, dy);
                 if h == [0.0; 3] {
-                    return;
+                    continue;
                 }
                 let blk = [[h[0], h[1]], [h[1], h[2]]];
                 for a in 0..2 {
                     for c in 0..2 {
-                        k[(2 * i + a, 2 * i + c)] += blk[a][c];
-                        k[(2 * j + a, 2 * j + c)] += blk[a][c];
-                        k[(2 * i + a, 2 * j + c)] -= blk[a][c];
-                        k[(2 * j + a, 2 * i + c)] -= blk[a][c];
+                        diagonal[i][a][c] += blk[a][c];
+                        diagonal[j][a][c] += blk[a][c];
                     }
                 }
-            });
+                pairs.push((i, j, blk));
+            }
         }
         if which.contains(Effect::Walls) {
             for i in 0..self.n {
-                k[(2 * i + 1, 2 * i + 1)] += effects::wall_hessian(self.stiffness[i], self.radius[i], y[i])
+                diagonal[i][1][1] += effects::wall_hessian(self.stiffness[i], self.radius[i], y[i])
                     + effects::wall_hessian(self.stiffness[i], self.radius[i], b.ly - y[i]);
             }
         }
         if let (true, Some(kt)) = (which.contains(Effect::Tether), self.tether()) {
-            for i in 0..self.n {
+            for (i, d) in diagonal.iter_mut().enumerate() {
                 let s = effects::tether_stiffness(kt, self.radius[i]);
-                k[(2 * i, 2 * i)] += s;
-                k[(2 * i + 1, 2 * i + 1)] += s;
+                d[0][0] += s;
+                d[1][1] += s;
             }
         }
-        k
+        HessianBlocks { diagonal, pairs }
     }
 
     /// The conservative effects the dynamics uses.

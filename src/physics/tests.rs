@@ -228,3 +228,61 @@ fn the_tether_skips_its_minimum_image_only_where_it_is_the_identity() {
     sys.set_anchors(&far, &y);
     assert!(force(&sys, true) != force(&sys, false));
 }
+
+/// A 16 x 14 stiffness-contrast packing, each lane distorted differently
+/// (in lane 3 strongly enough for pairs apart on the lattice to touch), in
+/// a periodic box and in a walled one.
+#[test]
+fn a_large_distorted_packing_finds_every_contact_the_all_pairs_sum_does() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    for periodic in [true, false] {
+        let mut scene = Scene::load("and-stiffness").unwrap().scene;
+        scene.lattice.rows = 16;
+        scene.lattice.columns = 14;
+        scene.boundary.periodic_x = periodic;
+        scene.ports.output = 15 * 14 + 7;
+        let g = Genome::random(&scene, &mut rng);
+        let sys = System::new(&scene, &g);
+        let jitter = [0.0, 0.002, 0.01, 0.03];
+        let packing: Vec<(Vec<f64>, Vec<f64>)> = jitter
+            .iter()
+            .map(|&a| {
+                let x = sys.site_x.iter().map(|v| v + a * rng.random_range(-1.0..1.0)).collect();
+                let y = sys.site_y.iter().map(|v| v + a * rng.random_range(-1.0..1.0)).collect();
+                (x, y)
+            })
+            .collect();
+        let xl: Vec<[f64; 4]> = (0..sys.n).map(|i| std::array::from_fn(|l| packing[l].0[i])).collect();
+        let yl: Vec<[f64; 4]> = (0..sys.n).map(|i| std::array::from_fn(|l| packing[l].1[i])).collect();
+        let (fx, fy, nb) = lane_forces::<4>(&sys, NeighborList::Exact, &xl, &yl);
+        assert!(nb.singles().iter().any(|(p, _)| p.mask[3] != 0.0), "lane 3 lists pairs apart on the lattice");
+        for (l, (px, py)) in packing.iter().enumerate() {
+            let (rx, ry) = sys.forces(px, py, ALL);
+            let scale = rx.iter().chain(&ry).map(|f| f.abs()).fold(0.0, f64::max);
+            for i in 0..sys.n {
+                let err = (fx[i][l] - rx[i]).abs().max((fy[i][l] - ry[i]).abs());
+                assert!(err < 1e-13 * scale, "periodic {periodic}, lane {l}, particle {i}: off by {err:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_stability_bounds_bracket_the_largest_eigenfrequency() {
+    use crate::physics::modes::{max_frequency_lower, max_frequency_upper};
+    let (mut sys, x, y) = messy_system();
+    // Unequal masses, so that the weighting matters.
+    for (i, m) in sys.mass.iter_mut().enumerate() {
+        *m = 1.0 + 9.0 * (i % 3 == 0) as u8 as f64;
+    }
+    let k = sys.hessian(&x, &y, ALL);
+    let n2 = 2 * sys.n;
+    let w = nalgebra::DMatrix::from_fn(n2, n2, |a, b| k[(a, b)] / (sys.mass[a / 2] * sys.mass[b / 2]).sqrt());
+    let gershgorin = (0..n2).map(|a| (0..n2).map(|b| w[(a, b)].abs()).sum::<f64>()).fold(0.0, f64::max).sqrt();
+    let exact = nalgebra::SymmetricEigen::new(w).eigenvalues.iter().fold(0.0f64, |m, l| m.max(l.abs())).sqrt();
+    let (upper, lower) = (max_frequency_upper(&sys, &x, &y, ALL), max_frequency_lower(&sys, &x, &y, ALL));
+    assert!((upper - gershgorin).abs() < 1e-12 * gershgorin, "Gershgorin from blocks {upper}, dense {gershgorin}");
+    assert!(lower <= exact * (1.0 + 1e-12) && exact <= upper, "{lower} <= {exact} <= {upper}");
+    assert!(lower > 0.99 * exact, "the power iteration reaches {lower} of {exact}");
+}
