@@ -296,6 +296,52 @@ pub fn throughput(rows: &[Throughput]) -> String {
     s
 }
 
+/// `bench scaling` as a table.
+pub fn scaling(r: &crate::studies::bench::Scaling) -> String {
+    let mut s = format!("{}: one thread, the fastest of the genomes timed\n", r.scene);
+    let _ = writeln!(
+        s,
+        "{:>8} {:>6} {:>7} {:>6} {:>11} {:>10} {:>13} {:>12} {:>12} {:>10} {:>9}",
+        "lattice",
+        "disks",
+        "steps",
+        "cases",
+        "ms/eval",
+        "us/step",
+        "ns/step/disk",
+        "first ms",
+        "relax steps",
+        "modes ms",
+        "peak MiB"
+    );
+    let opt = |v: Option<f64>, p: usize| v.map_or_else(|| "-".to_string(), |v| format!("{v:.p$}"));
+    for x in &r.rows {
+        let _ = writeln!(
+            s,
+            "{:>8} {:>6} {:>7} {:>6} {:>11.2} {:>10.3} {:>13.2} {:>12.1} {:>12} {:>10} {:>9}",
+            format!("{}x{}", x.rows, x.columns),
+            x.disks,
+            x.steps,
+            x.cases,
+            x.ms_per_eval,
+            x.us_per_step,
+            x.ns_per_step_per_disk,
+            x.first_ms,
+            x.relaxation_steps,
+            opt(x.modes_ms, 1),
+            opt(x.peak_mib, 1)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "fitted exponent b (time ~ disks^b): per step {:.3}, per evaluation {:.3}{}",
+        r.exponent_step,
+        r.exponent_eval,
+        r.exponent_modes.map_or_else(String::new, |b| format!(", modes {b:.3}"))
+    );
+    s
+}
+
 /// `bench steady` as a table.
 pub fn steady_bench(rows: &[crate::studies::bench::SteadyBench]) -> String {
     let mut s = String::from("distributions: lower quartile / median / upper quartile (largest)\n");

@@ -3,7 +3,7 @@
 use crate::error::Error;
 use crate::evaluate::{Evaluator, Options};
 use crate::scene::genome::Genome;
-use crate::scene::{Scene, PRESETS};
+use crate::scene::{LoadedScene, Scene, PRESETS};
 use rand::SeedableRng;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -471,4 +471,175 @@ fn steady_one(name: &str, count: usize, seed: u64) -> Result<SteadyBench, Error>
         paper_seconds: pa,
         failures,
     })
+}
+
+/// One lattice of `bench scaling`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScalingRow {
+    /// Lattice rows.
+    pub rows: usize,
+    /// Lattice columns.
+    pub columns: usize,
+    /// Disks.
+    pub disks: usize,
+    /// Time steps per case.
+    pub steps: usize,
+    /// Cases per evaluation (run as lanes of one run).
+    pub cases: usize,
+    /// Milliseconds of the first evaluation, which also relaxes the packing
+    /// when the scene shares it between genomes (a mass contrast).
+    pub first_ms: f64,
+    /// Steps of that relaxation.
+    pub relaxation_steps: usize,
+    /// Milliseconds per evaluation on one thread, the fastest of the
+    /// genomes timed (after the first).
+    pub ms_per_eval: f64,
+    /// Microseconds per time step: an evaluation's time over its steps per
+    /// case (every case advances in the same step).
+    pub us_per_step: f64,
+    /// Nanoseconds per step and disk.
+    pub ns_per_step_per_disk: f64,
+    /// Milliseconds of one solve of the modes (dense symmetric
+    /// eigensolver), when asked for.
+    pub modes_ms: Option<f64>,
+    /// Peak resident memory while the lattice was evaluated (MiB), where
+    /// the platform reports it.
+    pub peak_mib: Option<f64>,
+}
+
+/// `bench scaling`: time per step and per evaluation, and memory, over
+/// lattices of growing size, with the fitted exponents of time in the
+/// number of disks.
+#[derive(Debug, Clone, Serialize)]
+pub struct Scaling {
+    /// The scene the lattices are made from.
+    pub scene: String,
+    /// Every lattice, smallest first.
+    pub rows: Vec<ScalingRow>,
+    /// `b` of the least-squares fit `time per step ~ disks^b` over all
+    /// lattices.
+    pub exponent_step: f64,
+    /// `b` of the fit of time per evaluation.
+    pub exponent_eval: f64,
+    /// `b` of the fit of the modes' time, when timed.
+    pub exponent_modes: Option<f64>,
+}
+
+/// `scene` on a lattice of `rows` x `columns`: each port keeps its place
+/// (row and column as fractions of the lattice, so the inputs stay on the
+/// bottom row and the output on the top one), a fixed count of zeros keeps
+/// its share of the disks, and the example genome is dropped.
+pub fn resized(scene: &Scene, rows: usize, columns: usize) -> Scene {
+    let (r0, c0) = (scene.lattice.rows, scene.lattice.columns);
+    let place = |p: usize| {
+        let (r, c) = (p / c0, p % c0);
+        let row = if r0 > 1 { (r * (rows - 1) + (r0 - 1) / 2) / (r0 - 1) } else { 0 };
+        let col = (c * columns + c0 / 2) / c0;
+        row.min(rows - 1) * columns + col.min(columns - 1)
+    };
+    let mut s = scene.clone();
+    s.lattice.rows = rows;
+    s.lattice.columns = columns;
+    s.ports.inputs = scene.ports.inputs.map(place);
+    s.ports.output = place(scene.ports.output);
+    s.genome.zeros = scene.genome.zeros.map(|z| (z * rows * columns + r0 * c0 / 2) / (r0 * c0));
+    s.genome.example = None;
+    s.name = format!("{}-{rows}x{columns}", scene.name);
+    s
+}
+
+/// The lattices `bench scaling` runs by default: 30 to 1,600 disks.
+pub const SCALING_SIZES: [(usize, usize); 5] = [(5, 6), (10, 12), (20, 20), (30, 30), (40, 40)];
+
+/// [`Scaling`] of `scene` over `sizes`, timing `count` random genomes per
+/// lattice (after a first one), with the modes if `modes`.
+pub fn scaling(
+    loaded: &LoadedScene,
+    sizes: &[(usize, usize)],
+    count: usize,
+    seed: u64,
+    modes: bool,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Scaling, Error> {
+    let scene = &loaded.scene;
+    let mut rows = Vec::new();
+    for &(r, c) in sizes {
+        let s = resized(scene, r, c);
+        let origin = format!("{} on a {r} x {c} lattice", loaded.origin);
+        s.validate().map_err(|e| Error::Scene { origin: origin.clone(), key: Some(e.key), message: e.message })?;
+        reset_peak_memory();
+        let ev = Evaluator::new(LoadedScene { source: s.to_toml(), scene: s, preset: None, origin });
+        let gs = genomes(ev.scene(), count + 1, seed);
+        let t = Instant::now();
+        let e = ev.evaluate(first(&gs)?, Options::default())?;
+        let first_ms = t.elapsed().as_secs_f64() * 1e3;
+        let mut best = f64::INFINITY;
+        for g in &gs[1..] {
+            let t = Instant::now();
+            ev.evaluate(g, Options::default())?;
+            best = best.min(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let modes_ms = if modes {
+            let mut sys = crate::physics::system::System::new(ev.scene(), first(&gs)?);
+            sys.set_anchors(&e.relaxed.x, &e.relaxed.y);
+            let t = Instant::now();
+            crate::physics::modes::modes(&sys, &e.relaxed.x, &e.relaxed.y, ev.scene().mode_effects(), false)?;
+            Some(t.elapsed().as_secs_f64() * 1e3)
+        } else {
+            None
+        };
+        let disks = r * c;
+        let steps = e.steps.max(1);
+        let row = ScalingRow {
+            rows: r,
+            columns: c,
+            disks,
+            steps: e.steps,
+            cases: e.gains.len(),
+            first_ms,
+            relaxation_steps: e.relaxation.steps,
+            ms_per_eval: best,
+            us_per_step: best * 1e3 / steps as f64,
+            ns_per_step_per_disk: best * 1e6 / (steps * disks) as f64,
+            modes_ms,
+            peak_mib: peak_memory_mib(),
+        };
+        progress(&format!("{r} x {c}: {:.1} ms per evaluation, {:.2} us per step", row.ms_per_eval, row.us_per_step));
+        rows.push(row);
+    }
+    let fit = |f: &dyn Fn(&ScalingRow) -> Option<f64>| {
+        let pts: Vec<(f64, f64)> = rows.iter().filter_map(|r| f(r).map(|v| ((r.disks as f64).ln(), v.ln()))).collect();
+        log_log_slope(&pts)
+    };
+    Ok(Scaling {
+        scene: scene.name.clone(),
+        exponent_step: fit(&|r| Some(r.us_per_step)).unwrap_or(f64::NAN),
+        exponent_eval: fit(&|r| Some(r.ms_per_eval)).unwrap_or(f64::NAN),
+        exponent_modes: if modes { fit(&|r| r.modes_ms) } else { None },
+        rows,
+    })
+}
+
+/// The least-squares slope of `(ln x, ln y)` points, if there are two
+/// distinct x.
+pub fn log_log_slope(pts: &[(f64, f64)]) -> Option<f64> {
+    let n = pts.len() as f64;
+    let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (pts.len() >= 2 && sxx > 0.0).then(|| sxy / sxx)
+}
+
+/// Reset the process's peak resident memory (Linux: `/proc/self/clear_refs`),
+/// so that the next [`peak_memory_mib`] tells the peak since.
+fn reset_peak_memory() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// The process's peak resident memory in MiB (Linux: `VmHWM`).
+fn peak_memory_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }

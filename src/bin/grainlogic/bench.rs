@@ -53,6 +53,29 @@ pub enum Which {
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
     },
+    /// How time per step, per evaluation and memory grow with the lattice,
+    /// from 30 to 1,600 disks, with the fitted exponents.
+    Scaling {
+        /// A preset name or a scene TOML file; its ports keep their places
+        /// on every lattice.
+        #[arg(long, default_value = grainlogic::scene::DEFAULT_PRESET)]
+        scene: String,
+        /// Lattices as ROWSxCOLUMNS, comma-separated.
+        #[arg(long, value_delimiter = ',', value_parser = parse_size, default_value = "5x6,10x12,20x20,30x30,40x40")]
+        sizes: Vec<(usize, usize)>,
+        /// Random genomes timed per lattice, after a first one.
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=1000))]
+        genomes: u64,
+        /// Also time one solve of the modes per lattice.
+        #[arg(long)]
+        modes: bool,
+        /// Seed of the genomes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
+    },
     /// Evaluations per second for each preset, on one thread and on all threads.
     Throughput {
         /// Evaluations per measurement (band-gap scenes use 20 times as many).
@@ -89,6 +112,18 @@ pub struct Timing {
     /// Output format.
     #[arg(long, value_enum, default_value = "text")]
     format: Format,
+}
+
+/// `ROWSxCOLUMNS`, each at least 1 and the product at most the largest
+/// lattice a scene may have.
+fn parse_size(s: &str) -> Result<(usize, usize), String> {
+    let bad = || format!("{s:?} is not ROWSxCOLUMNS (for example 10x12)");
+    let (r, c) = s.split_once('x').ok_or_else(bad)?;
+    let (r, c): (usize, usize) = (r.parse().map_err(|_| bad())?, c.parse().map_err(|_| bad())?);
+    if r == 0 || c == 0 || r.saturating_mul(c) > grainlogic::scene::limits::PARTICLES {
+        return Err(format!("{s}: between 1 and {} disks", grainlogic::scene::limits::PARTICLES));
+    }
+    Ok((r, c))
 }
 
 /// Print rows as JSON or as the text table `table` renders.
@@ -144,6 +179,15 @@ pub fn run(which: Which) -> Result<ExitCode> {
         Which::Steady { scenes, genomes, seed, format } => {
             let rows = bench::steady(&scenes, genomes as usize, seed)?;
             print_rows(&rows, format, text::steady_bench)?;
+        }
+        Which::Scaling { scene, sizes, genomes, modes, seed, format } => {
+            let loaded = Scene::load(&scene)?;
+            let mut progress = |s: &str| eprintln!("  {s}");
+            let r = bench::scaling(&loaded, &sizes, genomes as usize, seed, modes, &mut progress)?;
+            match format {
+                Format::Json => println!("{}", serde_json::to_string_pretty(&r)?),
+                Format::Text => print!("{}", text::scaling(&r)),
+            }
         }
         Which::Throughput { evaluations, timing: t } => {
             let rows = bench::throughput_presets(evaluations as usize, t.seed, t.repeat as usize)?;
