@@ -1,5 +1,5 @@
-//! AFPO and random search: the algorithm's rules, determinism, threads, and
-//! resumption after a kill.
+//! AFPO, NSGA-II and random search: the algorithms' rules, determinism,
+//! threads, and resumption after a kill.
 
 mod common;
 
@@ -13,7 +13,7 @@ use std::path::Path;
 use std::process::Command;
 
 fn m(fitness: f64, age: u32, id: u64) -> Member {
-    Member { genome: "0".repeat(30), age, id, fitness }
+    Member { genome: "0".repeat(30), age, id, fitness, objectives: Vec::new() }
 }
 
 #[test]
@@ -320,4 +320,97 @@ fn evaluating_genomes_together_gives_each_one_its_own_result_bit_for_bit() {
         }
         assert!(together[3].is_err(), "{name}: the malformed genome fails in its place");
     }
+}
+
+/// `and-mass` with two objectives, AND-ness and the output's gain in case 11.
+const PARETO_SCENE: &str = "and-mass-pareto.toml";
+
+fn pareto_scene(dir: &Path) -> String {
+    let text = grainlogic::scene::PRESETS.iter().find(|(n, _)| *n == "and-mass").unwrap().1;
+    let text = text.replace("kind = \"and-ness\"", "kind = \"and-ness\"\nobjectives = [\"and-ness\", \"G11\"]");
+    std::fs::create_dir_all(dir).unwrap();
+    let path = dir.join(PARETO_SCENE);
+    std::fs::write(&path, text).unwrap();
+    path.display().to_string()
+}
+
+fn nsga2_args(scene: &str, out: &Path) -> Vec<String> {
+    let mut a = evolve_args(out);
+    a[2] = scene.to_string();
+    a[6] = "12".into();
+    a.extend(["--algorithm".to_string(), "nsga2".to_string()]);
+    a
+}
+
+#[test]
+fn nsga2_is_identical_on_one_and_two_threads_resumes_exactly_and_logs_its_fronts() {
+    let base = Scratch::absent("nsga2-scene");
+    let scene = pareto_scene(&base);
+    let (a, b, c) = (Scratch::absent("nsga2-t1"), Scratch::absent("nsga2-t2"), Scratch::absent("nsga2-stopped"));
+    for (dir, threads) in [(&a, "1"), (&b, "2")] {
+        let st = Command::new(bin()).args(nsga2_args(&scene, dir)).env("RAYON_NUM_THREADS", threads).output().unwrap();
+        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    }
+    let mut stopped = nsga2_args(&scene, &c);
+    stopped.extend(["--stop-after".to_string(), "4".to_string()]);
+    assert!(Command::new(bin()).args(&stopped).output().unwrap().status.success());
+    let mut resumed = nsga2_args(&scene, &c);
+    resumed.push("--resume".into());
+    let st = Command::new(bin()).args(&resumed).output().unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let (oa, ob, oc) = (outcome(&a), outcome(&b), outcome(&c));
+    assert_eq!(oa[0].lines().count(), 12);
+    assert_eq!(oa, ob, "one and two threads");
+    assert_eq!(oa, oc, "stopped and resumed");
+    // Every generation logs a front of mutually non-dominated designs,
+    // whose best AND-ness never falls (the front is kept whole).
+    let mut best = 0.0;
+    for line in oa[0].lines() {
+        let log: grainlogic::search::GenerationLog = serde_json::from_str(line).unwrap();
+        assert!(!log.front.is_empty());
+        for p in &log.front {
+            assert_eq!(p.objectives.len(), 2);
+            assert!(log.front.iter().all(|q| !grainlogic::search::nsga2::dominates(&q.objectives, &p.objectives)));
+        }
+        let top = log.front.iter().map(|p| p.objectives[0]).fold(0.0, f64::max);
+        assert!(top >= best, "generation {}: the front's best AND-ness fell from {best} to {top}", log.generation);
+        best = top;
+    }
+    // The summary names the algorithm and the objectives; AFPO's files do not.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["algorithm"], "nsga2");
+    assert_eq!(summary["objectives"], serde_json::json!(["and-ness", "G11"]));
+    assert!(!summary["replicates"][0]["front"].as_array().unwrap().is_empty());
+    // A checkpoint of one algorithm is not resumed by the other.
+    let mut afpo = evolve_args(&c);
+    afpo[2] = scene.clone();
+    afpo[6] = "12".into();
+    afpo.push("--resume".into());
+    std::fs::remove_file(c.join("summary.json")).unwrap();
+    for r in 0..2 {
+        std::fs::remove_file(c.join(format!("replicate-{r}/result.json"))).unwrap();
+    }
+    let st = Command::new(bin()).args(&afpo).output().unwrap();
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(!st.status.success() && err.contains("checkpoint.json") && err.contains("algorithm nsga2"), "{err}");
+}
+
+#[test]
+fn an_objective_the_scene_cannot_compute_is_refused_with_its_key() {
+    let text = grainlogic::scene::PRESETS.iter().find(|(n, _)| *n == "and-mass").unwrap().1;
+    for (objectives, says) in [
+        ("[\"and-ness\", \"G12\"]", "unknown name \"G12\""),
+        ("[\"gain(\\\"11\\\", 7)\"]", "unknown function \"gain\""),
+        ("[\"(G11\"]", "syntax error"),
+    ] {
+        let t = text.replace("kind = \"and-ness\"", &format!("kind = \"and-ness\"\nobjectives = {objectives}"));
+        let e = Scene::from_toml(&t, "test.toml").unwrap_err().to_string();
+        assert!(e.contains("fitness.objectives") && e.contains(says), "{objectives}: {e}");
+    }
+    // The cases and modes the objectives read are simulated.
+    let t = text.replace("kind = \"and-ness\"", "kind = \"g11\"\nobjectives = [\"G10 - G01\", \"band_gap\"]");
+    let s = Scene::from_toml(&t, "test.toml").unwrap();
+    assert_eq!(s.simulated_cases(), grainlogic::scene::Case::ALL.to_vec());
+    assert!(s.fitness.reads_modes());
 }

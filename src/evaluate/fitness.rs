@@ -3,6 +3,7 @@
 use crate::error::Error;
 use crate::evaluate::gains::Gains;
 use crate::physics::modes::BandGap;
+use crate::scene::objective::{Objective, ObjectiveForm};
 use crate::scene::{Case, FitnessKind, Named};
 
 /// A ratio whose zero denominator gives a defined value: 0 when the
@@ -57,5 +58,43 @@ pub fn value(kind: FitnessKind, gains: &Gains, gap: Option<BandGap>) -> Result<f
         Ok(value)
     } else {
         Err(not_finite("its value".into(), value))
+    }
+}
+
+/// The values of [`crate::scene::objective::EXPRESSION_NAMES`] for a set of gains and a band gap (a
+/// missing one is NaN).
+pub fn expression_values(gains: &Gains, gap: Option<BandGap>) -> [(&'static str, f64); 6] {
+    let g = |c: Case| gains.get(c).unwrap_or(f64::NAN);
+    [
+        ("G11", g(Case::C11)),
+        ("G10", g(Case::C10)),
+        ("G01", g(Case::C01)),
+        ("band_gap", gap.map_or(f64::NAN, |b| b.width)),
+        ("gap_low", gap.map_or(f64::NAN, |b| b.low)),
+        ("gap_high", gap.map_or(f64::NAN, |b| b.high)),
+    ]
+}
+
+impl Objective {
+    /// Its value for a set of gains and a band gap: an error, never NaN or
+    /// an infinity, when it cannot be computed.
+    pub fn value(&self, gains: &Gains, gap: Option<BandGap>) -> Result<f64, Error> {
+        use evalexpr::{ContextWithMutableVariables, HashMapContext, Value};
+        let tree = match &self.form {
+            ObjectiveForm::Kind(k) => return value(*k, gains, gap),
+            ObjectiveForm::Expression(t) => t,
+        };
+        let mut ctx = HashMapContext::<evalexpr::DefaultNumericTypes>::new();
+        for (k, v) in expression_values(gains, gap) {
+            ctx.set_value(k.into(), Value::Float(v)).expect("settable");
+        }
+        let bad = |m: String| Error::Numerical { context: format!("the objective {:?}", self.text()), message: m };
+        let v = tree.eval_with_context(&ctx).map_err(|e| bad(e.to_string()))?;
+        let v = v.as_number().map_err(|e| bad(format!("not a number: {e}")))?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(bad(format!("gives {v}, not a finite number")))
+        }
     }
 }

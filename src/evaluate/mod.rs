@@ -209,8 +209,7 @@ impl Evaluator {
         }
         sys.set_anchors(&relaxed.x, &relaxed.y);
 
-        let kind = scene.fitness.kind;
-        let want_modes = modes_asked || kind.reads_modes();
+        let want_modes = modes_asked || scene.fitness.reads_modes();
         let mode_effects = scene.mode_effects();
         let mut modes = None;
         if want_modes {

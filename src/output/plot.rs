@@ -188,6 +188,77 @@ pub fn fitness_curves(logs: &[Vec<GenerationLog>], title: &str, ylabel: &str) ->
     Ok(svg)
 }
 
+/// Pareto fronts of a multi-objective run, objective `a` against `b`:
+/// each replicate's final front (points joined in order of `a`) and, faint,
+/// its first generation's front.
+pub fn pareto_fronts(
+    logs: &[Vec<GenerationLog>],
+    (a, b): (usize, usize),
+    names: (&str, &str),
+    title: &str,
+) -> Result<String, Error> {
+    let mut svg = String::new();
+    {
+        let root = Svg::with_string(&mut svg, (800, 600)).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_err("front"))?;
+        let point = |p: &crate::search::FrontPoint| (p.objectives[a], p.objectives[b]);
+        let shown = |l: &GenerationLog| -> Vec<(f64, f64)> {
+            let mut v: Vec<(f64, f64)> = l
+                .front
+                .iter()
+                .filter(|p| p.objectives.len() > a.max(b))
+                .map(point)
+                .filter(|p| p.0.is_finite() && p.1.is_finite() && p.0 > f64::MIN && p.1 > f64::MIN)
+                .collect();
+            v.sort_by(|x, y| x.0.total_cmp(&y.0));
+            v
+        };
+        let all: Vec<(f64, f64)> =
+            logs.iter().flat_map(|l| l.first().into_iter().chain(l.last()).flat_map(shown)).collect();
+        let (x0, x1) = range(all.iter().map(|p| p.0));
+        let (y0, y1) = range(all.iter().map(|p| p.1));
+        let pad = |lo: f64, hi: f64| {
+            let d = (hi - lo).max(1e-12) * 0.05;
+            (lo - d)..(hi + d)
+        };
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(pad(x0, x1), pad(y0, y1))
+            .map_err(draw_err("front"))?;
+        chart.configure_mesh().x_desc(names.0).y_desc(names.1).draw().map_err(draw_err("front"))?;
+        let palette = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
+        for (r, log) in logs.iter().enumerate() {
+            let c = palette[r % palette.len()];
+            if let Some(first) = log.first() {
+                let f = shown(first);
+                chart
+                    .draw_series(f.iter().map(|&p| Circle::new(p, 3, c.mix(0.35).filled())))
+                    .map_err(draw_err("front"))?;
+            }
+            if let Some(last) = log.last() {
+                let f = shown(last);
+                chart.draw_series(LineSeries::new(f.clone(), c.stroke_width(1))).map_err(draw_err("front"))?;
+                chart
+                    .draw_series(f.iter().map(|&p| Circle::new(p, 4, c.filled())))
+                    .map_err(draw_err("front"))?
+                    .label(format!("replicate {r}: generation {}", last.generation))
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+            }
+        }
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+            .map_err(draw_err("front"))?
+            .label("faint: generation 0")
+            .legend(|(x, y)| Circle::new((x + 10, y), 3, BLACK.mix(0.35).filled()));
+        legend(&mut chart, SeriesLabelPosition::UpperRight, "front")?;
+        root.present().map_err(draw_err("front"))?;
+    }
+    Ok(svg)
+}
+
 /// A design drawn as its packing: disks at their relaxed positions with
 /// their radii, coloured by material, the inputs and output marked, the walls
 /// and the periodic box drawn.

@@ -177,6 +177,13 @@ pub fn evolution(summary: &EvolveSummary, out: &Path) -> String {
             "replicate {} (seed {}): best {} = {:.4}  {}  ({} evaluations, {} cache hits, {:.1} s)",
             r.replicate, r.seed, summary.fitness, r.best.fitness, r.best.genome, r.evaluations, r.cache_hits, r.seconds
         );
+        if !r.front.is_empty() {
+            let _ = writeln!(t, "  Pareto front ({}): {} designs", summary.objectives.join(", "), r.front.len());
+            for p in &r.front {
+                let v: Vec<String> = p.objectives.iter().map(|v| format!("{v:.4}")).collect();
+                let _ = writeln!(t, "    {}  {}", v.join("  "), p.genome);
+            }
+        }
     }
     let b = &summary.best;
     let _ = writeln!(t, "best design {}", b.genome);

@@ -5,14 +5,13 @@ use super::analyse::{analyse, AnalyseOptions, Signals};
 use super::Recording;
 use crate::error::Error;
 use crate::evaluate::{Evaluation, Gains};
-use crate::scene::Case;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::Arc;
 
 /// The names a fitness expression may read.
-pub const EXPRESSION_NAMES: [&str; 6] = ["G11", "G10", "G01", "band_gap", "gap_low", "gap_high"];
+pub use crate::scene::objective::EXPRESSION_NAMES;
 
 /// A fitness expression, checked once and evaluated per recording.
 pub struct FitnessExpr {
@@ -25,24 +24,8 @@ impl FitnessExpr {
     /// (e.g. `gain("11", 14)`: the gain of case 11 at omega = 14). An
     /// unknown name or a syntax error is a clear error.
     pub fn parse(text: &str) -> Result<FitnessExpr, Error> {
-        let tree = evalexpr::build_operator_tree::<evalexpr::DefaultNumericTypes>(text)
-            .map_err(|e| Error::Invalid(format!("--fitness {text:?}: syntax error: {e}")))?;
-        for v in tree.iter_read_variable_identifiers() {
-            if !EXPRESSION_NAMES.contains(&v) {
-                return Err(Error::Invalid(format!(
-                    "--fitness {text:?}: unknown name {v:?}; the names are {} and the function gain(case, omega)",
-                    EXPRESSION_NAMES.join(", ")
-                )));
-            }
-        }
-        for f in tree.iter_function_identifiers() {
-            let builtin = f.starts_with("math::") || ["min", "max", "floor", "ceil", "round", "if"].contains(&f);
-            if f != "gain" && !builtin {
-                return Err(Error::Invalid(format!(
-                    "--fitness {text:?}: unknown function {f:?}; use gain(case, omega) or the math:: functions"
-                )));
-            }
-        }
+        let tree = crate::scene::objective::parse_expression(text, &[("gain", "gain(case, omega)")])
+            .map_err(|e| Error::Invalid(format!("--fitness {text:?}: {e}")))?;
         Ok(FitnessExpr { text: text.to_string(), tree })
     }
 
@@ -57,17 +40,7 @@ impl FitnessExpr {
         use evalexpr::{ContextWithMutableFunctions, ContextWithMutableVariables, Function, HashMapContext, Value};
         let sig = Arc::new(Signals::of(rec)?);
         let mut ctx = HashMapContext::<evalexpr::DefaultNumericTypes>::new();
-        let g = |c: Case| base.gains.get(c).unwrap_or(f64::NAN);
-        let gap = base.band_gap;
-        let values = [
-            ("G11", g(Case::C11)),
-            ("G10", g(Case::C10)),
-            ("G01", g(Case::C01)),
-            ("band_gap", gap.map(|b| b.width).unwrap_or(f64::NAN)),
-            ("gap_low", gap.map(|b| b.low).unwrap_or(f64::NAN)),
-            ("gap_high", gap.map(|b| b.high).unwrap_or(f64::NAN)),
-        ];
-        for (k, v) in values {
+        for (k, v) in crate::evaluate::fitness::expression_values(&base.gains, base.band_gap) {
             ctx.set_value(k.into(), Value::Float(v)).expect("settable");
         }
         let s = sig.clone();

@@ -7,6 +7,7 @@
 //! mass, time in the units these imply.
 
 pub mod genome;
+pub mod objective;
 
 use crate::error::Error;
 use serde::de::{DeserializeOwned, IntoDeserializer};
@@ -91,6 +92,10 @@ pub mod limits {
     pub const REPLICATES: usize = 10_000;
     /// Genomes of one random search (a larger search is split into shards).
     pub const SAMPLES: usize = 10_000_000;
+    /// Objectives of a multi-objective search.
+    pub const OBJECTIVES: usize = 16;
+    /// Bytes of one objective's expression.
+    pub const EXPRESSION_BYTES: usize = 4096;
 
     /// `name = v` within `max`, or a message naming both.
     pub fn at_most(name: &str, v: usize, max: usize) -> Result<(), String> {
@@ -705,11 +710,36 @@ impl FitnessKind {
 pub struct Fitness {
     /// Which fitness. Default: "and-ness".
     pub kind: FitnessKind,
+    /// The objectives of a multi-objective search (`evolve --algorithm
+    /// nsga2`), each maximised: a built-in fitness by name ("and-ness",
+    /// "xor-ness", "band-gap", "g11") or an expression over G11, G10, G01,
+    /// band_gap, gap_low and gap_high (the language of `rescore`, without
+    /// `gain(case, omega)`), as `["and-ness", "G11"]`. The cases and modes
+    /// they read are simulated. Default: empty, meaning `kind` alone.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub objectives: Vec<String>,
 }
 
 impl Default for Fitness {
     fn default() -> Self {
-        Fitness { kind: FitnessKind::AndNess }
+        Fitness { kind: FitnessKind::AndNess, objectives: Vec::new() }
+    }
+}
+
+impl Fitness {
+    /// The objectives, parsed: those listed, or `kind` alone. (Validation
+    /// refuses a scene with an objective that does not parse; one built in
+    /// code without validation loses it here.)
+    pub fn objectives(&self) -> Vec<objective::Objective> {
+        if self.objectives.is_empty() {
+            return vec![objective::Objective::kind(self.kind)];
+        }
+        self.objectives.iter().filter_map(|t| objective::Objective::parse(t).ok()).collect()
+    }
+
+    /// Whether the fitness or an objective reads the modes.
+    pub fn reads_modes(&self) -> bool {
+        self.kind.reads_modes() || self.objectives().iter().any(|o| o.reads_modes())
     }
 }
 
@@ -1007,6 +1037,31 @@ impl Scene {
             crate::scene::genome::Genome::problems(ex, self)
                 .map_err(|e| InvalidValue::new("genome.example", format!("`genome.example`: {e}")))?;
         }
+        if self.fitness.objectives.len() > limits::OBJECTIVES {
+            return Err(InvalidValue::new(
+                "fitness.objectives",
+                format!(
+                    "`fitness.objectives` lists {}; at most {} are supported",
+                    self.fitness.objectives.len(),
+                    limits::OBJECTIVES
+                ),
+            ));
+        }
+        for (k, text) in self.fitness.objectives.iter().enumerate() {
+            if text.len() > limits::EXPRESSION_BYTES {
+                return Err(InvalidValue::new(
+                    "fitness.objectives",
+                    format!(
+                        "`fitness.objectives[{k}]` is {} bytes long; at most {} are read",
+                        text.len(),
+                        limits::EXPRESSION_BYTES
+                    ),
+                ));
+            }
+            objective::Objective::parse(text).map_err(|e| {
+                InvalidValue::new("fitness.objectives", format!("`fitness.objectives[{k}]` = {text:?}: {e}"))
+            })?;
+        }
         if self.search.population < 2 {
             return Err(InvalidValue::new(
                 "search.population",
@@ -1027,10 +1082,13 @@ impl Scene {
         Ok(())
     }
 
-    /// The cases this scene simulates: those the fitness reads plus any the
-    /// scene lists, in canonical order.
+    /// The cases this scene simulates: those the fitness and the objectives
+    /// read plus any the scene lists, in canonical order.
     pub fn simulated_cases(&self) -> Vec<Case> {
-        let read = self.fitness.kind.cases_read();
+        let mut read = self.fitness.kind.cases_read();
+        if !self.fitness.objectives.is_empty() {
+            read.extend(self.fitness.objectives().iter().flat_map(|o| o.cases_read()));
+        }
         Case::ALL.into_iter().filter(|c| read.contains(c) || self.cases.contains(c)).collect()
     }
 

@@ -1,4 +1,5 @@
-//! Search: random search and AFPO (age-fitness Pareto optimisation).
+//! Search: random search, AFPO (age-fitness Pareto optimisation) and
+//! NSGA-II over the scene's objectives ([`nsga2`]).
 //!
 //! The search loop ([`Evolution`]) owns termination, caching, parallel
 //! evaluation, logging, checkpoints and observers; an [`Algorithm`] only says
@@ -7,11 +8,14 @@
 //! evaluations are deterministic, so results do not depend on the number of
 //! threads.
 
+pub mod nsga2;
+
 use crate::error::Error;
 use crate::evaluate::{Evaluation, Evaluator, Gains, Options};
 use crate::io;
 use crate::physics::modes::BandGap;
 use crate::scene::genome::Genome;
+use crate::scene::objective::Objective;
 use crate::scene::{Named, Scene};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -227,6 +231,78 @@ pub struct Member {
     pub id: u64,
     /// Fitness, once evaluated.
     pub fitness: f64,
+    /// The scene's objectives, once evaluated, in a multi-objective search
+    /// (empty otherwise); an evaluation that failed, or an objective that
+    /// cannot be computed, has the lowest number in each, so it ranks last.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub objectives: Vec<f64>,
+}
+
+impl Member {
+    /// A new, unevaluated member with the next birth id.
+    pub fn fresh(genome: String, age: u32, next_id: &mut u64) -> Member {
+        let m = Member { genome, age, id: *next_id, fitness: f64::NAN, objectives: Vec::new() };
+        *next_id += 1;
+        m
+    }
+}
+
+/// The search algorithms `evolve --algorithm` offers.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum AlgorithmKind {
+    /// Age-fitness Pareto optimisation on the scene's fitness, as the paper.
+    #[default]
+    Afpo,
+    /// NSGA-II on the scene's objectives (`fitness.objectives`).
+    Nsga2,
+}
+
+impl crate::scene::Named for AlgorithmKind {}
+
+impl AlgorithmKind {
+    /// Whether this is AFPO (the default, which files leave unwritten).
+    pub fn is_afpo(&self) -> bool {
+        *self == AlgorithmKind::Afpo
+    }
+}
+
+/// A member of a Pareto front.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrontPoint {
+    /// The genome.
+    pub genome: String,
+    /// Its objectives, in the scene's order.
+    pub objectives: Vec<f64>,
+    /// Its fitness (the scene's `fitness.kind`).
+    pub fitness: f64,
+}
+
+/// The non-dominated members of a population, in the order of their
+/// objectives, each genome once.
+pub fn pareto_front(pop: &[Member]) -> Vec<FrontPoint> {
+    let points: Vec<Vec<f64>> = pop.iter().map(|m| m.objectives.clone()).collect();
+    let mut front: Vec<FrontPoint> = nsga2::fronts(&points)
+        .first()
+        .into_iter()
+        .flatten()
+        .map(|&i| FrontPoint {
+            genome: pop[i].genome.clone(),
+            objectives: pop[i].objectives.clone(),
+            fitness: pop[i].fitness,
+        })
+        .collect();
+    front.sort_by(|a, b| {
+        a.objectives
+            .iter()
+            .zip(&b.objectives)
+            .map(|(x, y)| x.total_cmp(y))
+            .find(|o| o.is_ne())
+            .unwrap_or(std::cmp::Ordering::Equal)
+            .then(a.genome.cmp(&b.genome))
+    });
+    front.dedup_by(|a, b| a.genome == b.genome);
+    front
 }
 
 /// Whether `a` dominates `b` on (fitness higher, age lower). Members equal
@@ -246,6 +322,13 @@ pub trait Algorithm {
     fn expand(&self, scene: &Scene, pop: &[Member], rng: &mut ChaCha8Rng, next_id: &mut u64) -> Vec<Member>;
     /// Cut the evaluated candidates back to the next population.
     fn contract(&self, candidates: Vec<Member>, rng: &mut ChaCha8Rng) -> Vec<Member>;
+    /// Which algorithm this is (written in checkpoints and results).
+    fn kind(&self) -> AlgorithmKind;
+    /// Whether it ranks by the scene's objectives (then the loop gives each
+    /// member its [`Member::objectives`] and logs the Pareto front).
+    fn multi_objective(&self) -> bool {
+        false
+    }
 }
 
 /// AFPO as the published code runs it (`docs/model.md` §9): P-1 mutated copies
@@ -262,44 +345,46 @@ pub struct Afpo {
 }
 
 impl Afpo {
-    /// Mutate a genome: flip each bit with the mutation probability or, when
-    /// the scene fixes the number of zeros, swap each 0 with a random 1 with
-    /// that probability (the count never changes).
+    /// Mutate a genome with this AFPO's mutation probability (see [`mutate`]).
     pub fn mutate(&self, scene: &Scene, g: &Genome, rng: &mut ChaCha8Rng) -> Genome {
-        let mut bits = g.bits.clone();
-        if scene.genome.zeros.is_some() {
-            for i in 0..bits.len() {
-                if bits[i] == 0 && rng.random::<f64>() < self.mutation_rate {
-                    let ones: Vec<usize> = (0..bits.len()).filter(|&j| bits[j] == 1).collect();
-                    if let Some(&j) = ones.get(rng.random_range(0..ones.len().max(1))) {
-                        bits.swap(i, j);
-                    }
-                }
-            }
-        } else {
-            for b in bits.iter_mut() {
-                if rng.random::<f64>() < self.mutation_rate {
-                    *b = 1 - *b;
+        mutate(scene, g, self.mutation_rate, rng)
+    }
+}
+
+/// Mutate a genome: flip each bit with probability `rate` or, when the
+/// scene fixes the number of zeros, swap each 0 with a random 1 with that
+/// probability (the count never changes).
+pub fn mutate(scene: &Scene, g: &Genome, rate: f64, rng: &mut ChaCha8Rng) -> Genome {
+    let mut bits = g.bits.clone();
+    if scene.genome.zeros.is_some() {
+        for i in 0..bits.len() {
+            if bits[i] == 0 && rng.random::<f64>() < rate {
+                let ones: Vec<usize> = (0..bits.len()).filter(|&j| bits[j] == 1).collect();
+                if let Some(&j) = ones.get(rng.random_range(0..ones.len().max(1))) {
+                    bits.swap(i, j);
                 }
             }
         }
-        Genome { bits }
+    } else {
+        for b in bits.iter_mut() {
+            if rng.random::<f64>() < rate {
+                *b = 1 - *b;
+            }
+        }
     }
+    Genome { bits }
 }
 
 /// Draws before a contraction gives up on tournaments (see [`Afpo::contract`]).
 const MAX_TOURNAMENT_DRAWS: usize = 100_000;
 
 impl Algorithm for Afpo {
+    fn kind(&self) -> AlgorithmKind {
+        AlgorithmKind::Afpo
+    }
+
     fn initial(&self, scene: &Scene, rng: &mut ChaCha8Rng, next_id: &mut u64) -> Vec<Member> {
-        (0..self.population)
-            .map(|_| {
-                let m =
-                    Member { genome: Genome::random(scene, rng).to_string(), age: 0, id: *next_id, fitness: f64::NAN };
-                *next_id += 1;
-                m
-            })
-            .collect()
+        (0..self.population).map(|_| Member::fresh(Genome::random(scene, rng).to_string(), 0, next_id)).collect()
     }
 
     fn expand(&self, scene: &Scene, pop: &[Member], rng: &mut ChaCha8Rng, next_id: &mut u64) -> Vec<Member> {
@@ -308,15 +393,13 @@ impl Algorithm for Afpo {
             let parent = &pop[rng.random_range(0..pop.len())];
             let g = Genome::parse(&parent.genome, scene).expect("population genomes are valid");
             let child = self.mutate(scene, &g, rng).to_string();
-            all.push(Member { genome: child, age: parent.age, id: *next_id, fitness: f64::NAN });
-            *next_id += 1;
+            all.push(Member::fresh(child, parent.age, next_id));
         }
         for m in all.iter_mut() {
             m.age += 1;
         }
         let last = all.len() - 1;
-        all[last] = Member { genome: Genome::random(scene, rng).to_string(), age: 0, id: *next_id, fitness: f64::NAN };
-        *next_id += 1;
+        all[last] = Member::fresh(Genome::random(scene, rng).to_string(), 0, next_id);
         all
     }
 
@@ -369,6 +452,9 @@ pub struct GenerationLog {
     pub cache_hits: usize,
     /// Failed evaluations this generation.
     pub failures: usize,
+    /// In a multi-objective search, the population's Pareto front.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub front: Vec<FrontPoint>,
 }
 
 /// Everything needed to continue a replicate exactly (`checkpoint.json`).
@@ -380,6 +466,9 @@ pub struct Checkpoint {
     pub scene: String,
     /// The replicate's seed.
     pub seed: u64,
+    /// The algorithm (absent for AFPO).
+    #[serde(default, skip_serializing_if = "AlgorithmKind::is_afpo")]
+    pub algorithm: AlgorithmKind,
     /// Generations asked for.
     pub generations: usize,
     /// The last completed generation.
@@ -426,15 +515,27 @@ impl Checkpoint {
     /// A checkpoint read from `path` that fits this run of `scene` (seed
     /// `seed`, `population` members), or an error naming the file and what
     /// does not fit.
-    fn check(self, path: &Path, scene: &Scene, seed: u64, population: usize) -> Result<Checkpoint, Error> {
+    fn check(
+        self,
+        path: &Path,
+        scene: &Scene,
+        seed: u64,
+        population: usize,
+        algorithm: AlgorithmKind,
+    ) -> Result<Checkpoint, Error> {
         let bad =
             |what: String| Error::Invalid(format!("{}: {what}; use another --out or drop --resume", path.display()));
-        if self.seed != seed || self.scene != scene.name || self.population.len() != population {
+        if self.seed != seed
+            || self.scene != scene.name
+            || self.population.len() != population
+            || self.algorithm != algorithm
+        {
             return Err(bad(format!(
-                "this checkpoint is of another run (scene {}, seed {}, population {})",
+                "this checkpoint is of another run (scene {}, seed {}, population {}, algorithm {})",
                 self.scene,
                 self.seed,
-                self.population.len()
+                self.population.len(),
+                crate::scene::Named::name(self.algorithm)
             )));
         }
         match self.version {
@@ -458,8 +559,12 @@ impl Checkpoint {
                 self.generations
             )));
         }
+        let objectives = if algorithm.is_afpo() { 0 } else { scene.fitness.objectives().len() };
         for (k, m) in self.population.iter().enumerate() {
             Genome::parse(&m.genome, scene).map_err(|e| bad(format!("member {k}: {e}")))?;
+            if m.objectives.len() != objectives || m.objectives.iter().any(|v| !v.is_finite()) {
+                return Err(bad(format!("member {k} has objectives {:?}; this run has {objectives}", m.objectives)));
+            }
             if !m.fitness.is_finite() || m.id >= self.next_id {
                 return Err(bad(format!(
                     "member {k} has fitness {} and id {} (next id {})",
@@ -499,6 +604,9 @@ pub struct ReplicateResult {
     pub seed: u64,
     /// The best member of the final population.
     pub best: Record,
+    /// In a multi-objective search, the final population's Pareto front.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub front: Vec<FrontPoint>,
     /// Generations run.
     pub generations: usize,
     /// New evaluations over the run.
@@ -531,6 +639,12 @@ pub struct ReplicateFile {
     pub replicates: usize,
     /// The run's base seed.
     pub seed: u64,
+    /// The algorithm (absent for AFPO).
+    #[serde(default, skip_serializing_if = "AlgorithmKind::is_afpo")]
+    pub algorithm: AlgorithmKind,
+    /// The objectives of a multi-objective search, as the scene writes them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub objectives: Vec<String>,
     /// This replicate's outcome.
     pub result: ReplicateResult,
 }
@@ -555,6 +669,8 @@ pub struct EvolveConfig {
     pub stop_after: Option<usize>,
     /// Which designs to archive as MCAP recordings at the end.
     pub record: RecordPolicy,
+    /// The search algorithm.
+    pub algorithm: AlgorithmKind,
 }
 
 impl EvolveConfig {
@@ -591,6 +707,8 @@ pub enum RecordPolicy {
 pub struct Evolution<'a, A: Algorithm> {
     ev: &'a Evaluator,
     algo: A,
+    /// The scene's objectives, when the algorithm ranks by them.
+    objectives: Vec<Objective>,
     cache: HashMap<String, Record>,
     /// Genomes in the order they were first evaluated.
     order: Vec<String>,
@@ -599,7 +717,8 @@ pub struct Evolution<'a, A: Algorithm> {
 impl<'a, A: Algorithm> Evolution<'a, A> {
     /// A search loop over an evaluator with an algorithm.
     pub fn new(ev: &'a Evaluator, algo: A) -> Self {
-        Evolution { ev, algo, cache: HashMap::new(), order: Vec::new() }
+        let objectives = if algo.multi_objective() { ev.scene().fitness.objectives() } else { Vec::new() };
+        Evolution { ev, algo, objectives, cache: HashMap::new(), order: Vec::new() }
     }
 
     /// Evaluate the members without a fitness, through the cache. Returns
@@ -623,9 +742,21 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
             self.cache.insert(r.genome.clone(), r);
         }
         for m in members.iter_mut() {
-            m.fitness = self.cache[&m.genome].fitness;
+            let rec = &self.cache[&m.genome];
+            m.fitness = rec.fitness;
+            m.objectives = self.objective_values(rec);
         }
         (todo.len(), hits, failures)
+    }
+
+    /// A record's objectives: the lowest number for each when the
+    /// evaluation failed or an objective cannot be computed from it.
+    fn objective_values(&self, rec: &Record) -> Vec<f64> {
+        let values: Option<Vec<f64>> = match rec.failed {
+            Some(_) => None,
+            None => self.objectives.iter().map(|o| o.value(&rec.gains, rec.band_gap).ok()).collect(),
+        };
+        values.unwrap_or_else(|| vec![f64::MIN; self.objectives.len()])
     }
 
     fn log(&self, generation: usize, pop: &[Member], counts: (usize, usize, usize)) -> GenerationLog {
@@ -641,6 +772,7 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
             evaluations: counts.0,
             cache_hits: counts.1,
             failures: counts.2,
+            front: if self.algo.multi_objective() { pareto_front(pop) } else { Vec::new() },
         }
     }
 
@@ -664,7 +796,7 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
         }
         let mut state = if cfg.resume && ckpt_path.exists() {
             let c: Checkpoint = io::read_json(&ckpt_path)?;
-            let c = c.check(&ckpt_path, &scene, seed, cfg.population)?;
+            let c = c.check(&ckpt_path, &scene, seed, cfg.population, self.algo.kind())?;
             let path = dir.join("evaluations.jsonl");
             let mut done: Vec<Record> = io::read_jsonl(&path)?;
             if done.len() < c.evaluated {
@@ -712,6 +844,7 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
                 version: CHECKPOINT_VERSION,
                 scene: scene.name.clone(),
                 seed,
+                algorithm: self.algo.kind(),
                 generations: cfg.generations,
                 generation: 0,
                 population: pop,
@@ -754,6 +887,7 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
             replicate: r,
             seed,
             best,
+            front: if self.algo.multi_objective() { pareto_front(&state.population) } else { Vec::new() },
             generations: state.generation + 1,
             evaluations: state.log.iter().map(|l| l.evaluations).sum(),
             cache_hits: state.log.iter().map(|l| l.cache_hits).sum(),
@@ -784,6 +918,12 @@ pub struct EvolveSummary {
     pub scene: String,
     /// Fitness name.
     pub fitness: String,
+    /// The algorithm (absent for AFPO).
+    #[serde(default, skip_serializing_if = "AlgorithmKind::is_afpo")]
+    pub algorithm: AlgorithmKind,
+    /// The objectives of a multi-objective search, as the scene writes them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub objectives: Vec<String>,
     /// Population size.
     pub population: usize,
     /// Generations.
@@ -822,10 +962,21 @@ pub fn evolve_replicate(
     let dir = cfg.replicate_dir(r);
     let mark = replicate_result(&cfg.out, r);
     io::unpublish(&mark)?;
-    let algo = Afpo { population: cfg.population, mutation_rate: ev.scene().search.mutation_rate };
-    let res = Evolution::new(ev, algo).run(cfg, r, obs)?;
+    let rate = ev.scene().search.mutation_rate;
+    let res = match cfg.algorithm {
+        AlgorithmKind::Afpo => {
+            Evolution::new(ev, Afpo { population: cfg.population, mutation_rate: rate }).run(cfg, r, obs)?
+        }
+        AlgorithmKind::Nsga2 => Evolution::new(ev, nsga2::Nsga2::new(cfg.population, rate)).run(cfg, r, obs)?,
+    };
     let scene = ev.scene();
+    let objectives = match cfg.algorithm {
+        AlgorithmKind::Afpo => Vec::new(),
+        AlgorithmKind::Nsga2 => scene.fitness.objectives().iter().map(|o| o.text().to_string()).collect(),
+    };
     let file = ReplicateFile {
+        algorithm: cfg.algorithm,
+        objectives,
         scene: scene.name.clone(),
         fitness: scene.fitness.kind.name(),
         population: cfg.population,
@@ -890,6 +1041,8 @@ fn evolution_summary(out: &Path, runs: &[ReplicateFile]) -> Result<EvolveSummary
     Ok(EvolveSummary {
         scene: first.scene.clone(),
         fitness: first.fitness.clone(),
+        algorithm: first.algorithm,
+        objectives: first.objectives.clone(),
         population: first.population,
         generations: first.generations,
         seed: first.seed,
@@ -951,18 +1104,21 @@ fn read_replicate(path: &Path, out: &Path, r: usize, like: Option<&ReplicateFile
         return Err(bad(format!("replicates: {} (replicate {r} is not one of them)", f.replicates)));
     }
     if let Some(a) = like {
-        let key =
-            |f: &ReplicateFile| (f.scene.clone(), f.fitness.clone(), f.population, f.generations, f.replicates, f.seed);
+        let key = |f: &ReplicateFile| {
+            (f.scene.clone(), f.fitness.clone(), f.population, f.generations, f.replicates, f.seed, f.algorithm)
+        };
         if key(a) != key(&f) {
             return Err(bad(format!(
-                "of another run (scene {}, P = {}, {} generations, {} replicates, seed {}) than replicate-0 \
-                 (scene {}, P = {}, {} generations, {} replicates, seed {})",
+                "of another run (scene {}, {}, P = {}, {} generations, {} replicates, seed {}) than replicate-0 \
+                 (scene {}, {}, P = {}, {} generations, {} replicates, seed {})",
                 f.scene,
+                crate::scene::Named::name(f.algorithm),
                 f.population,
                 f.generations,
                 f.replicates,
                 f.seed,
                 a.scene,
+                crate::scene::Named::name(a.algorithm),
                 a.population,
                 a.generations,
                 a.replicates,

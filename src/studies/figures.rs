@@ -94,9 +94,19 @@ fn evolution_figures(dir: &Path, s: &EvolveSummary) -> Result<Vec<PathBuf>, Erro
         let rdir = dir.join(format!("replicate-{}", r.replicate));
         logs.push(io::read_jsonl(&rdir.join("log.jsonl"))?);
     }
-    let title = format!("{}: AFPO, {} replicates of P = {}", s.scene, s.replicates.len(), s.population);
+    let algorithm = match s.algorithm {
+        crate::search::AlgorithmKind::Afpo => "AFPO",
+        crate::search::AlgorithmKind::Nsga2 => "NSGA-II",
+    };
+    let title = format!("{}: {algorithm}, {} replicates of P = {}", s.scene, s.replicates.len(), s.population);
     plot::save(dir, "fitness", &plot::fitness_curves(&logs, &title, &s.fitness)?)?;
     written.extend(["fitness.svg", "fitness.png"].map(|f| dir.join(f)));
+    if s.objectives.len() >= 2 {
+        let names = (s.objectives[0].as_str(), s.objectives[1].as_str());
+        let title = format!("{}: Pareto fronts, {} against {}", s.scene, names.1, names.0);
+        plot::save(dir, "front", &plot::pareto_fronts(&logs, (0, 1), names, &title)?)?;
+        written.extend(["front.svg", "front.png"].map(|f| dir.join(f)));
+    }
     for r in &s.replicates {
         let rdir = dir.join(format!("replicate-{}", r.replicate));
         let best = rdir.join("best.json");

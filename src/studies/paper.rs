@@ -168,6 +168,7 @@ fn experiment_setup(
     let (seed, evolve_seed) = experiment_seeds(base_seed, k);
     let samples = if quick { s.samples / 25 } else { s.samples };
     let ecfg = EvolveConfig {
+        algorithm: search::AlgorithmKind::Afpo,
         population: if quick { 10 } else { s.population },
         generations: if quick { 10 } else { s.generations },
         replicates: s.replicates,

@@ -1,11 +1,12 @@
-//! `grainlogic evolve`: AFPO, the main job.
+//! `grainlogic evolve`: AFPO (the main job) or NSGA-II.
 
 use crate::progress::{Bars, ViewerObserver};
 use anyhow::Result;
 use clap::Parser;
 use grainlogic::output::{text, Format};
 use grainlogic::scene::limits;
-use grainlogic::search::{EvolveConfig, RecordPolicy};
+use grainlogic::scene::Named;
+use grainlogic::search::{AlgorithmKind, EvolveConfig, RecordPolicy};
 use grainlogic::viewer::{Target, Viewer};
 use grainlogic::{Evaluator, Scene};
 use std::path::PathBuf;
@@ -28,6 +29,10 @@ pub struct Args {
     /// Seed; replicate r uses seed + r.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The search: AFPO on the scene's fitness (as the paper), or NSGA-II
+    /// on the scene's objectives (`fitness.objectives`).
+    #[arg(long, value_enum, default_value = "afpo")]
+    algorithm: AlgorithmKind,
     /// Output folder; default: out/evolve-SCENE.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -86,6 +91,7 @@ impl Args {
             resume: self.resume,
             stop_after: self.stop_after,
             record: self.record,
+            algorithm: self.algorithm,
         };
         if cfg.population < 2 || cfg.generations < 1 || cfg.replicates < 1 {
             anyhow::bail!("--population must be at least 2, --generations and --replicates at least 1");
@@ -123,6 +129,8 @@ impl Args {
             &cfg.replicates.to_string(),
             "--seed",
             &cfg.seed.to_string(),
+            "--algorithm",
+            &cfg.algorithm.name(),
             "--out",
             &out.display().to_string(),
             "--record",
@@ -144,8 +152,9 @@ pub fn run(a: Args) -> Result<ExitCode> {
             anyhow::bail!("--rerun shows a whole run; it does not go with --replicate");
         }
         eprintln!(
-            "evolving {} with AFPO: replicate {r} of {}, P = {}, {} generations, seed {} -> {}",
+            "evolving {} with {}: replicate {r} of {}, P = {}, {} generations, seed {} -> {}",
             ev.scene().name,
+            algorithm_label(&cfg, ev.scene()),
             cfg.replicates,
             cfg.population,
             cfg.generations,
@@ -171,8 +180,9 @@ pub fn run(a: Args) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     eprintln!(
-        "evolving {} with AFPO: {} replicates, P = {}, {} generations, seed {} -> {}",
+        "evolving {} with {}: {} replicates, P = {}, {} generations, seed {} -> {}",
         ev.scene().name,
+        algorithm_label(&cfg, ev.scene()),
         cfg.replicates,
         cfg.population,
         cfg.generations,
@@ -200,4 +210,15 @@ pub fn run(a: Args) -> Result<ExitCode> {
         Format::Text => print!("{}", text::evolution(&summary, &cfg.out)),
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// "AFPO", or "NSGA-II on OBJECTIVES".
+fn algorithm_label(cfg: &EvolveConfig, scene: &Scene) -> String {
+    match cfg.algorithm {
+        AlgorithmKind::Afpo => "AFPO".into(),
+        AlgorithmKind::Nsga2 => {
+            let o: Vec<String> = scene.fitness.objectives().iter().map(|o| o.text().to_string()).collect();
+            format!("NSGA-II on {}", o.join(", "))
+        }
+    }
 }
