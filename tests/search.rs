@@ -414,3 +414,27 @@ fn an_objective_the_scene_cannot_compute_is_refused_with_its_key() {
     assert_eq!(s.simulated_cases(), grainlogic::scene::Case::ALL.to_vec());
     assert!(s.fitness.reads_modes());
 }
+
+#[test]
+fn objectives_in_steady_state_are_read_by_the_fitnesss_pessimistic_rule() {
+    // Two of this design's cases are aperiodic (checked below): its
+    // AND-ness objective must be its fitness, and its G11 objective the low
+    // end of G11's error bar, so that noise wins neither.
+    let ev = grainlogic::Evaluator::new(Scene::load("and-mass-steady-pareto").unwrap());
+    let g = ev.genome("011111011111001110011110110101").unwrap();
+    let e = ev.evaluate(&g, grainlogic::evaluate::Options::default()).unwrap();
+    let steady = e.steady.as_ref().unwrap();
+    assert_eq!(steady["11"].status, "aperiodic");
+    assert_eq!(e.objectives.len(), 2);
+    assert_eq!(e.objectives[0], e.fitness.value);
+    let g11 = e.gains.get(grainlogic::scene::Case::C11).unwrap();
+    let err = steady["11"].error.unwrap();
+    assert!(err > 0.0 && (e.objectives[1] - (g11 - err)).abs() < 1e-15, "{} vs {g11} - {err}", e.objectives[1]);
+    // The paper-numerics fitness of the same physics has no such bars: its
+    // objectives are the plain values.
+    let mut s = Scene::load("and-mass").unwrap();
+    s.scene.fitness.objectives = vec!["and-ness".into(), "G11".into()];
+    let ev = grainlogic::Evaluator::new(s);
+    let e = ev.evaluate(&g, grainlogic::evaluate::Options::default()).unwrap();
+    assert_eq!(e.objectives, vec![e.fitness.value, e.gains.get(grainlogic::scene::Case::C11).unwrap()]);
+}

@@ -370,6 +370,24 @@ impl Evaluator {
             Some(cases) => steady::fitness_value(kind, &gains, cases, gap)?,
             None => fitness::value(kind, &gains, gap)?,
         };
+        // The objectives a scene lists, read by the fitness's rule (in
+        // steady state, the pessimistic end of an aperiodic case's bar).
+        let mut objectives = Vec::new();
+        let mut objective_error = None;
+        for o in scene.fitness.listed_objectives() {
+            let v = match &steady {
+                Some(cases) => steady::pessimistic(|g| o.value(g, gap), &gains, cases),
+                None => o.value(&gains, gap),
+            };
+            match v {
+                Ok(v) => objectives.push(v),
+                Err(e) => {
+                    objectives.clear();
+                    objective_error = Some(e.to_string());
+                    break;
+                }
+            }
+        }
         if let (Some(t), Some(m)) = (traces.as_mut(), modes.as_ref()) {
             t.modes = Some(m.clone());
         }
@@ -381,6 +399,8 @@ impl Evaluator {
             estimator: est.estimator.name(),
             gains,
             fitness: FitnessValue { name: kind.name(), value },
+            objectives,
+            objective_error,
             band_gap: modes.as_ref().and_then(|m| m.band_gap),
             eigenfrequencies: modes.as_ref().map(|m| m.frequencies.clone()),
             relaxed: Positions { x: relaxed.x.clone(), y: relaxed.y.clone() },

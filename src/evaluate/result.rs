@@ -120,6 +120,13 @@ pub struct Evaluation {
     pub gains: Gains,
     /// The fitness.
     pub fitness: FitnessValue,
+    /// The values of the scene's `fitness.objectives`, in order (absent
+    /// when it lists none, or when one cannot be computed).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub objectives: Vec<f64>,
+    /// Why an objective could not be computed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub objective_error: Option<String>,
     /// The band gap, when modes were computed.
     pub band_gap: Option<BandGap>,
     /// Eigenfrequencies, when modes were computed.

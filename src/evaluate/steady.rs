@@ -362,6 +362,18 @@ pub fn fitness_value(
     cases: &BTreeMap<String, SteadyCase>,
     gap: Option<BandGap>,
 ) -> Result<f64, Error> {
+    pessimistic(|g| fitness::value(kind, g, gap), gains, cases)
+}
+
+/// The lowest value of `f` over the error bars of the aperiodic cases'
+/// gains (every corner of them: each such gain moved to either end), or
+/// `f` of the gains themselves when every case is periodic: the rule by
+/// which a steady evaluation's fitness and objectives are read.
+pub fn pessimistic(
+    f: impl Fn(&Gains) -> Result<f64, Error>,
+    gains: &Gains,
+    cases: &BTreeMap<String, SteadyCase>,
+) -> Result<f64, Error> {
     let uncertain: Vec<(Case, f64)> = gains
         .iter()
         .filter_map(|(c, _)| {
@@ -369,7 +381,7 @@ pub fn fitness_value(
             (info.status == "aperiodic").then_some((c, info.error.unwrap_or(0.0)))
         })
         .collect();
-    let mut worst = fitness::value(kind, gains, gap)?;
+    let mut worst = f(gains)?;
     if !uncertain.is_empty() {
         // Every corner of the error bars: bit k set moves gain k up.
         for mask in 0u32..(1 << uncertain.len()) {
@@ -378,8 +390,8 @@ pub fn fitness_value(
                 let v = gains.get(*c).unwrap_or(0.0);
                 g.insert(*c, if mask & (1 << k) != 0 { v + e } else { (v - e).max(0.0) });
             }
-            if let Ok(f) = fitness::value(kind, &g, gap) {
-                worst = worst.min(f);
+            if let Ok(v) = f(&g) {
+                worst = worst.min(v);
             }
         }
     }

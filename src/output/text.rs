@@ -180,7 +180,11 @@ pub fn evolution(summary: &EvolveSummary, out: &Path) -> String {
         if !r.front.is_empty() {
             let _ = writeln!(t, "  Pareto front ({}): {} designs", summary.objectives.join(", "), r.front.len());
             for p in &r.front {
-                let v: Vec<String> = p.objectives.iter().map(|v| format!("{v:.4}")).collect();
+                let v: Vec<String> = p
+                    .objectives
+                    .iter()
+                    .map(|&v| if v == f64::MIN { "unscored".to_string() } else { format!("{v:.4}") })
+                    .collect();
                 let _ = writeln!(t, "    {}  {}", v.join("  "), p.genome);
             }
         }

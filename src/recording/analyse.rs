@@ -230,6 +230,8 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
         estimator: opts.estimator.unwrap_or(sig.estimator).name().to_string(),
         gains,
         fitness: FitnessValue { name: e.fitness_name.clone(), value },
+        objectives: Vec::new(),
+        objective_error: None,
         band_gap: gap,
         eigenfrequencies: rec.modes.as_ref().map(|m| m.frequencies.clone()),
         relaxed: Positions { x: p.x.clone(), y: p.y.clone() },

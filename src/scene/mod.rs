@@ -734,6 +734,11 @@ impl Fitness {
         if self.objectives.is_empty() {
             return vec![objective::Objective::kind(self.kind)];
         }
+        self.listed_objectives()
+    }
+
+    /// The objectives the scene lists (none when it lists none).
+    pub fn listed_objectives(&self) -> Vec<objective::Objective> {
         self.objectives.iter().filter_map(|t| objective::Objective::parse(t).ok()).collect()
     }
 
@@ -777,7 +782,7 @@ impl Default for Search {
 }
 
 /// The presets embedded in the binary: (name, TOML).
-pub const PRESETS: [(&str, &str); 9] = [
+pub const PRESETS: [(&str, &str); 10] = [
     ("and-mass", include_str!("presets/and-mass.toml")),
     ("and-stiffness", include_str!("presets/and-stiffness.toml")),
     ("xor-mass", include_str!("presets/xor-mass.toml")),
@@ -787,6 +792,7 @@ pub const PRESETS: [(&str, &str); 9] = [
     ("xor-mass-steady", include_str!("presets/xor-mass-steady.toml")),
     ("and-stiffness-steady", include_str!("presets/and-stiffness-steady.toml")),
     ("xor-stiffness-steady", include_str!("presets/xor-stiffness-steady.toml")),
+    ("and-mass-steady-pareto", include_str!("presets/and-mass-steady-pareto.toml")),
 ];
 
 /// The largest scene file read (a scene is a few kilobytes).

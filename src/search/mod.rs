@@ -36,6 +36,12 @@ pub struct Record {
     pub gains: Gains,
     /// Band gap, when computed.
     pub band_gap: Option<BandGap>,
+    /// The scene's objectives, when it lists them ([`Evaluation::objectives`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub objectives: Vec<f64>,
+    /// Why an objective could not be computed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub objective_error: Option<String>,
     /// Why the evaluation failed, if it did.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub failed: Option<String>,
@@ -49,6 +55,8 @@ impl Record {
                 fitness: e.fitness.value,
                 gains: e.gains,
                 band_gap: e.band_gap,
+                objectives: e.objectives,
+                objective_error: e.objective_error,
                 failed: None,
             },
             Err(err) => Record {
@@ -56,6 +64,8 @@ impl Record {
                 fitness: 0.0,
                 gains: Gains::new(),
                 band_gap: None,
+                objectives: Vec::new(),
+                objective_error: None,
                 failed: Some(err.to_string()),
             },
         }
@@ -206,6 +216,8 @@ pub fn summarize(scene: &str, fitness: &str, seed: u64, records: &[Record], seco
         fitness: 0.0,
         gains: Gains::new(),
         band_gap: None,
+        objectives: Vec::new(),
+        objective_error: None,
         failed: None,
     });
     RandomSummary {
@@ -455,6 +467,18 @@ pub struct GenerationLog {
     /// In a multi-objective search, the population's Pareto front.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub front: Vec<FrontPoint>,
+    /// In a multi-objective search, the new evaluations whose objectives
+    /// could not be computed (they rank last), and the first one's genome
+    /// and reason.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub unscored: usize,
+    /// See `unscored`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unscored_example: Option<String>,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 /// Everything needed to continue a replicate exactly (`checkpoint.json`).
@@ -709,6 +733,9 @@ pub struct Evolution<'a, A: Algorithm> {
     algo: A,
     /// The scene's objectives, when the algorithm ranks by them.
     objectives: Vec<Objective>,
+    /// The last generation's new evaluations whose objectives could not be
+    /// computed, and the first one's reason.
+    unscored: (usize, Option<String>),
     cache: HashMap<String, Record>,
     /// Genomes in the order they were first evaluated.
     order: Vec<String>,
@@ -718,7 +745,7 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
     /// A search loop over an evaluator with an algorithm.
     pub fn new(ev: &'a Evaluator, algo: A) -> Self {
         let objectives = if algo.multi_objective() { ev.scene().fitness.objectives() } else { Vec::new() };
-        Evolution { ev, algo, objectives, cache: HashMap::new(), order: Vec::new() }
+        Evolution { ev, algo, objectives, unscored: (0, None), cache: HashMap::new(), order: Vec::new() }
     }
 
     /// Evaluate the members without a fitness, through the cache. Returns
@@ -741,22 +768,36 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
             self.order.push(r.genome.clone());
             self.cache.insert(r.genome.clone(), r);
         }
+        self.unscored = (0, None);
         for m in members.iter_mut() {
             let rec = &self.cache[&m.genome];
             m.fitness = rec.fitness;
-            m.objectives = self.objective_values(rec);
+            let (values, why) = self.objective_values(rec);
+            m.objectives = values;
+            if let Some(why) = why.filter(|_| todo.contains(&m.genome)) {
+                self.unscored.0 += 1;
+                self.unscored.1.get_or_insert(why);
+            }
         }
         (todo.len(), hits, failures)
     }
 
-    /// A record's objectives: the lowest number for each when the
-    /// evaluation failed or an objective cannot be computed from it.
-    fn objective_values(&self, rec: &Record) -> Vec<f64> {
-        let values: Option<Vec<f64>> = match rec.failed {
-            Some(_) => None,
-            None => self.objectives.iter().map(|o| o.value(&rec.gains, rec.band_gap).ok()).collect(),
-        };
-        values.unwrap_or_else(|| vec![f64::MIN; self.objectives.len()])
+    /// A record's objectives, as its evaluation computed them (or its
+    /// fitness, when the scene lists none): the lowest number for each when
+    /// the evaluation failed or an objective cannot be computed (then with
+    /// why, for the latter).
+    fn objective_values(&self, rec: &Record) -> (Vec<f64>, Option<String>) {
+        let n = self.objectives.len();
+        if rec.failed.is_some() {
+            (vec![f64::MIN; n], None)
+        } else if rec.objectives.len() == n {
+            (rec.objectives.clone(), None)
+        } else if self.ev.scene().fitness.objectives.is_empty() {
+            (vec![rec.fitness], None)
+        } else {
+            let why = rec.objective_error.clone().unwrap_or_else(|| "no objectives recorded".into());
+            (vec![f64::MIN; n], Some(format!("{}: {why}", rec.genome)))
+        }
     }
 
     fn log(&self, generation: usize, pop: &[Member], counts: (usize, usize, usize)) -> GenerationLog {
@@ -773,6 +814,8 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
             cache_hits: counts.1,
             failures: counts.2,
             front: if self.algo.multi_objective() { pareto_front(pop) } else { Vec::new() },
+            unscored: self.unscored.0,
+            unscored_example: self.unscored.1.clone(),
         }
     }
 

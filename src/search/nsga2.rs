@@ -227,12 +227,12 @@ mod tests {
     #[test]
     fn nsga2_finds_the_whole_front_of_a_known_two_objective_problem() {
         let mut scene = Scene::load("and-mass").unwrap().scene;
-        scene.lattice.rows = 3;
-        scene.lattice.columns = 4;
-        scene.ports.output = 9;
+        scene.lattice.rows = 4;
+        scene.lattice.columns = 5;
+        scene.ports.output = 17;
         scene.genome.example = None;
-        let n = 12;
-        let algo = Nsga2::new(24, 1.0 / n as f64);
+        let n = 20;
+        let algo = Nsga2::new(30, 1.0 / n as f64);
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let mut next_id = 0;
         let score = |ms: &mut Vec<Member>| {

@@ -11,11 +11,19 @@ pub struct Bars {
     bar: Option<(String, indicatif::ProgressBar)>,
     started: std::time::Instant,
     evaluations: usize,
+    /// Whether designs whose objectives cannot be computed were reported.
+    warned_unscored: bool,
 }
 
 impl Bars {
     pub fn new() -> Bars {
-        Bars { multi: indicatif::MultiProgress::new(), bar: None, started: std::time::Instant::now(), evaluations: 0 }
+        Bars {
+            multi: indicatif::MultiProgress::new(),
+            bar: None,
+            started: std::time::Instant::now(),
+            evaluations: 0,
+            warned_unscored: false,
+        }
     }
 
     fn bar(&mut self, key: String, len: usize, template: &str) -> &indicatif::ProgressBar {
@@ -58,6 +66,16 @@ impl Observer for Bars {
         b.set_prefix(replicate.to_string());
         b.set_position(log.generation as u64 + 1);
         b.set_message(format!("best {:.4} | {:.0} evals/s", log.best_fitness, rate));
+        if let (Some(why), false) = (&log.unscored_example, self.warned_unscored) {
+            self.warned_unscored = true;
+            self.multi.suspend(|| {
+                eprintln!(
+                    "replicate {replicate}, generation {}: {} design(s) whose objectives cannot be computed rank \
+                     last (first: {why})",
+                    log.generation, log.unscored
+                )
+            });
+        }
     }
 }
 
