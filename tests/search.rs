@@ -438,3 +438,24 @@ fn objectives_in_steady_state_are_read_by_the_fitnesss_pessimistic_rule() {
     let e = ev.evaluate(&g, grainlogic::evaluate::Options::default()).unwrap();
     assert_eq!(e.objectives, vec![e.fitness.value, e.gains.get(grainlogic::scene::Case::C11).unwrap()]);
 }
+
+#[test]
+fn afpo_on_a_scene_with_objectives_ignores_them() {
+    // AFPO ranks by the fitness alone: its members carry no objectives and
+    // its logs no front, whatever objectives the scene lists.
+    let base = Scratch::absent("afpo-objectives-scene");
+    let scene = pareto_scene(&base);
+    let out = Scratch::absent("afpo-objectives");
+    let mut args = evolve_args(&out);
+    args[2] = scene;
+    args[6] = "3".into();
+    let st = Command::new(bin()).args(&args).output().unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let log = std::fs::read_to_string(out.join("replicate-0/log.jsonl")).unwrap();
+    assert!(!log.contains("front") && !log.contains("unscored"), "{log}");
+    let pop = std::fs::read_to_string(out.join("replicate-0/population.json")).unwrap();
+    assert!(!pop.contains("objectives"), "{pop}");
+    // The records keep the objectives the evaluator computed.
+    let evals = std::fs::read_to_string(out.join("replicate-0/evaluations.jsonl")).unwrap();
+    assert!(evals.lines().all(|l| l.contains("\"objectives\":[")), "{evals}");
+}

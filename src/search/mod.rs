@@ -788,7 +788,9 @@ impl<'a, A: Algorithm> Evolution<'a, A> {
     /// why, for the latter).
     fn objective_values(&self, rec: &Record) -> (Vec<f64>, Option<String>) {
         let n = self.objectives.len();
-        if rec.failed.is_some() {
+        if !self.algo.multi_objective() {
+            (Vec::new(), None)
+        } else if rec.failed.is_some() {
             (vec![f64::MIN; n], None)
         } else if rec.objectives.len() == n {
             (rec.objectives.clone(), None)
