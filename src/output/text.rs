@@ -41,6 +41,13 @@ pub fn evaluation(e: &Evaluation) -> String {
         }
     }
     let _ = writeln!(s, "fitness   {} = {:.9}", e.fitness.name, e.fitness.value);
+    if !e.objectives.is_empty() {
+        let v: Vec<String> = e.objectives.iter().map(|v| format!("{v:.9}")).collect();
+        let _ = writeln!(s, "objective {} (fitness.objectives, in order)", v.join(", "));
+    }
+    if let Some(why) = &e.objective_error {
+        let _ = writeln!(s, "objective cannot be computed: {why}");
+    }
     if let Some(b) = &e.band_gap {
         let _ = writeln!(s, "band gap  {:.9} (from {:.6} to {:.6})", b.width, b.low, b.high);
     }
