@@ -403,6 +403,7 @@ fn an_objective_the_scene_cannot_compute_is_refused_with_its_key() {
         ("[\"and-ness\", \"G12\"]", "unknown name \"G12\""),
         ("[\"gain(\\\"11\\\", 7)\"]", "unknown function \"gain\""),
         ("[\"(G11\"]", "syntax error"),
+        ("[\"G11\", \"periodic\"]", "only the estimator \"steady\" measures"),
     ] {
         let t = text.replace("kind = \"and-ness\"", &format!("kind = \"and-ness\"\nobjectives = {objectives}"));
         let e = Scene::from_toml(&t, "test.toml").unwrap_err().to_string();
@@ -420,12 +421,17 @@ fn objectives_in_steady_state_are_read_by_the_fitnesss_pessimistic_rule() {
     // Two of this design's cases are aperiodic (checked below): its
     // AND-ness objective must be its fitness, and its G11 objective the low
     // end of G11's error bar, so that noise wins neither.
-    let ev = grainlogic::Evaluator::new(Scene::load("and-mass-steady-pareto").unwrap());
+    let mut s = Scene::load("and-mass-steady-pareto").unwrap();
+    s.scene.fitness.objectives.push("periodic".into());
+    let ev = grainlogic::Evaluator::new(s);
     let g = ev.genome("011111011111001110011110110101").unwrap();
     let e = ev.evaluate(&g, grainlogic::evaluate::Options::default()).unwrap();
     let steady = e.steady.as_ref().unwrap();
     assert_eq!(steady["11"].status, "aperiodic");
-    assert_eq!(e.objectives.len(), 2);
+    assert_eq!(e.objectives.len(), 3);
+    let periodic = steady.values().filter(|c| c.status == "periodic").count();
+    assert!(periodic < 3);
+    assert_eq!(e.objectives[2], periodic as f64, "the periodic cases, counted");
     assert_eq!(e.objectives[0], e.fitness.value);
     let g11 = e.gains.get(grainlogic::scene::Case::C11).unwrap();
     let err = steady["11"].error.unwrap();

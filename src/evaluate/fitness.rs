@@ -61,9 +61,10 @@ pub fn value(kind: FitnessKind, gains: &Gains, gap: Option<BandGap>) -> Result<f
     }
 }
 
-/// The values of [`crate::scene::objective::EXPRESSION_NAMES`] for a set of gains and a band gap (a
-/// missing one is NaN).
-pub fn expression_values(gains: &Gains, gap: Option<BandGap>) -> [(&'static str, f64); 6] {
+/// The values of [`crate::scene::objective::EXPRESSION_NAMES`] for a set
+/// of gains, a band gap and, in steady state, the number of periodic cases
+/// (a missing one is NaN).
+pub fn expression_values(gains: &Gains, gap: Option<BandGap>, periodic: Option<usize>) -> [(&'static str, f64); 7] {
     let g = |c: Case| gains.get(c).unwrap_or(f64::NAN);
     [
         ("G11", g(Case::C11)),
@@ -72,20 +73,22 @@ pub fn expression_values(gains: &Gains, gap: Option<BandGap>) -> [(&'static str,
         ("band_gap", gap.map_or(f64::NAN, |b| b.width)),
         ("gap_low", gap.map_or(f64::NAN, |b| b.low)),
         ("gap_high", gap.map_or(f64::NAN, |b| b.high)),
+        ("periodic", periodic.map_or(f64::NAN, |n| n as f64)),
     ]
 }
 
 impl Objective {
-    /// Its value for a set of gains and a band gap: an error, never NaN or
-    /// an infinity, when it cannot be computed.
-    pub fn value(&self, gains: &Gains, gap: Option<BandGap>) -> Result<f64, Error> {
+    /// Its value for a set of gains, a band gap and, in steady state, the
+    /// number of periodic cases: an error, never NaN or an infinity, when it
+    /// cannot be computed.
+    pub fn value(&self, gains: &Gains, gap: Option<BandGap>, periodic: Option<usize>) -> Result<f64, Error> {
         use evalexpr::{ContextWithMutableVariables, HashMapContext, Value};
         let tree = match &self.form {
             ObjectiveForm::Kind(k) => return value(*k, gains, gap),
             ObjectiveForm::Expression(t) => t,
         };
         let mut ctx = HashMapContext::<evalexpr::DefaultNumericTypes>::new();
-        for (k, v) in expression_values(gains, gap) {
+        for (k, v) in expression_values(gains, gap, periodic) {
             ctx.set_value(k.into(), Value::Float(v)).expect("settable");
         }
         let bad = |m: String| Error::Numerical { context: format!("the objective {:?}", self.text()), message: m };

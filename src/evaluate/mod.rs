@@ -374,10 +374,11 @@ impl Evaluator {
         // steady state, the pessimistic end of an aperiodic case's bar).
         let mut objectives = Vec::new();
         let mut objective_error = None;
+        let periodic = steady.as_ref().map(|c| c.values().filter(|c| c.status == "periodic").count());
         for o in scene.fitness.listed_objectives() {
             let v = match &steady {
-                Some(cases) => steady::pessimistic(|g| o.value(g, gap), &gains, cases),
-                None => o.value(&gains, gap),
+                Some(cases) => steady::pessimistic(|g| o.value(g, gap, periodic), &gains, cases),
+                None => o.value(&gains, gap, None),
             };
             match v {
                 Ok(v) => objectives.push(v),

@@ -40,7 +40,7 @@ impl FitnessExpr {
         use evalexpr::{ContextWithMutableFunctions, ContextWithMutableVariables, Function, HashMapContext, Value};
         let sig = Arc::new(Signals::of(rec)?);
         let mut ctx = HashMapContext::<evalexpr::DefaultNumericTypes>::new();
-        for (k, v) in crate::evaluate::fitness::expression_values(&base.gains, base.band_gap) {
+        for (k, v) in crate::evaluate::fitness::expression_values(&base.gains, base.band_gap, None) {
             ctx.set_value(k.into(), Value::Float(v)).expect("settable");
         }
         let s = sig.clone();
@@ -75,7 +75,7 @@ impl FitnessExpr {
         // such as band_gap without modes, reads as NaN).
         if !v.is_finite() {
             return Err(Error::Invalid(format!(
-                "{}: --fitness {:?} gives {v}, not a finite number (band_gap, gap_low and gap_high are NaN in a recording without modes)",
+                "{}: --fitness {:?} gives {v}, not a finite number (band_gap, gap_low and gap_high are NaN in a recording without modes, periodic in every recording)",
                 rec.path.display(),
                 self.text
             )));

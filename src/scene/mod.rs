@@ -713,7 +713,8 @@ pub struct Fitness {
     /// The objectives of a multi-objective search (`evolve --algorithm
     /// nsga2`), each maximised: a built-in fitness by name ("and-ness",
     /// "xor-ness", "band-gap", "g11") or an expression over G11, G10, G01,
-    /// band_gap, gap_low and gap_high (the language of `rescore`, without
+    /// band_gap, gap_low, gap_high and, in steady state, periodic (the
+    /// number of cases that settle on a periodic orbit) (the language of `rescore`, without
     /// `gain(case, omega)`), as `["and-ness", "G11"]`. The cases and modes
     /// they read are simulated. Default: empty, meaning `kind` alone.
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -1064,9 +1065,19 @@ impl Scene {
                     ),
                 ));
             }
-            objective::Objective::parse(text).map_err(|e| {
+            let o = objective::Objective::parse(text).map_err(|e| {
                 InvalidValue::new("fitness.objectives", format!("`fitness.objectives[{k}]` = {text:?}: {e}"))
             })?;
+            if o.reads_periodic() && self.measurement.estimator != Estimator::Steady {
+                return Err(InvalidValue::new(
+                    "fitness.objectives",
+                    format!(
+                        "`fitness.objectives[{k}]` = {text:?} reads `periodic`, which only the estimator \"steady\" \
+                         measures (this scene's is \"{}\")",
+                        self.measurement.estimator.name()
+                    ),
+                ));
+            }
         }
         if self.search.population < 2 {
             return Err(InvalidValue::new(

@@ -5,9 +5,11 @@
 
 use crate::scene::{Case, FitnessKind, Named};
 
-/// The names a fitness expression may read: the gains, and the band gap's
-/// width and edges.
-pub const EXPRESSION_NAMES: [&str; 6] = ["G11", "G10", "G01", "band_gap", "gap_low", "gap_high"];
+/// The names a fitness expression may read: the gains, the band gap's
+/// width and edges, and, in steady state, the number of simulated cases
+/// whose response is a periodic orbit (`periodic`; an objective such as
+/// `"periodic"` favours designs whose every case settles).
+pub const EXPRESSION_NAMES: [&str; 7] = ["G11", "G10", "G01", "band_gap", "gap_low", "gap_high", "periodic"];
 
 /// Parse a fitness expression over [`EXPRESSION_NAMES`], the `math::`
 /// functions, `min`, `max`, `floor`, `ceil`, `round`, `if`, and the
@@ -81,6 +83,14 @@ impl Objective {
                 let names: Vec<&str> = t.iter_read_variable_identifiers().collect();
                 Case::ALL.into_iter().filter(|c| names.contains(&c.gain_key())).collect()
             }
+        }
+    }
+
+    /// Whether it reads `periodic`, which only the steady estimator measures.
+    pub fn reads_periodic(&self) -> bool {
+        match &self.form {
+            ObjectiveForm::Kind(_) => false,
+            ObjectiveForm::Expression(t) => t.iter_read_variable_identifiers().any(|v| v == "periodic"),
         }
     }
 
