@@ -81,6 +81,8 @@ pub struct Evaluator {
     /// The inputs' amplitudes where they do not depend on the genome (see
     /// `Evaluator::input_amplitudes`).
     inputs: OnceLock<[f64; 2]>,
+    /// The objectives the scene lists, parsed once.
+    objectives: Vec<crate::scene::objective::Objective>,
     relaxations: AtomicUsize,
     eigensolves: AtomicUsize,
 }
@@ -89,6 +91,7 @@ impl Evaluator {
     /// An evaluator for a loaded scene.
     pub fn new(loaded: LoadedScene) -> Evaluator {
         Evaluator {
+            objectives: loaded.scene.fitness.listed_objectives(),
             loaded,
             shared: OnceLock::new(),
             drive: OnceLock::new(),
@@ -209,7 +212,8 @@ impl Evaluator {
         }
         sys.set_anchors(&relaxed.x, &relaxed.y);
 
-        let want_modes = modes_asked || scene.fitness.reads_modes();
+        let want_modes =
+            modes_asked || scene.fitness.kind.reads_modes() || self.objectives.iter().any(|o| o.reads_modes());
         let mode_effects = scene.mode_effects();
         let mut modes = None;
         if want_modes {
@@ -375,7 +379,7 @@ impl Evaluator {
         let mut objectives = Vec::new();
         let mut objective_error = None;
         let periodic = steady.as_ref().map(|c| c.values().filter(|c| c.status == "periodic").count());
-        for o in scene.fitness.listed_objectives() {
+        for o in &self.objectives {
             let v = match &steady {
                 Some(cases) => steady::pessimistic(|g| o.value(g, gap, periodic), &gains, cases),
                 None => o.value(&gains, gap, None),

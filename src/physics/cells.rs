@@ -68,20 +68,7 @@ pub fn close_pairs(x: &[f64], y: &[f64], b: &Boundary, cutoff: f64, mut f: impl 
         order[fill[c]] = i;
         fill[c] += 1;
     }
-    let xs: &[isize] = if nx == 1 {
-        &[0]
-    } else if nx == 2 {
-        &[0, 1]
-    } else {
-        &[-1, 0, 1]
-    };
-    let ys: &[isize] = if ny == 1 {
-        &[0]
-    } else if ny == 2 {
-        &[0, 1]
-    } else {
-        &[-1, 0, 1]
-    };
+    let (xs, ys) = (offsets(nx), offsets(ny));
     for (i, &(cx, cy)) in at.iter().enumerate() {
         for &dy in ys {
             let Some(ny_) = neighbour(cy, dy, ny, false) else { continue };
@@ -95,6 +82,16 @@ pub fn close_pairs(x: &[f64], y: &[f64], b: &Boundary, cutoff: f64, mut f: impl 
                 }
             }
         }
+    }
+}
+
+/// The offsets to a cell's neighbours along an axis of `cells` cells:
+/// itself alone, the other one of two, or both sides.
+fn offsets(cells: usize) -> &'static [isize] {
+    match cells {
+        1 => &[0],
+        2 => &[0, 1],
+        _ => &[-1, 0, 1],
     }
 }
 
