@@ -4,8 +4,10 @@
 //!
 //! [`effects`] holds each effect's energy, force and Hessian once;
 //! [`system`] builds the disks and the box and sums the effects over them
-//! (the energy and forces over all pairs: the reference; the Hessian over the pairs a cell list finds close); the force loop (`kernel.rs`) and its vector
-//! arithmetic (`simd.rs`), with the contact search's cell list (`cells.rs`), run the same definitions fast for the integrator
+//! (the energy and forces over all pairs, the reference; the Hessian over
+//! the pairs a cell list finds close); the force loop (`kernel.rs`) and its
+//! vector arithmetic (`simd.rs`), with the contact search's cell list
+//! (`cells.rs`), run the same definitions fast for the integrator
 //! ([`dynamics`]) and the relaxers ([`relax`]); [`modes`] solves the
 //! Hessian's eigenproblem.
 
