@@ -12,7 +12,7 @@ fn run_config(dt: f64, steps: usize, scheme: Scheme) -> RunConfig {
         steps,
         scheme,
         neighbor_list: NeighborList::Exact,
-        omega: 7.0,
+        waveform: grainlogic::physics::dynamics::Waveform::single(7.0),
         inputs: [0, 1],
         output: 2,
         direction: Direction::X,
@@ -185,7 +185,7 @@ fn a_precomputed_drive_table_changes_nothing() {
     let amps = [[0.01, 0.01], [0.01, 0.0], [0.0, 0.01], [0.01, 0.01]];
     let labels = ["11", "10", "01", "11"];
     let plain = dynamics::run::<4>(&sys, &x0, &y0, &cfg, amps, labels, None).unwrap();
-    cfg.drive = Some(dynamics::drive_table(cfg.omega, cfg.dt, cfg.steps));
+    cfg.drive = Some(dynamics::drive_table(&cfg.waveform, cfg.dt, cfg.steps));
     let tabled = dynamics::run::<4>(&sys, &x0, &y0, &cfg, amps, labels, None).unwrap();
     for (a, b) in plain.lanes.iter().zip(&tabled.lanes) {
         assert!(a.output.iter().zip(&b.output).all(|(u, v)| u.to_bits() == v.to_bits()));
@@ -193,7 +193,7 @@ fn a_precomputed_drive_table_changes_nothing() {
     assert_eq!(plain.final_states, tabled.final_states);
     // And the run reads the table: a table of another drive moves the disks
     // differently.
-    cfg.drive = Some(dynamics::drive_table(cfg.omega * 1.5, cfg.dt, cfg.steps));
+    cfg.drive = Some(dynamics::drive_table(&dynamics::Waveform::single(cfg.waveform.omega() * 1.5), cfg.dt, cfg.steps));
     let other = dynamics::run::<4>(&sys, &x0, &y0, &cfg, amps, labels, None).unwrap();
     assert_ne!(other.lanes[0].output, plain.lanes[0].output);
 }

@@ -268,6 +268,43 @@ fn a_third_party_reader_decodes_a_fresh_recording() {
 }
 
 #[test]
+fn a_recording_of_a_superposed_drive_analyses_to_the_gains_at_each_frequency() {
+    let d = Scratch::new("rec-two-frequencies");
+    let mut scene = Scene::load("and-mass").unwrap().scene;
+    scene.drive.more = vec![grainlogic::scene::Component { omega: 10.5, amplitude: 0.005 }];
+    scene.measurement.estimator = grainlogic::scene::Estimator::LockIn;
+    let file = d.join("two.toml");
+    std::fs::write(&file, scene.to_toml()).unwrap();
+    let path = d.join("two.mcap");
+    let live = record(file.to_str().unwrap(), None, &path, 1);
+    assert_eq!(live.frequencies.len(), 2);
+    let rec = Recording::read(&path).unwrap();
+    let e = rec.evaluation.as_ref().unwrap();
+    assert_eq!((e.drive_omegas.clone(), e.drive_amplitudes.clone()), (vec![7.0, 10.5], vec![0.01, 0.005]));
+    // The recorded drive is the superposition, as the run set it.
+    let x0 = rec.packing.as_ref().unwrap().x[scene.ports.inputs[0]];
+    for n in [0, 1, 777, 9999] {
+        let t = n as f64;
+        let want = x0 + 0.01 * (((7.0 * live.dt) * t).sin() + 0.5 * ((10.5 * live.dt) * t).sin());
+        let got = rec.inputs["10"][0][n];
+        assert!((got - want).abs() < 1e-15, "step {n}: drive {got}, superposition {want}");
+    }
+    // The analyser, from the file alone, gives the live gains at each frequency.
+    let a = analyse(&rec, AnalyseOptions::default()).unwrap();
+    assert_eq!(a.frequencies.len(), 2);
+    for (x, y) in a.frequencies.iter().zip(&live.frequencies) {
+        assert_eq!(x.omega, y.omega);
+        for (k, g) in y.gains.iter() {
+            assert!((x.gains[k] - g).abs() <= 1e-12 * g.abs(), "omega {} {k:?}: {} vs live {g}", x.omega, x.gains[k]);
+        }
+    }
+    // gain(case, omega) reads the second frequency against its own drive.
+    let g = FitnessExpr::parse("gain(\"10\", 10.5)").unwrap().eval(&rec).unwrap();
+    let want = live.frequencies[1].gains[Case::C10];
+    assert!((g - want).abs() <= 1e-12 * want, "gain(10, 10.5) = {g}, live {want}");
+}
+
+#[test]
 fn rescore_ranks_recordings_by_a_new_expression() {
     let d = Scratch::new("rec-rescore");
     let genomes =

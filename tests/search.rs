@@ -401,7 +401,9 @@ fn an_objective_the_scene_cannot_compute_is_refused_with_its_key() {
     let text = grainlogic::scene::PRESETS.iter().find(|(n, _)| *n == "and-mass").unwrap().1;
     for (objectives, says) in [
         ("[\"and-ness\", \"G12\"]", "unknown name \"G12\""),
-        ("[\"gain(\\\"11\\\", 7)\"]", "unknown function \"gain\""),
+        ("[\"gain(\\\"11\\\", 8)\"]", "omega = 8: not a frequency of the drive"),
+        ("[\"xor@8\"]", "not a frequency of the drive"),
+        ("[\"frobnicate(G11)\"]", "unknown function \"frobnicate\""),
         ("[\"(G11\"]", "syntax error"),
         ("[\"G11\", \"periodic\"]", "only the estimator \"steady\" measures"),
     ] {
@@ -414,6 +416,10 @@ fn an_objective_the_scene_cannot_compute_is_refused_with_its_key() {
     let s = Scene::from_toml(&t, "test.toml").unwrap();
     assert_eq!(s.simulated_cases(), grainlogic::scene::Case::ALL.to_vec());
     assert!(s.fitness.reads_modes());
+    // `gain(case, omega)` at the drive's frequency may read any case.
+    let t = text.replace("kind = \"and-ness\"", "kind = \"g11\"\nobjectives = [\"gain(\\\"10\\\", 7)\"]");
+    let s = Scene::from_toml(&t, "test.toml").unwrap();
+    assert_eq!(s.simulated_cases(), grainlogic::scene::Case::ALL.to_vec());
 }
 
 #[test]

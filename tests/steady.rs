@@ -20,8 +20,14 @@ fn evaluate(scene: Scene, genome: &str) -> grainlogic::Evaluation {
 
 /// The gains of the linearised packing, solved in the frequency domain:
 /// `(K - w^2 M + i w B) U = i K_fi a` for the free disks, `U` the complex
-/// amplitude of `x = Re(U e^{iwt})` under the inputs' `a sin(w t)`.
+/// amplitude of `x = Re(U e^{iwt})` under the inputs' `a sin(w t)`, at the
+/// scene's drive frequency.
 fn linear_gains(scene: &Scene, genome: &str) -> Vec<(Case, f64)> {
+    linear_gains_at(scene, genome, scene.drive.omega)
+}
+
+/// [`linear_gains`] at the angular frequency `w`.
+fn linear_gains_at(scene: &Scene, genome: &str, w: f64) -> Vec<(Case, f64)> {
     let g = Genome::parse(genome, scene).unwrap();
     let mut sys = System::new(scene, &g);
     let r = relax::relax(&sys, &scene.relaxation, System::min_pair_k(scene), scene.integration.neighbor_list);
@@ -30,7 +36,7 @@ fn linear_gains(scene: &Scene, genome: &str) -> Vec<(Case, f64)> {
     let inputs = scene.ports.inputs;
     let free: Vec<usize> = (0..sys.n).filter(|i| !inputs.contains(i)).collect();
     let dofs: Vec<usize> = free.iter().flat_map(|&i| [2 * i, 2 * i + 1]).collect();
-    let (w, b) = (scene.drive.omega, sys.damping().unwrap_or(0.0));
+    let b = sys.damping().unwrap_or(0.0);
     let dir = if scene.ports.direction == Direction::X { 0 } else { 1 };
     let a = DMatrix::<Complex<f64>>::from_fn(dofs.len(), dofs.len(), |r, c| {
         let m = sys.mass[dofs[r] / 2];
@@ -91,13 +97,65 @@ fn at_a_small_drive_the_steady_gains_are_the_linear_response() {
     }
 }
 
+/// A drive of two superposed frequencies (the second of half the first's
+/// amplitude), in the linear limit: each frequency's gain is the
+/// frequency-domain response at that frequency alone, as the responses of
+/// a linear system superpose. The common period is two periods of the
+/// first; each gain is read at its own harmonic of it.
+#[test]
+fn at_a_small_drive_each_frequency_of_a_superposed_drive_gives_its_own_linear_response() {
+    let genome = "101011010110100000010100001111";
+    let mut scene = Scene::load("and-mass-steady").unwrap().scene;
+    scene.integration.tolerance = Some(1e-10);
+    let second = 10.5;
+    let at = |a: f64| {
+        let mut s = scene.clone();
+        s.drive.amplitude = a;
+        s.drive.more = vec![grainlogic::scene::Component { omega: second, amplitude: 0.5 * a }];
+        evaluate(s, genome)
+    };
+    // A drive ten times the single-frequency check's: the gains at 10.5
+    // (in this packing's band gap) are some 1e-4, and an output of
+    // 1e-4 times 1e-5 would be read through the rounding of positions of
+    // order 1.
+    let (small, double) = (at(10.0 * AMPLITUDE), at(20.0 * AMPLITUDE));
+    assert_eq!(small.frequencies.len(), 2);
+    for (j, w) in [scene.drive.omega, second].into_iter().enumerate() {
+        assert_eq!(small.frequencies[j].omega, w);
+        for (case, want) in linear_gains_at(&scene, genome, w) {
+            let info = &small.steady.as_ref().unwrap()[case.label()];
+            assert_eq!(info.status, "periodic", "{case:?}: {info:?}");
+            assert_eq!(info.errors.len(), 2, "an error estimate per frequency: {info:?}");
+            let (g1, g2) =
+                (small.frequencies[j].gains.get(case).unwrap(), double.frequencies[j].gains.get(case).unwrap());
+            // Each gain's own error estimate (the Richardson levels stop at
+            // 32N here, short of the asked 1e-10 relative: some 1e-9 at
+            // omega 7, 1e-7 of the far smaller gains at 10.5, in this
+            // packing's band gap): the limit must agree within 1e-8 plus
+            // what those errors allow it.
+            let err = |e: &grainlogic::Evaluation| e.steady.as_ref().unwrap()[case.label()].errors[j].unwrap();
+            let (e1, e2) = (err(&small), err(&double));
+            assert!(e1 < 1e-6 * g1 && e2 < 1e-6 * g2, "omega {w} {case:?}: error estimates {e1:e}, {e2:e}");
+            let limit = (4.0 * g1 - g2) / 3.0;
+            let allowed = 1e-8 * want + (4.0 * e1 + e2) / 3.0;
+            assert!(
+                (limit - want).abs() < allowed,
+                "omega {w} {case:?}: limit {limit} against linear {want} (allowed {allowed:e}); at A {g1}, 2A {g2}"
+            );
+        }
+    }
+    // The gains of the first frequency are the evaluation's `gains`.
+    assert_eq!(small.gains, small.frequencies[0].gains);
+}
+
 /// The scene with the second-order scheme at exactly `n` steps per period
 /// and no extrapolation: the steady estimator, or a long lock-in run.
 fn at_steps_per_period(preset: &str, genome: &str, n: usize, estimator: Estimator, periods: usize) -> Scene {
     let mut scene = Scene::load(preset).unwrap().scene;
     let g = Genome::parse(genome, &scene).unwrap();
     let d = System::new(&scene, &g).diameter;
-    let period = 2.0 * std::f64::consts::PI / scene.drive.omega;
+    // The drive's period (its components' common period).
+    let period = 2.0 * std::f64::consts::PI / scene.drive.common_period().unwrap().0;
     // A step a hair longer than T/n, so that the steady estimator takes n
     // steps (of T/n) a period.
     scene.integration.dt = TimeStep::Fraction(period / n as f64 / d * (1.0 + 1e-12));
@@ -128,6 +186,39 @@ fn periodic_cases_agree_with_long_brute_force_runs() {
             assert!(rel < 1e-6, "{preset} {case:?}: steady {got}, 1200 periods of brute force {want} ({rel:e})");
         }
         assert!(steady.work.steps * 10 < long.work.steps, "shooting is the cheaper route");
+    }
+}
+
+/// A drive of two superposed frequencies at the preset's amplitude (the
+/// nonlinear response: the two components interact): the steady gains at
+/// each frequency agree with a long run of the same scheme read by a
+/// lock-in at that frequency over whole common periods.
+#[test]
+fn a_superposed_drive_s_periodic_cases_agree_with_long_brute_force_runs() {
+    let (preset, genome) = ("and-xor-mass-steady", "101011010110100000010100001111");
+    // 400 steps per common period (two periods of omega 7).
+    let n = 400;
+    let plain = |estimator, periods| {
+        let mut s = at_steps_per_period(preset, genome, n, estimator, periods);
+        s.fitness.objectives.clear();
+        s
+    };
+    let steady = evaluate(plain(Estimator::Steady, 1), genome);
+    let long = evaluate(plain(Estimator::LockIn, 600), genome);
+    assert_eq!(long.frequencies.len(), 2);
+    for (s, l) in steady.frequencies.iter().zip(&long.frequencies) {
+        assert_eq!(s.omega, l.omega);
+        for (case, want) in l.gains.iter() {
+            let info = &steady.steady.as_ref().unwrap()[case.label()];
+            assert_eq!(info.status, "periodic", "{case:?}: {info:?}");
+            let got = s.gains.get(case).unwrap();
+            let rel = ((got - want) / want).abs();
+            assert!(
+                rel < 1e-6,
+                "omega {} {case:?}: steady {got}, 600 periods of brute force {want} ({rel:e})",
+                s.omega
+            );
+        }
     }
 }
 

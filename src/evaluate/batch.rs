@@ -109,11 +109,11 @@ impl Evaluator {
                 Some(lanes) => {
                     s.work.cases += s.cases.len();
                     s.work.steps += s.cases.len() * s.cfg.steps;
-                    self.measure(&s.relaxed, &s.cfg, &s.cases, &s.est, &lanes).and_then(|(gains, extremes)| {
+                    self.measure(&s.relaxed, &s.cfg, &s.cases, &s.est, &lanes).and_then(|(spectrum, extremes)| {
                         self.conclude(
                             g,
                             s,
-                            Simulated { gains, steady: None, extremes, twin: None, adaptive: None, traces: None },
+                            Simulated { spectrum, steady: None, extremes, twin: None, adaptive: None, traces: None },
                         )
                     })
                 }

@@ -1,7 +1,7 @@
 //! Built-in fitness functions. Higher is better.
 
 use crate::error::Error;
-use crate::evaluate::gains::Gains;
+use crate::evaluate::gains::{at_frequency, AtFrequency, Gains};
 use crate::physics::modes::BandGap;
 use crate::scene::objective::{Objective, ObjectiveForm};
 use crate::scene::{Case, FitnessKind, Named};
@@ -77,21 +77,61 @@ pub fn expression_values(gains: &Gains, gap: Option<BandGap>, periodic: Option<u
     ]
 }
 
+/// A gate's fitness: the mean gain of the cases whose output it wants
+/// loud over the mean gain of those it wants quiet, computed as
+/// `n_quiet * sum(loud) / (n_loud * sum(quiet))`, which for the tables of
+/// AND (100) and XOR (011) is [`and_ness`] and [`xor_ness`] bit for bit.
+pub fn gate_ness(table: [bool; 3], gains: &Gains) -> Result<f64, Error> {
+    let (mut loud, mut quiet) = (None::<f64>, None::<f64>);
+    let (mut n_loud, mut n_quiet) = (0.0, 0.0);
+    for (c, wanted) in Case::ALL.into_iter().zip(table) {
+        let g = gains.require(c)?;
+        let (sum, n) = if wanted { (&mut loud, &mut n_loud) } else { (&mut quiet, &mut n_quiet) };
+        *sum = Some(sum.map_or(g, |s| s + g));
+        *n += 1.0;
+    }
+    Ok(safe_ratio(n_quiet * loud.unwrap_or(0.0), n_loud * quiet.unwrap_or(0.0)))
+}
+
 impl Objective {
-    /// Its value for a set of gains, a band gap and, in steady state, the
-    /// number of periodic cases: an error, never NaN or an infinity, when it
-    /// cannot be computed.
-    pub fn value(&self, gains: &Gains, gap: Option<BandGap>, periodic: Option<usize>) -> Result<f64, Error> {
-        use evalexpr::{ContextWithMutableVariables, HashMapContext, Value};
+    /// Its value for the gains at each of the drive's frequencies (the
+    /// first is the drive's first component, which the built-in fitnesses
+    /// and the names G11, G10, G01 read), a band gap and, in steady state,
+    /// the number of periodic cases: an error, never NaN or an infinity,
+    /// when it cannot be computed.
+    pub fn value(&self, spectrum: &[AtFrequency], gap: Option<BandGap>, periodic: Option<usize>) -> Result<f64, Error> {
+        use evalexpr::{ContextWithMutableFunctions, ContextWithMutableVariables, Function, HashMapContext, Value};
+        let first = spectrum.first().map(|a| a.gains).unwrap_or_default();
+        let bad = |m: String| Error::Numerical { context: format!("the objective {:?}", self.text()), message: m };
         let tree = match &self.form {
-            ObjectiveForm::Kind(k) => return value(*k, gains, gap),
+            ObjectiveForm::Kind(k) => return value(*k, &first, gap),
+            ObjectiveForm::Gate { omega, table } => {
+                let g = at_frequency(spectrum, *omega).ok_or_else(|| bad(not_a_drive_frequency(*omega, spectrum)))?;
+                let v = gate_ness(*table, g)?;
+                return if v.is_finite() { Ok(v) } else { Err(bad(format!("gives {v}, not a finite number"))) };
+            }
             ObjectiveForm::Expression(t) => t,
         };
         let mut ctx = HashMapContext::<evalexpr::DefaultNumericTypes>::new();
-        for (k, v) in expression_values(gains, gap, periodic) {
+        for (k, v) in expression_values(&first, gap, periodic) {
             ctx.set_value(k.into(), Value::Float(v)).expect("settable");
         }
-        let bad = |m: String| Error::Numerical { context: format!("the objective {:?}", self.text()), message: m };
+        let spectrum = spectrum.to_vec();
+        ctx.set_function(
+            "gain".into(),
+            Function::new(move |arg: &Value<evalexpr::DefaultNumericTypes>| {
+                let (case, w) = gain_arguments(arg)?;
+                let g = at_frequency(&spectrum, w)
+                    .ok_or_else(|| evalexpr::EvalexprError::CustomMessage(not_a_drive_frequency(w, &spectrum)))?;
+                let c = Case::from_label(&case).ok_or_else(|| {
+                    evalexpr::EvalexprError::CustomMessage(format!(
+                        "{GAIN_CALL_ERROR} case {case:?}: the cases are 11, 10, 01"
+                    ))
+                })?;
+                Ok(Value::Float(g.get(c).unwrap_or(f64::NAN)))
+            }),
+        )
+        .expect("settable");
         let v = tree.eval_with_context(&ctx).map_err(|e| bad(e.to_string()))?;
         let v = v.as_number().map_err(|e| bad(format!("not a number: {e}")))?;
         if v.is_finite() {
@@ -99,5 +139,83 @@ impl Objective {
         } else {
             Err(bad(format!("gives {v}, not a finite number")))
         }
+    }
+}
+
+/// The words that begin an error of a `gain(case, omega)` call that names
+/// no case or no frequency of the drive.
+pub const GAIN_CALL_ERROR: &str = "gain: cannot read";
+
+/// Why `omega` cannot be read: it is none of the drive's frequencies.
+pub fn not_a_drive_frequency(omega: f64, spectrum: &[AtFrequency]) -> String {
+    let list: Vec<String> = spectrum.iter().map(|a| crate::io::number(a.omega)).collect();
+    format!(
+        "{GAIN_CALL_ERROR} omega = {}: not a frequency of the drive (its frequencies: {})",
+        crate::io::number(omega),
+        list.join(", ")
+    )
+}
+
+/// The arguments of `gain(case, omega)`: the case as "11" (or the number
+/// 11, 10 or 1) and the frequency.
+pub fn gain_arguments(
+    arg: &evalexpr::Value<evalexpr::DefaultNumericTypes>,
+) -> Result<(String, f64), evalexpr::EvalexprError> {
+    use evalexpr::Value;
+    let t = arg.as_fixed_len_tuple(2)?;
+    let case = match &t[0] {
+        Value::String(s) => s.clone(),
+        Value::Int(i) => format!("{i:02}"),
+        other => {
+            return Err(evalexpr::EvalexprError::CustomMessage(format!(
+                "{GAIN_CALL_ERROR} case {other}: the case must be \"11\", \"10\" or \"01\""
+            )))
+        }
+    };
+    Ok((case, t[1].as_number()?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_and_and_xor_tables_are_the_papers_and_ness_and_xor_ness_bit_for_bit() {
+        let mut rng = 0x2545f4914f6cdd1du64;
+        let mut next = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..1000 {
+            let (g11, g10, g01) = (next(), next(), next());
+            let g: Gains = [(Case::C11, g11), (Case::C10, g10), (Case::C01, g01)].into_iter().collect();
+            assert_eq!(gate_ness([true, false, false], &g).unwrap().to_bits(), and_ness(g11, g10, g01).to_bits());
+            assert_eq!(gate_ness([false, true, true], &g).unwrap().to_bits(), xor_ness(g11, g10, g01).to_bits());
+        }
+        // "010": G10 over the mean of G11 and G01.
+        let g: Gains = [(Case::C11, 0.5), (Case::C10, 3.0), (Case::C01, 1.5)].into_iter().collect();
+        assert_eq!(gate_ness([false, true, false], &g).unwrap(), 3.0);
+        // A gain it reads that was not measured is an error naming it.
+        let partial: Gains = [(Case::C11, 1.0)].into_iter().collect();
+        assert!(gate_ness([true, false, false], &partial).unwrap_err().to_string().contains("G10"));
+    }
+
+    #[test]
+    fn a_gate_objective_reads_the_gains_at_its_own_frequency() {
+        let at = |omega, g11, g10, g01| AtFrequency {
+            omega,
+            gains: [(Case::C11, g11), (Case::C10, g10), (Case::C01, g01)].into_iter().collect(),
+        };
+        let spectrum = [at(7.0, 4.0, 1.0, 1.0), at(10.5, 1.0, 3.0, 5.0)];
+        let value = |t: &str| Objective::parse(t).unwrap().value(&spectrum, None, None);
+        assert_eq!(value("and@7").unwrap(), 4.0);
+        assert_eq!(value("xor@10.5").unwrap(), 4.0);
+        assert_eq!(value("and-ness").unwrap(), 4.0, "the built-in names read the first frequency");
+        assert_eq!(value("gain(\"01\", 10.5) - G11").unwrap(), 1.0);
+        assert!(value("and@8").unwrap_err().to_string().contains("not a frequency of the drive"));
+        assert!(Objective::parse("nand@7").unwrap_err().contains("unknown gate"));
+        assert!(Objective::parse("and@-1").unwrap_err().contains("not a positive number"));
     }
 }

@@ -86,6 +86,20 @@ impl Gains {
     }
 }
 
+/// The gains read at one frequency of the drive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AtFrequency {
+    /// The component's angular frequency.
+    pub omega: f64,
+    /// Each case's output amplitude at `omega` over its driven inputs'.
+    pub gains: Gains,
+}
+
+/// The gains at `omega` (to 1e-9 relative) among those of each frequency.
+pub fn at_frequency(spectrum: &[AtFrequency], omega: f64) -> Option<&Gains> {
+    spectrum.iter().find(|a| (a.omega - omega).abs() <= 1e-9 * a.omega.abs()).map(|a| &a.gains)
+}
+
 /// `gains[case]`, for a case known to be measured; panics otherwise, as a
 /// map's index does ([`Gains::get`] and [`Gains::require`] do not).
 impl std::ops::Index<Case> for Gains {

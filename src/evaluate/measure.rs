@@ -132,8 +132,13 @@ pub struct EstimatorSettings {
     pub estimator: Estimator,
     /// Time step of the samples.
     pub dt: f64,
-    /// Drive frequency.
+    /// The frequency read.
     pub omega: f64,
+    /// The angular frequency whose whole periods a lock-in window holds:
+    /// `omega` for one sinusoid, the common period's for a drive of
+    /// several (over which the other components' sinusoids are orthogonal
+    /// to the one read).
+    pub base: f64,
     /// Paper estimator: fraction of the run transformed.
     pub window: f64,
     /// Lock-in: settling time.
@@ -141,12 +146,17 @@ pub struct EstimatorSettings {
 }
 
 impl EstimatorSettings {
+    /// These settings reading each component of `waveform` in turn.
+    pub fn per_component(&self, waveform: &crate::physics::dynamics::Waveform) -> Vec<EstimatorSettings> {
+        waveform.components().iter().map(|&(omega, _)| EstimatorSettings { omega, ..*self }).collect()
+    }
+
     /// The amplitude of `s` at the drive frequency under these settings.
     pub fn amplitude(&self, s: &[f64]) -> Result<f64, Error> {
         match self.estimator {
             Estimator::Paper => paper_amplitude(s, self.dt, self.omega, self.window),
             Estimator::LockIn => {
-                let w = lock_in_window(s.len(), self.dt, self.omega, self.settle)?;
+                let w = lock_in_window(s.len(), self.dt, self.base, self.settle)?;
                 Ok(lock_in_amplitude(s, self.dt, self.omega, w))
             }
             // A steady orbit's signal: whole periods, read at their own bin.

@@ -25,7 +25,7 @@ use crate::physics::relax::{self, Relaxed};
 use crate::physics::system::System;
 use crate::scene::genome::Genome;
 use crate::scene::{Case, Direction, Estimator, LoadedScene, Named, RelaxMethod, Scene, TimeStep};
-pub use gains::Gains;
+pub use gains::{AtFrequency, Gains};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
@@ -62,7 +62,7 @@ struct Setup {
 
 /// What the runs of an evaluation gave.
 struct Simulated {
-    gains: Gains,
+    spectrum: Vec<AtFrequency>,
     steady: Option<BTreeMap<String, steady::SteadyCase>>,
     extremes: BTreeMap<String, Extremes>,
     twin: Option<Twin>,
@@ -78,9 +78,9 @@ pub struct Evaluator {
     /// The drive table of the scene's fixed time step and length, with the
     /// time step it was made for.
     drive: OnceLock<(f64, Arc<[f64]>)>,
-    /// The inputs' amplitudes where they do not depend on the genome (see
-    /// `Evaluator::input_amplitudes`).
-    inputs: OnceLock<[f64; 2]>,
+    /// The inputs' amplitudes at each drive frequency where they do not
+    /// depend on the genome (see `Evaluator::input_amplitudes`).
+    inputs: OnceLock<Vec<[f64; 2]>>,
     /// The objectives the scene lists, parsed once.
     objectives: Vec<crate::scene::objective::Objective>,
     relaxations: AtomicUsize,
@@ -245,7 +245,7 @@ impl Evaluator {
             steps: scene.integration.steps,
             scheme: scene.integration.scheme,
             neighbor_list: scene.integration.neighbor_list,
-            omega: scene.drive.omega,
+            waveform: scene.drive.waveform(),
             inputs: scene.ports.inputs,
             output: scene.ports.output,
             direction: scene.ports.direction,
@@ -259,7 +259,7 @@ impl Evaluator {
         if fixed && !cases.is_empty() {
             modes::check_stability(&sys, &relaxed.x, &relaxed.y, dt)?;
             let (made_for, table) =
-                self.drive.get_or_init(|| (dt, crate::physics::dynamics::drive_table(cfg.omega, dt, cfg.steps)));
+                self.drive.get_or_init(|| (dt, crate::physics::dynamics::drive_table(&cfg.waveform, dt, cfg.steps)));
             cfg.drive = (made_for.to_bits() == dt.to_bits() && table.len() == cfg.steps).then(|| table.clone());
         }
         let est = self.estimator_settings(dt);
@@ -271,7 +271,7 @@ impl Evaluator {
         let Setup { ref sys, ref relaxed, ref cases, mut cfg, mut est, mut work, .. } = setup;
         let scene = self.scene();
         let dt = cfg.dt;
-        let mut gains = Gains::new();
+        let mut spectrum = Vec::new();
         let mut extremes = BTreeMap::new();
         let mut traces = opts.keep_traces.then(Traces::default);
         let mut adaptive = None;
@@ -289,20 +289,26 @@ impl Evaluator {
             work.steps += st.steps;
             cfg.dt = st.dt;
             cfg.steps = st.steps_per_period;
-            gains = st.gains;
+            spectrum = st.spectrum;
             steady_cases = Some(st.cases);
         } else if !cases.is_empty() {
             let mut last = None;
             if let Some(tol) = scene.integration.tolerance {
                 // Adaptive: double the run until the lock-in gains agree to `tol`.
-                let mut previous: Option<Gains> = None;
+                let mut previous: Option<Vec<AtFrequency>> = None;
                 loop {
                     est = self.settings_for(dt, cfg.steps, Some(Estimator::LockIn));
                     let this = self.simulate(sys, relaxed, &cfg, cases, &est, None, &mut work)?;
-                    let g = this.0;
+                    let g = this.0.clone();
                     last = Some(this);
+                    // The largest relative change of any gain at any frequency.
                     let change = previous.as_ref().map(|p| {
-                        g.iter().map(|(c, v)| ((v - p.get(c).unwrap_or(f64::NAN)) / v).abs()).fold(0.0, f64::max)
+                        g.iter()
+                            .zip(p)
+                            .flat_map(|(a, b)| {
+                                a.gains.iter().map(|(c, v)| ((v - b.gains.get(c).unwrap_or(f64::NAN)) / v).abs())
+                            })
+                            .fold(0.0, f64::max)
                     });
                     let done = change.is_some_and(|c| c < tol) || cfg.steps * 2 > scene.integration.max_steps;
                     previous = Some(g);
@@ -324,7 +330,7 @@ impl Evaluator {
                 (Some(done), None) => done,
                 (_, observer) => self.simulate(sys, relaxed, &cfg, cases, &est, observer, &mut work)?,
             };
-            gains = g;
+            spectrum = g;
             extremes = ex;
             if let Some(t) = traces.as_mut() {
                 for (c, lane) in cases.iter().zip(run.lanes) {
@@ -340,14 +346,9 @@ impl Evaluator {
                 let (g, _, _) = self.simulate(sys, &moved, &cfg, cases, &est, None, &mut work)?;
                 let worst = g
                     .iter()
-                    .map(|(c, v)| {
-                        let g0 = gains.get(c).unwrap_or(f64::NAN);
-                        if g0 != 0.0 {
-                            ((v - g0) / g0).abs()
-                        } else {
-                            (v - g0).abs()
-                        }
-                    })
+                    .zip(&spectrum)
+                    .flat_map(|(a, b)| a.gains.iter().map(move |(c, v)| (v, b.gains.get(c).unwrap_or(f64::NAN))))
+                    .map(|(v, g0)| if g0 != 0.0 { ((v - g0) / g0).abs() } else { (v - g0).abs() })
                     .fold(0.0, f64::max);
                 let amplification = worst / (eps / sys.diameter);
                 Some(Twin {
@@ -360,18 +361,24 @@ impl Evaluator {
             _ => None,
         };
         let setup = Setup { cfg, est, work, ..setup };
-        self.conclude(genome, setup, Simulated { gains, steady: steady_cases, extremes, twin, adaptive, traces })
+        self.conclude(genome, setup, Simulated { spectrum, steady: steady_cases, extremes, twin, adaptive, traces })
     }
 
     /// The evaluation of a setup whose cases have been simulated.
     fn conclude(&self, genome: &Genome, setup: Setup, sim: Simulated) -> Result<Evaluation, Error> {
         let scene = self.scene();
         let Setup { t0, sys: _, relaxed, modes, cases, cfg, est, work } = setup;
-        let Simulated { gains, steady, extremes, twin, adaptive, mut traces } = sim;
+        let Simulated { mut spectrum, steady, extremes, twin, adaptive, mut traces } = sim;
+        if spectrum.is_empty() {
+            // Nothing simulated: no gains, at the drive's frequencies.
+            spectrum =
+                scene.drive.components().iter().map(|c| AtFrequency { omega: c.omega, gains: Gains::new() }).collect();
+        }
+        let gains = spectrum[0].gains;
         let kind = scene.fitness.kind;
         let gap = modes.as_ref().and_then(|m| m.band_gap);
         let value = match &steady {
-            Some(cases) => steady::fitness_value(kind, &gains, cases, gap)?,
+            Some(cases) => steady::fitness_value(kind, &spectrum, cases, gap)?,
             None => fitness::value(kind, &gains, gap)?,
         };
         // The objectives a scene lists, read by the fitness's rule (in
@@ -381,8 +388,8 @@ impl Evaluator {
         let periodic = steady.as_ref().map(|c| c.values().filter(|c| c.status == "periodic").count());
         for o in &self.objectives {
             let v = match &steady {
-                Some(cases) => steady::pessimistic(|g| o.value(g, gap, periodic), &gains, cases),
-                None => o.value(&gains, gap, None),
+                Some(cases) => steady::pessimistic(|s| o.value(s, gap, periodic), &spectrum, cases),
+                None => o.value(&spectrum, gap, None),
             };
             match v {
                 Ok(v) => objectives.push(v),
@@ -403,6 +410,7 @@ impl Evaluator {
             omega: scene.drive.omega,
             estimator: est.estimator.name(),
             gains,
+            frequencies: if spectrum.len() > 1 { spectrum } else { Vec::new() },
             fitness: FitnessValue { name: kind.name(), value },
             objectives,
             objective_error,
@@ -438,7 +446,7 @@ impl Evaluator {
         est: &EstimatorSettings,
         observer: Option<&mut dyn Observer>,
         work: &mut Work,
-    ) -> Result<(Gains, BTreeMap<String, Extremes>, RunResult), Error> {
+    ) -> Result<(Vec<AtFrequency>, BTreeMap<String, Extremes>, RunResult), Error> {
         let scene = self.scene();
         let run = run_cases(sys, &relaxed.x, &relaxed.y, cfg, scene.drive.amplitude, cases, observer)?;
         work.cases += cases.len();
@@ -456,12 +464,16 @@ impl Evaluator {
         cases: &[Case],
         est: &EstimatorSettings,
         lanes: &[dynamics::LaneResult],
-    ) -> Result<(Gains, BTreeMap<String, Extremes>), Error> {
+    ) -> Result<(Vec<AtFrequency>, BTreeMap<String, Extremes>), Error> {
         let inputs = self.input_amplitudes(relaxed, cfg, est)?;
-        let mut gains = Gains::new();
+        let at = est.per_component(&cfg.waveform);
+        let mut spectrum: Vec<AtFrequency> =
+            at.iter().map(|e| AtFrequency { omega: e.omega, gains: Gains::new() }).collect();
         let mut extremes = BTreeMap::new();
         for (c, lane) in cases.iter().zip(lanes) {
-            gains.insert(*c, case_gain(est, &lane.output, *c, inputs)?);
+            for ((a, e), inputs) in spectrum.iter_mut().zip(&at).zip(&inputs) {
+                a.gains.insert(*c, case_gain(e, &lane.output, *c, *inputs)?);
+            }
             extremes.insert(
                 c.label().to_string(),
                 Extremes {
@@ -474,14 +486,19 @@ impl Evaluator {
                 },
             );
         }
-        Ok((gains, extremes))
+        Ok((spectrum, extremes))
     }
 
     /// The inputs' amplitudes ([`input_amplitudes`]), computed once where
     /// they cannot depend on the genome: the scene's one packing driven by
     /// its one drive table for the whole run, read with the scene's
     /// estimator settings.
-    fn input_amplitudes(&self, relaxed: &Relaxed, cfg: &RunConfig, est: &EstimatorSettings) -> Result<[f64; 2], Error> {
+    fn input_amplitudes(
+        &self,
+        relaxed: &Relaxed,
+        cfg: &RunConfig,
+        est: &EstimatorSettings,
+    ) -> Result<Vec<[f64; 2]>, Error> {
         let a = self.scene().drive.amplitude;
         let shared_packing = self.shared.get().is_some_and(|s| std::ptr::eq(&**s, relaxed));
         let shared_drive = match (self.drive.get(), &cfg.drive) {
@@ -494,10 +511,10 @@ impl Evaluator {
             return input_amplitudes(relaxed, cfg, a, est);
         }
         if let Some(v) = self.inputs.get() {
-            return Ok(*v);
+            return Ok(v.clone());
         }
         let v = input_amplitudes(relaxed, cfg, a, est)?;
-        Ok(*self.inputs.get_or_init(|| v))
+        Ok(self.inputs.get_or_init(|| v).clone())
     }
 
     /// The estimator settings of this scene at time step `dt`.
@@ -514,6 +531,7 @@ impl Evaluator {
             estimator: estimator.unwrap_or(s.measurement.estimator),
             dt,
             omega: s.drive.omega,
+            base: s.drive.common_period().map_or(s.drive.omega, |p| p.0),
             window: s.measurement.window,
             settle: s.measurement.settle.unwrap_or(0.5 * total),
         }
@@ -527,16 +545,26 @@ pub fn drive_signal(base: f64, a: f64, table: &[f64]) -> Vec<f64> {
     table.iter().map(|s| a * s + base).collect()
 }
 
-/// The estimated amplitude of each input when driven.
-fn input_amplitudes(relaxed: &Relaxed, cfg: &RunConfig, a: f64, est: &EstimatorSettings) -> Result<[f64; 2], Error> {
+/// The estimated amplitude of each input when driven, at each of the
+/// drive's frequencies.
+fn input_amplitudes(
+    relaxed: &Relaxed,
+    cfg: &RunConfig,
+    a: f64,
+    est: &EstimatorSettings,
+) -> Result<Vec<[f64; 2]>, Error> {
     let table = cfg.drive_table();
-    let mut out = [0.0; 2];
-    for (k, &i) in cfg.inputs.iter().enumerate() {
-        let base = match cfg.direction {
-            Direction::X => relaxed.x[i],
-            Direction::Y => relaxed.y[i],
-        };
-        out[k] = est.amplitude(&drive_signal(base, a, &table))?;
+    let mut out = Vec::new();
+    for e in est.per_component(&cfg.waveform) {
+        let mut amps = [0.0; 2];
+        for (k, &i) in cfg.inputs.iter().enumerate() {
+            let base = match cfg.direction {
+                Direction::X => relaxed.x[i],
+                Direction::Y => relaxed.y[i],
+            };
+            amps[k] = e.amplitude(&drive_signal(base, a, &table))?;
+        }
+        out.push(amps);
     }
     Ok(out)
 }

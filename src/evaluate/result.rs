@@ -116,8 +116,12 @@ pub struct Evaluation {
     pub omega: f64,
     /// Estimator used.
     pub estimator: String,
-    /// Gains of the simulated cases.
+    /// Gains of the simulated cases (at the drive's first frequency).
     pub gains: Gains,
+    /// With a drive of several components: the gains at each of its
+    /// frequencies, the first's first (absent for a single sinusoid).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub frequencies: Vec<crate::evaluate::gains::AtFrequency>,
     /// The fitness.
     pub fitness: FitnessValue,
     /// The values of the scene's `fitness.objectives`, in order (absent
@@ -165,4 +169,16 @@ pub struct Traces {
     pub output: BTreeMap<Case, Vec<f64>>,
     /// Modes, when computed.
     pub modes: Option<Modes>,
+}
+
+impl Evaluation {
+    /// The gains at each of the drive's frequencies: [`Evaluation::frequencies`],
+    /// or for a single sinusoid its one frequency's.
+    pub fn spectrum(&self) -> Vec<crate::evaluate::gains::AtFrequency> {
+        if self.frequencies.is_empty() {
+            vec![crate::evaluate::gains::AtFrequency { omega: self.omega, gains: self.gains }]
+        } else {
+            self.frequencies.clone()
+        }
+    }
 }

@@ -16,6 +16,7 @@
 //! per-period amplitudes with half their range as its error.
 
 use crate::error::Error;
+use crate::evaluate::gains::AtFrequency;
 use crate::evaluate::{fitness, gains, Gains};
 use crate::physics::modes::BandGap;
 use crate::physics::shooting::{self, Problem};
@@ -66,12 +67,17 @@ pub struct SteadyCase {
     pub error: Option<f64>,
     /// Steps per drive period of the finest solve.
     pub steps_per_period: usize,
+    /// With a drive of several components: the error estimate of the gain
+    /// at each frequency (`error` is the first's); empty for one.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub errors: Vec<Option<f64>>,
 }
 
 /// What the estimator gives for the cases of one evaluation.
 pub struct Steady {
-    /// The gains.
-    pub gains: Gains,
+    /// The gains at each of the drive's frequencies, the first component's
+    /// first.
+    pub spectrum: Vec<AtFrequency>,
     /// Per case label.
     pub cases: BTreeMap<String, SteadyCase>,
     /// Steps simulated in all.
@@ -88,15 +94,21 @@ pub fn steps_per_period(omega: f64, dt: f64) -> usize {
     ((t / dt).ceil() as usize).max(8)
 }
 
-/// The steady state of every case.
+/// The steady state of every case. With a drive of several components
+/// the orbit's period is their common period `T` (the scene requires one),
+/// and each component's gain is read at its own harmonic of `T`.
 pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cases: &[Case]) -> Result<Steady, Error> {
-    let n = steps_per_period(scene.drive.omega, dt);
+    let (base, harmonics) = scene.drive.common_period().ok_or_else(|| {
+        Error::Invalid("the drive's frequencies have no common period (see `drive.components`)".into())
+    })?;
+    let waveform = scene.drive.waveform();
+    let n = steps_per_period(base, dt);
     let mut out = Steady {
-        gains: Gains::new(),
+        spectrum: waveform.components().iter().map(|c| AtFrequency { omega: c.0, gains: Gains::new() }).collect(),
         cases: BTreeMap::new(),
         steps: 0,
         steps_per_period: n,
-        dt: 2.0 * std::f64::consts::PI / scene.drive.omega / n as f64,
+        dt: 2.0 * std::f64::consts::PI / base / n as f64,
     };
     let tolerance = scene.integration.tolerance;
     let amps: Vec<[f64; 2]> =
@@ -108,7 +120,8 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
         inputs: scene.ports.inputs,
         output: scene.ports.output,
         direction: scene.ports.direction,
-        omega: scene.drive.omega,
+        omega: base,
+        waveform: waveform.clone(),
         amps,
         steps,
     };
@@ -146,10 +159,20 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
     }
     for ((&case, w), p) in cases.iter().zip(work).zip(&problems) {
         let driven: Vec<f64> = p.amps.iter().copied().filter(|a| *a > 0.0).collect();
+        let read = Reading {
+            driven,
+            harmonics: harmonics.clone(),
+            weights: waveform.components().iter().map(|c| c.1).collect(),
+        };
         let at = |steps| problem(p.amps, steps);
-        let (g, info, steps) = one_case(p, &at, n, &driven, tolerance, w)?;
+        let (g, mut info, steps) = one_case(p, &at, n, &read, tolerance, w)?;
         out.steps += steps;
-        out.gains.insert(case, g);
+        for (a, v) in out.spectrum.iter_mut().zip(&g) {
+            a.gains.insert(case, *v);
+        }
+        if g.len() < 2 {
+            info.errors.clear();
+        }
         out.cases.insert(case.label().to_string(), info);
     }
     Ok(out)
@@ -168,28 +191,51 @@ struct Work {
 
 type ProblemAt<'p> = dyn Fn(usize) -> Problem<'p> + 'p;
 
+/// How a case's gains are read from its output: the driven inputs'
+/// amplitudes, and each drive component's harmonic of the period and
+/// weight (its amplitude over the first's).
+struct Reading {
+    driven: Vec<f64>,
+    harmonics: Vec<usize>,
+    weights: Vec<f64>,
+}
+
+impl Reading {
+    /// The gain at each component's frequency of an output signal holding
+    /// `periods` whole periods: its Fourier coefficient at that harmonic
+    /// over the driven inputs' amplitudes in that component.
+    fn gains(&self, signal: &[f64], periods: usize) -> Vec<f64> {
+        self.harmonics
+            .iter()
+            .zip(&self.weights)
+            .map(|(&m, &w)| {
+                gains::gain(shooting::amplitude_at_drive(signal, m * periods), self.driven.iter().map(|a| a * w))
+            })
+            .collect()
+    }
+}
+
 /// A case after Newton and the warm-ups: its orbit checked for stability
-/// and refined, or its long run examined.
+/// and refined, or its long run examined. The gains are per component.
 fn one_case<'p>(
     p: &Problem<'p>,
     at: &ProblemAt<'p>,
     n: usize,
-    driven: &[f64],
+    read: &Reading,
     tolerance: Option<f64>,
     work: Work,
-) -> Result<(f64, SteadyCase, usize), Error> {
-    let gain_of = |amplitude: f64| gains::gain(amplitude, driven.iter().copied());
+) -> Result<(Vec<f64>, SteadyCase, usize), Error> {
     let Work { solved, mut periods, newton, warm } = work;
     let mut unstable = None;
     if solved.orbit.converged {
         let (mono, rho) = stability(p, &solved, &mut periods)?;
         if rho < 1.0 {
-            return settled(at, n, solved.orbit, mono, rho, (periods, newton), tolerance, &gain_of);
+            return settled(at, n, solved.orbit, mono, rho, (periods, newton), tolerance, read);
         }
         // An unstable orbit is not the response: run long from rest.
         unstable = Some(rho);
     }
-    let (g, mut info, steps, last) = long_run(p, &gain_of, n, warm)?;
+    let (g, mut info, steps, last) = long_run(p, read, n, warm)?;
     info.periods += periods;
     info.newton = newton;
     if info.status == "periodic" {
@@ -203,7 +249,7 @@ fn one_case<'p>(
             let mut periods = info.periods;
             let (mono, rho) = stability(p, &o, &mut periods)?;
             if rho < 1.0 {
-                return settled(at, n, o.orbit, mono, rho, (periods, info.newton), tolerance, &gain_of);
+                return settled(at, n, o.orbit, mono, rho, (periods, info.newton), tolerance, read);
             }
         }
     }
@@ -234,7 +280,7 @@ fn stability(
     Ok((m, rho))
 }
 
-/// A stable periodic orbit at `n` steps a period: its gain, refined by
+/// A stable periodic orbit at `n` steps a period: its gains, refined by
 /// Richardson extrapolation to `tolerance` where one is set. `work` is the
 /// (periods, Newton iterations) spent so far.
 #[allow(clippy::too_many_arguments)]
@@ -246,23 +292,23 @@ fn settled<'p>(
     rho: f64,
     work: (usize, usize),
     tolerance: Option<f64>,
-    gain_of: &dyn Fn(f64) -> f64,
-) -> Result<(f64, SteadyCase, usize), Error> {
+    read: &Reading,
+) -> Result<(Vec<f64>, SteadyCase, usize), Error> {
     let (mut periods, mut newton) = work;
-    let mut g = gain_of(shooting::amplitude_at_drive(&orbit.output, 1));
-    let mut error = None;
+    let mut g = read.gains(&orbit.output, 1);
+    let mut errors = vec![None; g.len()];
     let mut steps = periods * n;
     let mut finest = n;
     let mut residual = orbit.residual;
     if let Some(tol) = tolerance {
-        // Richardson: the scheme is second order, so the gain at step h is
-        // g + c h^2 + ...; halve h until the estimate of the error of the
+        // Richardson: the scheme is second order, so a gain at step h is
+        // g + c h^2 + ...; halve h until the estimate of the error of each
         // extrapolated value is below tol.
-        let (mut coarse, mut state) = (g, orbit.state);
+        let (mut coarse, mut state) = (g.clone(), orbit.state);
         // The coarse monodromy (with Broyden's updates from each level's
         // steps) serves as the fine solves' chord.
         let mut chord = Some(shooting::Chord::from_monodromy(&mono));
-        let mut extrapolated: Option<f64> = None;
+        let mut extrapolated: Option<Vec<f64>> = None;
         for _ in 0..MAX_REFINE {
             finest *= 2;
             let q = at(finest);
@@ -273,20 +319,24 @@ fn settled<'p>(
             newton += fine.newton;
             steps += fine.periods * finest;
             residual = fine.residual;
-            let gf = gain_of(shooting::amplitude_at_drive(&fine.output, 1));
-            g = gf + (gf - coarse) / 3.0;
-            // The extrapolated value's error: its change from the previous
-            // extrapolation (the first time, the fine value's own error,
-            // which bounds it).
-            let e = match extrapolated {
-                Some(prev) => (g - prev).abs(),
-                None => (gf - coarse).abs() / 3.0,
-            };
-            extrapolated = Some(g);
-            error = Some(e);
+            let gf = read.gains(&fine.output, 1);
+            let mut within = true;
+            for j in 0..gf.len() {
+                g[j] = gf[j] + (gf[j] - coarse[j]) / 3.0;
+                // The extrapolated value's error: its change from the
+                // previous extrapolation (the first time, the fine value's
+                // own error, which bounds it).
+                let e = match &extrapolated {
+                    Some(prev) => (g[j] - prev[j]).abs(),
+                    None => (gf[j] - coarse[j]).abs() / 3.0,
+                };
+                errors[j] = Some(e);
+                within &= e <= tol * g[j].abs();
+            }
+            extrapolated = Some(g.clone());
             state = fine.state;
             coarse = gf;
-            if !fine.converged || e <= tol * g.abs() {
+            if !fine.converged || within {
                 break;
             }
         }
@@ -298,8 +348,9 @@ fn settled<'p>(
         periods,
         newton,
         spectral_radius: Some(rho),
-        error,
+        error: errors[0],
         steps_per_period: finest,
+        errors,
     };
     Ok((g, info, steps))
 }
@@ -310,10 +361,10 @@ fn settled<'p>(
 /// [`SPREAD_PERIODS`] more.
 fn long_run(
     p: &Problem<'_>,
-    gain_of: &dyn Fn(f64) -> f64,
+    read: &Reading,
     n: usize,
     warm: (Vec<f64>, usize),
-) -> Result<(f64, SteadyCase, usize, Vec<f64>), Error> {
+) -> Result<(Vec<f64>, SteadyCase, usize, Vec<f64>), Error> {
     let total = WARM_UP.saturating_sub(warm.1) + SPREAD_PERIODS;
     let (ends, signal) = shooting::long_run(p, &warm.0, total, SPREAD_PERIODS)?;
     let last = ends.len() - 1;
@@ -321,7 +372,7 @@ fn long_run(
         let d = shooting::distance(p, &ends[last], &ends[last - k]);
         if d < REPEAT {
             let tail = &signal[signal.len() - k * n..];
-            let g = gain_of(shooting::amplitude_at_drive(tail, k));
+            let g = read.gains(tail, k);
             let info = SteadyCase {
                 status: if k == 1 { "periodic" } else { "subharmonic" }.into(),
                 order: k,
@@ -331,14 +382,21 @@ fn long_run(
                 spectral_radius: None,
                 error: None,
                 steps_per_period: n,
+                errors: vec![None; g.len()],
             };
             return Ok((g, info, total * n, ends[last].clone()));
         }
     }
-    // Aperiodic: the amplitude of each of the last periods.
-    let per: Vec<f64> = signal.chunks(n).map(|c| gain_of(shooting::amplitude_at_drive(c, 1))).collect();
-    let mean = per.iter().sum::<f64>() / per.len() as f64;
-    let (lo, hi) = per.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
+    // Aperiodic: the amplitudes of each of the last periods, per component.
+    let per: Vec<Vec<f64>> = signal.chunks(n).map(|c| read.gains(c, 1)).collect();
+    let (mut mean, mut errors) = (Vec::new(), Vec::new());
+    for j in 0..read.harmonics.len() {
+        let m = per.iter().map(|v| v[j]).sum::<f64>() / per.len() as f64;
+        let (lo, hi) =
+            per.iter().map(|v| v[j]).fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+        mean.push(m);
+        errors.push(Some(0.5 * (hi - lo)));
+    }
     let info = SteadyCase {
         status: "aperiodic".into(),
         order: 0,
@@ -346,8 +404,9 @@ fn long_run(
         periods: total,
         newton: 0,
         spectral_radius: None,
-        error: Some(0.5 * (hi - lo)),
+        error: errors[0],
         steps_per_period: n,
+        errors,
     };
     Ok((mean, info, total * n, ends[last].clone()))
 }
@@ -358,39 +417,43 @@ fn long_run(
 /// win a search.
 pub fn fitness_value(
     kind: FitnessKind,
-    gains: &Gains,
+    spectrum: &[AtFrequency],
     cases: &BTreeMap<String, SteadyCase>,
     gap: Option<BandGap>,
 ) -> Result<f64, Error> {
-    pessimistic(|g| fitness::value(kind, g, gap), gains, cases)
+    pessimistic(|s| fitness::value(kind, &s[0].gains, gap), spectrum, cases)
 }
 
 /// The lowest value of `f` over the error bars of the aperiodic cases'
-/// gains (every corner of them: each such gain moved to either end), or
-/// `f` of the gains themselves when every case is periodic: the rule by
-/// which a steady evaluation's fitness and objectives are read.
+/// gains at each frequency (every corner of them: each such gain moved to
+/// either end), or `f` of the gains themselves when every case is
+/// periodic: the rule by which a steady evaluation's fitness and
+/// objectives are read.
 pub fn pessimistic(
-    f: impl Fn(&Gains) -> Result<f64, Error>,
-    gains: &Gains,
+    f: impl Fn(&[AtFrequency]) -> Result<f64, Error>,
+    spectrum: &[AtFrequency],
     cases: &BTreeMap<String, SteadyCase>,
 ) -> Result<f64, Error> {
-    let uncertain: Vec<(Case, f64)> = gains
-        .iter()
-        .filter_map(|(c, _)| {
-            let info = cases.get(c.label())?;
-            (info.status == "aperiodic").then_some((c, info.error.unwrap_or(0.0)))
-        })
-        .collect();
-    let mut worst = f(gains)?;
+    // (frequency, case, error bar) of each uncertain gain.
+    let mut uncertain: Vec<(usize, Case, f64)> = Vec::new();
+    for (j, a) in spectrum.iter().enumerate() {
+        for (c, _) in a.gains.iter() {
+            let Some(info) = cases.get(c.label()).filter(|i| i.status == "aperiodic") else { continue };
+            let e = if j == 0 { info.error } else { info.errors.get(j).copied().flatten() };
+            uncertain.push((j, c, e.unwrap_or(0.0)));
+        }
+    }
+    let mut worst = f(spectrum)?;
     if !uncertain.is_empty() {
-        // Every corner of the error bars: bit k set moves gain k up.
-        for mask in 0u32..(1 << uncertain.len()) {
-            let mut g = *gains;
-            for (k, (c, e)) in uncertain.iter().enumerate() {
-                let v = gains.get(*c).unwrap_or(0.0);
-                g.insert(*c, if mask & (1 << k) != 0 { v + e } else { (v - e).max(0.0) });
+        // Every corner of the error bars: bit k set moves gain k up (at
+        // most 2^(3 x components) corners).
+        let mut moved = spectrum.to_vec();
+        for mask in 0u64..(1 << uncertain.len()) {
+            for (k, &(j, c, e)) in uncertain.iter().enumerate() {
+                let v = spectrum[j].gains.get(c).unwrap_or(0.0);
+                moved[j].gains.insert(c, if mask & (1 << k) != 0 { v + e } else { (v - e).max(0.0) });
             }
-            if let Ok(v) = f(&g) {
+            if let Ok(v) = f(&moved) {
                 worst = worst.min(v);
             }
         }

@@ -17,13 +17,31 @@ pub fn evaluation(e: &Evaluation) -> String {
     let _ = writeln!(s, "genome    {}", e.genome);
     if !e.gains.is_empty() {
         let per = if e.steady.is_some() { "period (first solve)" } else { "case" };
+        let omegas: Vec<String> = e.spectrum().iter().map(|a| crate::io::number(a.omega)).collect();
+        let superposed = if omegas.len() > 1 { " (superposed)" } else { "" };
         let _ = writeln!(
             s,
-            "drive     omega = {}, dt = {:.6e}, {} steps per {per}, estimator {}",
-            e.omega, e.dt, e.steps, e.estimator
+            "drive     omega = {}{superposed}, dt = {:.6e}, {} steps per {per}, estimator {}",
+            omegas.join(" + "),
+            e.dt,
+            e.steps,
+            e.estimator
         );
-        for (c, g) in e.gains.iter() {
-            let _ = writeln!(s, "gain      {} = {g:.9}", c.gain_key());
+        if e.frequencies.is_empty() {
+            for (c, g) in e.gains.iter() {
+                let _ = writeln!(s, "gain      {} = {g:.9}", c.gain_key());
+            }
+        } else {
+            for (c, _) in e.gains.iter() {
+                let at: Vec<String> = e
+                    .frequencies
+                    .iter()
+                    .map(|a| {
+                        format!("{:.9} at omega {}", a.gains.get(c).unwrap_or(f64::NAN), crate::io::number(a.omega))
+                    })
+                    .collect();
+                let _ = writeln!(s, "gain      {} = {}", c.gain_key(), at.join(", "));
+            }
         }
         for (label, c) in e.steady.iter().flatten() {
             let rho = c.spectral_radius.map(|r| format!(", spectral radius {r:.4}")).unwrap_or_default();

@@ -29,8 +29,8 @@ pub struct RunConfig {
     pub scheme: Scheme,
     /// Contact search.
     pub neighbor_list: NeighborList,
-    /// Drive angular frequency.
-    pub omega: f64,
+    /// The drive's waveform (one sinusoid, or several superposed).
+    pub waveform: Waveform,
     /// The two input particles.
     pub inputs: [usize; 2],
     /// The output particle.
@@ -51,16 +51,53 @@ impl RunConfig {
     pub fn drive_table(&self) -> std::borrow::Cow<'_, [f64]> {
         match self.drive.as_deref().filter(|t| t.len() >= self.steps) {
             Some(t) => std::borrow::Cow::Borrowed(&t[..self.steps]),
-            None => std::borrow::Cow::Owned(drive_table(self.omega, self.dt, self.steps).to_vec()),
+            None => std::borrow::Cow::Owned(drive_table(&self.waveform, self.dt, self.steps).to_vec()),
         }
     }
 }
 
-/// The drive's phase factor at each step `n < steps`, exactly as the
-/// published code computes it: `sin((omega*dt)*n)`. An input of amplitude
-/// `a` is displaced by `a` times it.
-pub fn drive_table(omega: f64, dt: f64, steps: usize) -> std::sync::Arc<[f64]> {
-    (0..steps).map(|n| ((omega * dt) * n as f64).sin()).collect()
+/// The shape of the drive: the sum of components `w_j sin(omega_j t)`,
+/// the weights relative to the first component's amplitude (which is 1):
+/// an input driven with amplitude `a` is displaced by `a` times it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Waveform {
+    /// `(omega_j, w_j)`, the first with weight 1.
+    components: Vec<(f64, f64)>,
+}
+
+impl Waveform {
+    /// One sinusoid of angular frequency `omega`.
+    pub fn single(omega: f64) -> Waveform {
+        Waveform { components: vec![(omega, 1.0)] }
+    }
+
+    /// Several superposed: `(omega_j, w_j)`; an empty list is no drive.
+    pub fn new(components: Vec<(f64, f64)>) -> Waveform {
+        Waveform { components }
+    }
+
+    /// The first component's angular frequency (0 for no drive).
+    pub fn omega(&self) -> f64 {
+        self.components.first().map_or(0.0, |c| c.0)
+    }
+
+    /// The components, `(omega_j, w_j)`.
+    pub fn components(&self) -> &[(f64, f64)] {
+        &self.components
+    }
+
+    /// The phase factor at step `n` of `dt`: `sum_j w_j sin((omega_j*dt)*n)`.
+    /// For one component of weight 1 that is exactly the published code's
+    /// `sin((omega*dt)*n)` (`0 + 1 * s` is `s` in IEEE arithmetic).
+    #[inline]
+    pub fn at(&self, dt: f64, n: usize) -> f64 {
+        self.components.iter().fold(0.0, |acc, &(w, weight)| acc + weight * ((w * dt) * n as f64).sin())
+    }
+}
+
+/// The drive's phase factor at each step `n < steps` ([`Waveform::at`]).
+pub fn drive_table(waveform: &Waveform, dt: f64, steps: usize) -> std::sync::Arc<[f64]> {
+    (0..steps).map(|n| waveform.at(dt, n)).collect()
 }
 
 /// What a run is about to integrate, for observers.
@@ -70,8 +107,10 @@ pub struct RunInfo {
     pub dt: f64,
     /// Steps.
     pub steps: usize,
-    /// Drive frequency.
+    /// Drive frequency (the first component's).
     pub omega: f64,
+    /// The drive's waveform.
+    pub waveform: Waveform,
     /// Input particles.
     pub inputs: [usize; 2],
     /// Output particle.
@@ -262,7 +301,8 @@ fn run_impl<const L: usize, V: Lane<L>>(
         obs.start(&RunInfo {
             dt,
             steps: cfg.steps,
-            omega: cfg.omega,
+            omega: cfg.waveform.omega(),
+            waveform: cfg.waveform.clone(),
             inputs: cfg.inputs,
             output: cfg.output,
             direction: cfg.direction,

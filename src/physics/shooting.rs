@@ -38,8 +38,12 @@ pub struct Problem<'a> {
     pub output: usize,
     /// Drive direction.
     pub direction: Direction,
-    /// Angular frequency.
+    /// The angular frequency of the drive's period `T = 2 pi / omega`:
+    /// the drive's own for one sinusoid, the components' common period
+    /// for several.
     pub omega: f64,
+    /// The drive's waveform; each component a whole harmonic of `omega`.
+    pub waveform: crate::physics::dynamics::Waveform,
     /// The two inputs' amplitudes in this case.
     pub amps: [f64; 2],
     /// Steps per drive period.
@@ -57,11 +61,18 @@ impl Problem<'_> {
         2.0 * std::f64::consts::PI / self.omega / self.steps as f64
     }
 
-    /// The drive's phase factor `sin(omega dt k)` at the steps k = 0..=N of
-    /// a period.
+    /// The drive's phase factor (`sin(omega dt k)` for one sinusoid, see
+    /// [`Waveform::at`](crate::physics::dynamics::Waveform::at)) at the
+    /// steps k = 0..=N of a period.
     fn phases(&self) -> Vec<f64> {
         let dt = self.dt();
-        (0..=self.steps).map(|k| ((self.omega * dt) * k as f64).sin()).collect()
+        (0..=self.steps).map(|k| self.waveform.at(dt, k)).collect()
+    }
+
+    /// The highest angular frequency in the drive: velocities are scaled
+    /// by the amplitude times it.
+    pub fn omega_max(&self) -> f64 {
+        self.waveform.components().iter().map(|c| c.0).fold(self.omega, f64::max)
     }
 }
 
@@ -535,14 +546,41 @@ impl<'a> Model<'a> {
 /// The linear response at the relaxed packing, as a shooting state at
 /// phase 0: `(K - w^2 M + i w B) u = f` for the free disks, with the
 /// inputs' displacement `amps sin(w t)` along the drive and `K` the Hessian
-/// of the dynamics' conservative effects.
+/// of the dynamics' conservative effects; for a drive of several
+/// components, the sum of each one's response (a linear system's
+/// responses superpose).
 pub fn linear_response(p: &Problem<'_>) -> Result<Vec<f64>, Error> {
     let sys = p.sys;
     let k = sys.hessian(p.x0, p.y0, sys.dynamic_effects());
     let free = p.free();
     let nf = free.len();
     let d = 2 * nf;
-    let w = p.omega;
+    let mut s = rest_state(p);
+    for &(w, weight) in p.waveform.components() {
+        let amps = p.amps.map(|a| a * weight);
+        let u = response_at(p, &k, &free, w, amps)?;
+        // x(0) = Re(u), v(0) = Re(i w u) = -w Im(u).
+        for fa in 0..nf {
+            s[2 * fa] += u[2 * fa];
+            s[2 * fa + 1] += u[2 * fa + 1];
+            s[d + 2 * fa] += -w * u[d + 2 * fa];
+            s[d + 2 * fa + 1] += -w * u[d + 2 * fa + 1];
+        }
+    }
+    Ok(s)
+}
+
+/// The complex amplitude `u` (as `[Re u; Im u]`) of the free disks'
+/// linear response to the inputs driven with `amps sin(w t)`.
+fn response_at(
+    p: &Problem<'_>,
+    k: &DMatrix<f64>,
+    free: &[usize],
+    w: f64,
+    amps: [f64; 2],
+) -> Result<DVector<f64>, Error> {
+    let sys = p.sys;
+    let d = 2 * free.len();
     let b = sys.damping().unwrap_or(0.0);
     // Real form of the complex system, unknowns [Re u; Im u].
     let mut a = DMatrix::<f64>::zeros(2 * d, 2 * d);
@@ -575,25 +613,16 @@ pub fn linear_response(p: &Problem<'_>) -> Result<Vec<f64>, Error> {
         for c in 0..2 {
             let mut f = 0.0;
             for (n, &inp) in p.inputs.iter().enumerate() {
-                f -= k[(2 * i + c, 2 * inp + dir)] * p.amps[n];
+                f -= k[(2 * i + c, 2 * inp + dir)] * amps[n];
             }
             // u_input = -i amps: real part 0, imaginary part -amps.
             rhs[d + 2 * fa + c] = -f;
         }
     }
-    let u = a.lu().solve(&rhs).ok_or_else(|| Error::Numerical {
+    a.lu().solve(&rhs).ok_or_else(|| Error::Numerical {
         context: "steady state".into(),
         message: "the linear response's matrix is singular (a free disk with no stiffness?)".into(),
-    })?;
-    // x(0) = Re(u), v(0) = Re(i w u) = -w Im(u).
-    let mut s = vec![0.0; 4 * nf];
-    for (fa, &i) in free.iter().enumerate() {
-        s[2 * fa] = p.x0[i] + u[2 * fa];
-        s[2 * fa + 1] = p.y0[i] + u[2 * fa + 1];
-        s[d + 2 * fa] = -w * u[d + 2 * fa];
-        s[d + 2 * fa + 1] = -w * u[d + 2 * fa + 1];
-    }
-    Ok(s)
+    })
 }
 
 /// An approximate inverse of the shooting Jacobian `M - I`, from a
@@ -816,7 +845,7 @@ pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>
         steps: periods * n,
         scheme: crate::scene::Scheme::SecondOrder,
         neighbor_list: crate::scene::NeighborList::Exact,
-        omega: p.omega,
+        waveform: p.waveform.clone(),
         inputs: p.inputs,
         output: p.output,
         direction: p.direction,
@@ -883,7 +912,7 @@ pub fn distance(p: &Problem<'_>, a: &[f64], b: &[f64]) -> f64 {
     a.iter()
         .zip(b)
         .enumerate()
-        .map(|(k, (x, y))| (x - y).abs() / if k < half { amp } else { amp * p.omega })
+        .map(|(k, (x, y))| (x - y).abs() / if k < half { amp } else { amp * p.omega_max() })
         .fold(0.0, f64::max)
 }
 
@@ -933,6 +962,7 @@ mod tests {
             output: scene.ports.output,
             direction: scene.ports.direction,
             omega: scene.drive.omega,
+            waveform: crate::physics::dynamics::Waveform::single(scene.drive.omega),
             amps,
             steps,
         }

@@ -30,8 +30,13 @@ pub struct Signals {
     pub inputs: BTreeMap<String, Vec<(Vec<f64>, f64)>>,
     /// Sample spacing (dt times the recording's decimation).
     pub dt: f64,
-    /// The drive frequency.
+    /// The drive frequency (its first component's).
     pub omega: f64,
+    /// Every component's frequency, the first first.
+    pub drive: Vec<f64>,
+    /// The angular frequency of the components' common period (`omega`
+    /// for one), whose whole periods a lock-in window holds.
+    pub base: f64,
     /// Estimator settings as recorded.
     pub estimator: Estimator,
     /// Paper estimator window.
@@ -111,6 +116,44 @@ impl Signals {
         if !(e.settle.is_finite() && e.settle >= 0.0) {
             return Err(bad("settle", e.settle, "a non-negative number"));
         }
+        // The drive's components, as a scene's are checked.
+        let mut drive = vec![e.omega];
+        if !e.drive_omegas.is_empty() {
+            let scene = crate::scene::Drive {
+                omega: e.omega,
+                amplitude: e.amplitude,
+                more: e
+                    .drive_omegas
+                    .iter()
+                    .zip(&e.drive_amplitudes)
+                    .skip(1)
+                    .map(|(&omega, &amplitude)| crate::scene::Component { omega, amplitude })
+                    .collect(),
+            };
+            let first = (e.drive_omegas.first(), e.drive_amplitudes.first());
+            let fits = e.drive_omegas.len() == e.drive_amplitudes.len()
+                && e.drive_omegas.len() <= crate::scene::MAX_COMPONENTS
+                && first == (Some(&e.omega), Some(&e.amplitude))
+                && e.drive_omegas.iter().chain(&e.drive_amplitudes).all(|v| v.is_finite() && *v > 0.0);
+            if !fits || scene.common_period().is_none() {
+                return Err(Error::Invalid(format!(
+                    "{}: /evaluation drive_omegas {:?} and drive_amplitudes {:?} are not a drive's components \
+                     (as many of each, at most {}, positive, the first being omega and amplitude, with a common period)",
+                    rec.path.display(),
+                    e.drive_omegas,
+                    e.drive_amplitudes,
+                    crate::scene::MAX_COMPONENTS
+                )));
+            }
+            drive = e.drive_omegas.clone();
+        }
+        let base = crate::scene::Drive {
+            omega: e.omega,
+            amplitude: 1.0,
+            more: drive[1..].iter().map(|&omega| crate::scene::Component { omega, amplitude: 1.0 }).collect(),
+        }
+        .common_period()
+        .map_or(e.omega, |p| p.0);
         for (label, a) in &rec.amplitudes {
             if a.iter().any(|v| !(v.is_finite() && *v >= 0.0)) || !a.iter().any(|&v| v > 0.0) {
                 return Err(Error::Invalid(format!(
@@ -124,6 +167,8 @@ impl Signals {
             inputs,
             dt: e.dt * e.record_every.max(1) as f64,
             omega: e.omega,
+            drive,
+            base,
             estimator,
             window: e.window,
             settle: e.settle,
@@ -135,18 +180,21 @@ impl Signals {
             estimator: estimator.unwrap_or(self.estimator),
             dt: self.dt,
             omega,
+            base: self.base,
             window: self.window,
             settle: self.settle,
         }
     }
 
     /// The gain of a case measured at `omega`: the output's amplitude there
-    /// over the sum of the driven inputs' amplitudes at the drive frequency.
+    /// over the sum of the driven inputs' amplitudes at the drive frequency
+    /// (at `omega` itself where it is one of the drive's components).
     pub fn gain(&self, case: &str, omega: f64, estimator: Option<Estimator>) -> Result<f64, Error> {
         let out = self.output.get(case).ok_or_else(|| Error::Invalid(format!("no case {case} in the recording")))?;
         let inputs =
             self.inputs.get(case).ok_or_else(|| Error::Invalid(format!("no drive of case {case} in the recording")))?;
-        let at_drive = self.settings(self.omega, estimator);
+        let driven_at = self.drive.iter().copied().find(|w| (w - omega).abs() <= 1e-9 * w).unwrap_or(self.omega);
+        let at_drive = self.settings(driven_at, estimator);
         let mut driven = Vec::with_capacity(inputs.len());
         for (s, amp) in inputs {
             if *amp > 0.0 {
@@ -208,12 +256,19 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
     if !(omega.is_finite() && omega > 0.0) {
         return Err(Error::Invalid(format!("the measurement frequency --omega {omega} must be a positive number")));
     }
-    let mut gains = Gains::new();
-    for case in Case::ALL {
-        if sig.output.contains_key(case.label()) {
-            gains.insert(case, sig.gain(case.label(), omega, opts.estimator)?);
+    // At each of the drive's frequencies, unless one is asked for.
+    let omegas = if opts.omega.is_some() { vec![omega] } else { sig.drive.clone() };
+    let mut spectrum = Vec::new();
+    for w in omegas {
+        let mut gains = Gains::new();
+        for case in Case::ALL {
+            if sig.output.contains_key(case.label()) {
+                gains.insert(case, sig.gain(case.label(), w, opts.estimator)?);
+            }
         }
+        spectrum.push(crate::evaluate::AtFrequency { omega: w, gains });
     }
+    let gains = spectrum[0].gains;
     let gap = rec.modes.as_ref().and_then(|m| m.band_gap.as_ref()).map(band_gap);
     let kind = FitnessKind::from_name(&e.fitness_name).ok_or_else(|| {
         Error::Invalid(format!("{}: unknown fitness {:?} in /evaluation", rec.path.display(), e.fitness_name))
@@ -229,6 +284,7 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
         omega,
         estimator: opts.estimator.unwrap_or(sig.estimator).name().to_string(),
         gains,
+        frequencies: if spectrum.len() > 1 { spectrum } else { Vec::new() },
         fitness: FitnessValue { name: e.fitness_name.clone(), value },
         objectives: Vec::new(),
         objective_error: None,

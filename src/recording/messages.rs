@@ -63,6 +63,8 @@ pub fn modes_message(m: &Modes) -> proto::Modes {
 /// The `/evaluation` message of an evaluation recorded every `every` steps.
 pub fn evaluation_message(ev: &Evaluator, e: &Evaluation, every: usize) -> proto::Evaluation {
     let est = ev.estimator_settings(e.dt);
+    let drive = &ev.scene().drive;
+    let several = if drive.more.is_empty() { Vec::new() } else { drive.components() };
     proto::Evaluation {
         gains: e.gains.iter().map(|(c, v)| (c.gain_key().to_string(), v)).collect(),
         fitness_name: e.fitness.name.clone(),
@@ -82,6 +84,8 @@ pub fn evaluation_message(ev: &Evaluator, e: &Evaluation, every: usize) -> proto
         seconds: e.seconds,
         band_gap: gap_message(e.band_gap),
         result_json: serde_json::to_string(e).expect("serializable"),
+        drive_omegas: several.iter().map(|c| c.omega).collect(),
+        drive_amplitudes: several.iter().map(|c| c.amplitude).collect(),
     }
 }
 
@@ -126,7 +130,7 @@ pub fn in_memory(
     if let Some(info) = &c.info {
         // What the frames would hold: the output as the run sampled it, and
         // the inputs where the drive put them (the same expression).
-        let table = crate::physics::dynamics::drive_table(info.omega, info.dt, info.steps);
+        let table = crate::physics::dynamics::drive_table(&info.waveform, info.dt, info.steps);
         for (k, label) in info.labels.iter().enumerate() {
             let output = traces.output.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone());
             rec.outputs.insert(label.clone(), output.unwrap_or_default());

@@ -24,7 +24,7 @@ impl FitnessExpr {
     /// (e.g. `gain("11", 14)`: the gain of case 11 at omega = 14). An
     /// unknown name or a syntax error is a clear error.
     pub fn parse(text: &str) -> Result<FitnessExpr, Error> {
-        let tree = crate::scene::objective::parse_expression(text, &[("gain", "gain(case, omega)")])
+        let tree = crate::scene::objective::parse_expression(text, &[crate::scene::objective::GAIN_FUNCTION])
             .map_err(|e| Error::Invalid(format!("--fitness {text:?}: {e}")))?;
         Ok(FitnessExpr { text: text.to_string(), tree })
     }
@@ -47,17 +47,7 @@ impl FitnessExpr {
         ctx.set_function(
             "gain".into(),
             Function::new(move |arg: &Value<evalexpr::DefaultNumericTypes>| {
-                let t = arg.as_fixed_len_tuple(2)?;
-                let case = match &t[0] {
-                    Value::String(s) => s.clone(),
-                    Value::Int(i) => format!("{i:02}"),
-                    other => {
-                        return Err(evalexpr::EvalexprError::CustomMessage(format!(
-                            "gain: the case must be \"11\", \"10\" or \"01\", got {other}"
-                        )))
-                    }
-                };
-                let w = t[1].as_number()?;
+                let (case, w) = crate::evaluate::fitness::gain_arguments(arg)?;
                 s.gain(&case, w, None)
                     .map(Value::Float)
                     .map_err(|e| evalexpr::EvalexprError::CustomMessage(format!("gain({case}, {w}): {e}")))

@@ -383,19 +383,143 @@ impl Default for Ports {
     }
 }
 
-/// The prescribed sinusoidal displacement of an active input.
+/// The prescribed displacement of an active input: one sinusoid, or the
+/// sum of several (`components`), each read at its own frequency.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(try_from = "RawDrive", into = "RawDrive")]
 pub struct Drive {
-    /// Amplitude `A` of an input whose bit is 1 (length). Default: 0.01.
+    /// Amplitude `A` of an input whose bit is 1 (length); with several
+    /// components, the first one's. Default: 0.01.
     pub amplitude: f64,
-    /// Angular frequency `omega` (1/time). Default: 7.0.
+    /// Angular frequency `omega` (1/time); with several components, the
+    /// first one's. Default: 7.0.
     pub omega: f64,
+    /// The components after the first, superposed on it (none: a single
+    /// sinusoid). In a scene file the drive is then written as
+    /// `components = [{ omega = 7.0, amplitude = 0.01 }, ...]`, the first
+    /// entry standing for `omega` and `amplitude`.
+    pub more: Vec<Component>,
 }
 
 impl Default for Drive {
     fn default() -> Self {
-        Drive { amplitude: 0.01, omega: 7.0 }
+        Drive { amplitude: 0.01, omega: 7.0, more: Vec::new() }
+    }
+}
+
+/// One sinusoidal component of a drive: `amplitude sin(omega t)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Component {
+    /// Angular frequency (1/time).
+    pub omega: f64,
+    /// Amplitude (length).
+    pub amplitude: f64,
+}
+
+/// The most components a drive may have.
+pub const MAX_COMPONENTS: usize = 4;
+/// The most periods of the first component a drive's common period may
+/// hold (and the highest harmonic of that period a component may be).
+pub const MAX_COMMON_PERIODS: usize = 32;
+const MAX_HARMONIC: usize = 256;
+
+/// `[drive]` as written: `omega` and `amplitude`, or `components`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDrive {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    amplitude: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    omega: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    components: Option<Vec<Component>>,
+}
+
+impl TryFrom<RawDrive> for Drive {
+    type Error = String;
+    fn try_from(r: RawDrive) -> Result<Drive, String> {
+        let d = Drive::default();
+        let Some(list) = r.components else {
+            return Ok(Drive {
+                amplitude: r.amplitude.unwrap_or(d.amplitude),
+                omega: r.omega.unwrap_or(d.omega),
+                more: Vec::new(),
+            });
+        };
+        let Some(first) = list.first().copied() else {
+            return Err(
+                "`drive.components` is empty: list one component at least, or give `omega` and `amplitude`".into()
+            );
+        };
+        if list.len() > MAX_COMPONENTS {
+            return Err(format!(
+                "`drive.components` lists {} components; at most {MAX_COMPONENTS} are allowed",
+                list.len()
+            ));
+        }
+        for (key, given, first) in [("omega", r.omega, first.omega), ("amplitude", r.amplitude, first.amplitude)] {
+            if let Some(v) = given.filter(|v| v.to_bits() != first.to_bits()) {
+                return Err(format!(
+                    "`drive.{key}` = {v} disagrees with `drive.components[0].{key}` = {first}: give the components alone"
+                ));
+            }
+        }
+        Ok(Drive { amplitude: first.amplitude, omega: first.omega, more: list[1..].to_vec() })
+    }
+}
+
+impl From<Drive> for RawDrive {
+    fn from(d: Drive) -> RawDrive {
+        if d.more.is_empty() {
+            return RawDrive { amplitude: Some(d.amplitude), omega: Some(d.omega), components: None };
+        }
+        RawDrive { amplitude: None, omega: None, components: Some(d.components()) }
+    }
+}
+
+impl Drive {
+    /// Every component, the first (`omega`, `amplitude`) first.
+    pub fn components(&self) -> Vec<Component> {
+        let mut all = vec![Component { omega: self.omega, amplitude: self.amplitude }];
+        all.extend(self.more.iter().copied());
+        all
+    }
+
+    /// The drive's waveform for the dynamics: each component's frequency
+    /// and its amplitude relative to the first's (an input's amplitude in
+    /// a case scales the whole waveform).
+    pub fn waveform(&self) -> crate::physics::dynamics::Waveform {
+        crate::physics::dynamics::Waveform::new(
+            self.components().iter().map(|c| (c.omega, c.amplitude / self.amplitude)).collect(),
+        )
+    }
+
+    /// The common period of the components as the angular frequency
+    /// `omega_0 = 2 pi / T` of which each component is a whole harmonic,
+    /// with those harmonics (`omega_j = m_j omega_0`, to 1e-9 relative):
+    /// `(omega, [1])` for one component. `None` when the frequencies have
+    /// no common period of at most [`MAX_COMMON_PERIODS`] periods of the
+    /// first.
+    pub fn common_period(&self) -> Option<(f64, Vec<usize>)> {
+        let all = self.components();
+        (1..=MAX_COMMON_PERIODS).find_map(|q| {
+            let base = self.omega / q as f64;
+            let harmonics: Option<Vec<usize>> = all
+                .iter()
+                .map(|c| {
+                    let r = c.omega / base;
+                    let m = r.round();
+                    (m >= 1.0 && m <= MAX_HARMONIC as f64 && (r - m).abs() <= 1e-9 * r).then_some(m as usize)
+                })
+                .collect();
+            harmonics.map(|h| (base, h))
+        })
+    }
+
+    /// The component whose frequency is `omega` (to 1e-9 relative), by index.
+    pub fn component_at(&self, omega: f64) -> Option<usize> {
+        self.components().iter().position(|c| (c.omega - omega).abs() <= 1e-9 * c.omega.abs())
     }
 }
 
@@ -712,11 +836,15 @@ pub struct Fitness {
     pub kind: FitnessKind,
     /// The objectives of a multi-objective search (`evolve --algorithm
     /// nsga2`), each maximised: a built-in fitness by name ("and-ness",
-    /// "xor-ness", "band-gap", "g11") or an expression over G11, G10, G01,
-    /// band_gap, gap_low, gap_high and, in steady state, periodic (the
-    /// number of cases that settle on a periodic orbit) (the language of `rescore`, without
-    /// `gain(case, omega)`), as `["and-ness", "G11"]`. The cases and modes
-    /// they read are simulated. Default: empty, meaning `kind` alone.
+    /// "xor-ness", "band-gap", "g11"), a gate at one of the drive's
+    /// frequencies as its truth table (`"and@7"`, `"xor@10.5"`, or the
+    /// outputs wanted in the cases 11, 10, 01 as three bits, `"010@7"`), or
+    /// an expression over G11, G10, G01, band_gap, gap_low, gap_high,
+    /// `gain(case, omega)` and, in steady state, periodic (the number of
+    /// cases that settle on a periodic orbit), in the language of
+    /// `rescore`, as `["and-ness", "G11"]`. The built-in names and G11,
+    /// G10, G01 read the drive's first frequency. The cases and modes they
+    /// read are simulated. Default: empty, meaning `kind` alone.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub objectives: Vec<String>,
 }
@@ -783,7 +911,7 @@ impl Default for Search {
 }
 
 /// The presets embedded in the binary: (name, TOML).
-pub const PRESETS: [(&str, &str); 10] = [
+pub const PRESETS: [(&str, &str); 11] = [
     ("and-mass", include_str!("presets/and-mass.toml")),
     ("and-stiffness", include_str!("presets/and-stiffness.toml")),
     ("xor-mass", include_str!("presets/xor-mass.toml")),
@@ -794,6 +922,7 @@ pub const PRESETS: [(&str, &str); 10] = [
     ("and-stiffness-steady", include_str!("presets/and-stiffness-steady.toml")),
     ("xor-stiffness-steady", include_str!("presets/xor-stiffness-steady.toml")),
     ("and-mass-steady-pareto", include_str!("presets/and-mass-steady-pareto.toml")),
+    ("and-xor-mass-steady", include_str!("presets/and-xor-mass-steady.toml")),
 ];
 
 /// The largest scene file read (a scene is a few kilobytes).
@@ -875,6 +1004,46 @@ impl Scene {
     /// product overflows, or exceeds [`limits::PARTICLES`]).
     pub fn particles(&self) -> usize {
         self.lattice.rows.saturating_mul(self.lattice.columns)
+    }
+
+    /// The drive's further components: positive, finite, distinct, and
+    /// with a common period (see [`Drive::common_period`]).
+    fn validate_components(&self) -> Result<(), InvalidValue> {
+        let d = &self.drive;
+        if d.more.is_empty() {
+            return Ok(());
+        }
+        let all = d.components();
+        for (k, c) in all.iter().enumerate() {
+            for (name, v) in [("omega", c.omega), ("amplitude", c.amplitude)] {
+                if !(v.is_finite() && v > 0.0) {
+                    let key = format!("drive.components[{k}].{name}");
+                    return Err(InvalidValue::new(&key, format!("`{key}` must be a positive number, got {v}")));
+                }
+            }
+            if let Some(j) = all[..k].iter().position(|o| (o.omega - c.omega).abs() <= 1e-9 * c.omega) {
+                let key = format!("drive.components[{k}].omega");
+                return Err(InvalidValue::new(
+                    &key,
+                    format!(
+                        "`{key}` = {} repeats `drive.components[{j}].omega`: each component needs its own frequency",
+                        c.omega
+                    ),
+                ));
+            }
+        }
+        if d.common_period().is_none() {
+            let list: Vec<String> = all.iter().map(|c| crate::io::number(c.omega)).collect();
+            return Err(InvalidValue::new(
+                "drive.components",
+                format!(
+                    "`drive.components`: the frequencies {} have no common period within {MAX_COMMON_PERIODS} periods of the first: \
+                     choose frequencies in ratios of small whole numbers (such as 7 and 10.5)",
+                    list.join(", ")
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Check every value; the message names the key and the value.
@@ -986,6 +1155,7 @@ impl Scene {
             non_negative("drive.amplitude", self.drive.amplitude)?;
         }
         positive("drive.omega", self.drive.omega)?;
+        self.validate_components()?;
         match self.integration.dt {
             TimeStep::Fraction(f) => positive("integration.dt", f)?,
             TimeStep::Auto => {}
@@ -1068,6 +1238,38 @@ impl Scene {
             let o = objective::Objective::parse(text).map_err(|e| {
                 InvalidValue::new("fitness.objectives", format!("`fitness.objectives[{k}]` = {text:?}: {e}"))
             })?;
+            if let Some(w) = o.gate_omega().filter(|&w| self.drive.component_at(w).is_none()) {
+                let list: Vec<String> = self.drive.components().iter().map(|c| crate::io::number(c.omega)).collect();
+                return Err(InvalidValue::new(
+                    "fitness.objectives",
+                    format!(
+                        "`fitness.objectives[{k}]` = {text:?} reads omega = {}, which is not a frequency of the drive \
+                         (its frequencies: {})",
+                        crate::io::number(w),
+                        list.join(", ")
+                    ),
+                ));
+            }
+            // `gain(case, omega)` must name a case and a frequency of the
+            // drive: tried on gains of 1 at the drive's frequencies.
+            let ones: crate::evaluate::Gains = Case::ALL.into_iter().map(|c| (c, 1.0)).collect();
+            let trial: Vec<crate::evaluate::AtFrequency> = self
+                .drive
+                .components()
+                .iter()
+                .map(|c| crate::evaluate::AtFrequency { omega: c.omega, gains: ones })
+                .collect();
+            let gap = crate::physics::modes::BandGap { width: 1.0, low: 1.0, high: 2.0 };
+            if let Err(e) = o.value(&trial, Some(gap), Some(3)) {
+                let m = e.to_string();
+                if let Some(at) = m.find(crate::evaluate::fitness::GAIN_CALL_ERROR) {
+                    let why = &m[at..];
+                    return Err(InvalidValue::new(
+                        "fitness.objectives",
+                        format!("`fitness.objectives[{k}]` = {text:?}: {why}"),
+                    ));
+                }
+            }
             if o.reads_periodic() && self.measurement.estimator != Estimator::Steady {
                 return Err(InvalidValue::new(
                     "fitness.objectives",
@@ -1173,5 +1375,40 @@ mod tests {
         for k in [FitnessKind::AndNess, FitnessKind::XorNess, FitnessKind::BandGap, FitnessKind::G11] {
             assert_eq!(FitnessKind::from_name(&k.name()), Some(k));
         }
+    }
+}
+
+#[cfg(test)]
+mod drive_tests {
+    use super::*;
+
+    fn drive(omegas: &[f64]) -> Drive {
+        let more = omegas[1..].iter().map(|&omega| Component { omega, amplitude: 0.01 }).collect();
+        Drive { omega: omegas[0], amplitude: 0.01, more }
+    }
+
+    #[test]
+    fn the_common_period_is_the_smallest_one_holding_whole_periods_of_every_component() {
+        assert_eq!(drive(&[7.0]).common_period(), Some((7.0, vec![1])));
+        assert_eq!(drive(&[7.0, 10.5]).common_period(), Some((3.5, vec![2, 3])));
+        assert_eq!(drive(&[7.0, 14.0]).common_period(), Some((7.0, vec![1, 2])));
+        let (base, h) = drive(&[6.0, 4.0, 9.0]).common_period().unwrap();
+        assert_eq!((base, h), (1.0, vec![6, 4, 9]));
+        // A ratio of no small whole numbers has none.
+        assert_eq!(drive(&[7.0, 7.0 * std::f64::consts::SQRT_2]).common_period(), None);
+    }
+
+    #[test]
+    fn a_drive_of_several_components_reads_and_writes_as_its_list() {
+        let text = "components = [{ omega = 7.0, amplitude = 0.01 }, { omega = 10.5, amplitude = 0.02 }]";
+        let d: Drive = toml::from_str(text).unwrap();
+        assert_eq!((d.omega, d.amplitude), (7.0, 0.01));
+        assert_eq!(d.more, vec![Component { omega: 10.5, amplitude: 0.02 }]);
+        assert_eq!(d.waveform().components(), &[(7.0, 1.0), (10.5, 2.0)]);
+        let back: Drive = toml::from_str(&toml::to_string(&d).unwrap()).unwrap();
+        assert_eq!(back, d);
+        // One component is written as omega and amplitude, as always.
+        let one: Drive = toml::from_str("omega = 5.0").unwrap();
+        assert_eq!(toml::to_string(&one).unwrap(), "amplitude = 0.01\nomega = 5.0\n");
     }
 }

@@ -1,4 +1,5 @@
-//! Objectives and fitness expressions: a built-in fitness by name, or an
+//! Objectives and fitness expressions: a built-in fitness by name, a gate
+//! at one of the drive's frequencies as its truth table (`and@7`), or an
 //! expression over the gains and the band gap (the language `rescore`
 //! reads). Parsed and checked here, with the scene; their values are
 //! computed by `evaluate::fitness`.
@@ -36,9 +37,14 @@ pub fn parse_expression(text: &str, more: &[(&str, &str)]) -> Result<evalexpr::N
     Ok(tree)
 }
 
+/// The function an objective's expression may call besides the
+/// built-in ones: the gain of a case at one of the drive's frequencies.
+pub const GAIN_FUNCTION: (&str, &str) = ("gain", "gain(case, omega)");
+
 /// One objective of a multi-objective search (maximised): a built-in
-/// fitness, or an expression over [`EXPRESSION_NAMES`] (the language of
-/// `rescore`, without `gain(case, omega)`, which reads a recording).
+/// fitness, a gate at one of the drive's frequencies (`and@7`, `xor@10.5`,
+/// `010@7`), or an expression over [`EXPRESSION_NAMES`] and
+/// `gain(case, omega)` (the language of `rescore`).
 #[derive(Debug, Clone)]
 pub struct Objective {
     text: String,
@@ -52,17 +58,60 @@ pub(crate) enum ObjectiveForm {
     Kind(FitnessKind),
     /// An expression, checked.
     Expression(evalexpr::Node),
+    /// A gate at one frequency: the output wanted (`true` loud) in the
+    /// cases 11, 10 and 01.
+    Gate { omega: f64, table: [bool; 3] },
+}
+
+/// A gate by name or truth table: `and` (100), `xor` (011), or the output
+/// wanted in the cases 11, 10 and 01 as three bits, at least one of them
+/// 1 and one 0.
+fn gate_table(name: &str) -> Result<[bool; 3], String> {
+    let bits = match name {
+        "and" => "100",
+        "xor" => "011",
+        other => other,
+    };
+    let b = bits.as_bytes();
+    if b.len() != 3 || !b.iter().all(|c| matches!(c, b'0' | b'1')) {
+        return Err(format!(
+            "unknown gate {name:?}: a gate is \"and\", \"xor\" or its outputs in the cases 11, 10, 01 as three bits, as \"010\""
+        ));
+    }
+    let t = [b[0] == b'1', b[1] == b'1', b[2] == b'1'];
+    if t.iter().all(|&v| v) || t.iter().all(|&v| !v) {
+        return Err(format!("the gate {name:?} wants every case alike: it needs a case with output 1 and one with 0"));
+    }
+    Ok(t)
 }
 
 impl Objective {
     /// A built-in fitness by name (`and-ness`, `xor-ness`, `band-gap`,
     /// `g11`), else an expression; the error says what is wrong.
     pub fn parse(text: &str) -> Result<Objective, String> {
-        let form = match FitnessKind::from_name(text.trim()) {
-            Some(k) => ObjectiveForm::Kind(k),
-            None => ObjectiveForm::Expression(parse_expression(text, &[])?),
-        };
+        let t = text.trim();
+        let form =
+            match (FitnessKind::from_name(t), t.split_once('@')) {
+                (Some(k), _) => ObjectiveForm::Kind(k),
+                (None, Some((gate, omega))) if !gate.contains(['(', '"']) => {
+                    let table = gate_table(gate.trim())?;
+                    let omega: f64 =
+                        omega.trim().parse().ok().filter(|w: &f64| w.is_finite() && *w > 0.0).ok_or_else(|| {
+                            format!("the gate's frequency {:?} is not a positive number", omega.trim())
+                        })?;
+                    ObjectiveForm::Gate { omega, table }
+                }
+                _ => ObjectiveForm::Expression(parse_expression(text, &[GAIN_FUNCTION])?),
+            };
         Ok(Objective { text: text.to_string(), form })
+    }
+
+    /// The frequency a gate objective is read at.
+    pub fn gate_omega(&self) -> Option<f64> {
+        match self.form {
+            ObjectiveForm::Gate { omega, .. } => Some(omega),
+            _ => None,
+        }
     }
 
     /// A built-in fitness as an objective.
@@ -80,16 +129,21 @@ impl Objective {
         match &self.form {
             ObjectiveForm::Kind(k) => k.cases_read(),
             ObjectiveForm::Expression(t) => {
+                // `gain(case, omega)` may read any case.
+                if t.iter_function_identifiers().any(|f| f == GAIN_FUNCTION.0) {
+                    return Case::ALL.to_vec();
+                }
                 let names: Vec<&str> = t.iter_read_variable_identifiers().collect();
                 Case::ALL.into_iter().filter(|c| names.contains(&c.gain_key())).collect()
             }
+            ObjectiveForm::Gate { .. } => Case::ALL.to_vec(),
         }
     }
 
     /// Whether it reads `periodic`, which only the steady estimator measures.
     pub fn reads_periodic(&self) -> bool {
         match &self.form {
-            ObjectiveForm::Kind(_) => false,
+            ObjectiveForm::Kind(_) | ObjectiveForm::Gate { .. } => false,
             ObjectiveForm::Expression(t) => t.iter_read_variable_identifiers().any(|v| v == "periodic"),
         }
     }
@@ -98,6 +152,7 @@ impl Objective {
     pub fn reads_modes(&self) -> bool {
         match &self.form {
             ObjectiveForm::Kind(k) => k.reads_modes(),
+            ObjectiveForm::Gate { .. } => false,
             ObjectiveForm::Expression(t) => {
                 t.iter_read_variable_identifiers().any(|v| ["band_gap", "gap_low", "gap_high"].contains(&v))
             }

@@ -255,7 +255,7 @@ fn decimated_gains(ev: &Evaluator, e: &mut crate::evaluate::Evaluation, k: usize
                 let d: Vec<f64> = drive_signal(
                     base,
                     scene.drive.amplitude,
-                    &crate::physics::dynamics::drive_table(e.omega, e.dt, e.steps),
+                    &crate::physics::dynamics::drive_table(&scene.drive.waveform(), e.dt, e.steps),
                 )
                 .into_iter()
                 .step_by(k)
