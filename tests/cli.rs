@@ -146,3 +146,28 @@ fn analyse_reads_a_folder_as_the_recordings_in_it() {
     let empty = Scratch::new("cli-empty");
     fails_with(&["analyse", empty.to_str().unwrap()], &["no .mcap recordings found in", empty.to_str().unwrap()]);
 }
+
+#[test]
+fn evaluate_draws_a_steady_designs_figures_on_request() {
+    let d = common::Scratch::new("cli-plot");
+    let dir = d.join("figures");
+    let out = Command::new(env!("CARGO_BIN_EXE_grainlogic"))
+        .args(["evaluate", "--scene", "and-xor-mass-steady", "--genome", "110000101100101111010101111111", "--plot"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("omega = 7 + 10.5 (superposed)"), "{text}");
+    assert!(text.contains("at omega 10.5"), "{text}");
+    for f in ["design.json", "packing.svg", "packing.png", "spectrum.png", "response.svg", "response.png"] {
+        assert!(dir.join(f).metadata().is_ok_and(|m| m.len() > 0), "{f} written");
+    }
+    // The design file holds the gains at both frequencies and each case's orbit.
+    let design: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("design.json")).unwrap()).unwrap();
+    let freqs = design["evaluation"]["frequencies"].as_array().unwrap();
+    assert_eq!(freqs.iter().map(|f| f["omega"].as_f64().unwrap()).collect::<Vec<_>>(), vec![7.0, 10.5]);
+    assert_eq!(design["output_signal"].as_object().unwrap().len(), 3);
+    let svg = std::fs::read_to_string(dir.join("response.svg")).unwrap();
+    assert!(svg.contains("drive omega = 7, 10.5"), "both drive frequencies marked");
+}

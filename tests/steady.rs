@@ -273,3 +273,33 @@ fn a_case_whose_long_run_never_settles_is_aperiodic_and_scored_by_its_error_bar(
 fn steady_kind() -> grainlogic::scene::FitnessKind {
     Scene::load("and-mass-steady").unwrap().scene.fitness.kind
 }
+
+/// With signals kept, a steady evaluation's trace of each case is its
+/// orbit over whole periods at the evaluation's step: periodic sample for
+/// sample, and its Fourier coefficient at the drive is the case's gain (to
+/// the Richardson correction, 1e-5 here, which the trace, one level's
+/// orbit, lacks).
+#[test]
+fn a_steady_evaluations_trace_is_its_orbit_over_whole_periods() {
+    let genome = "101011010110100000010100001111";
+    let scene = Scene::load("and-mass-steady").unwrap().scene;
+    let g = Genome::parse(genome, &scene).unwrap();
+    let e = Evaluator::new(loaded(scene.clone()))
+        .evaluate(&g, Options { keep_traces: true, ..Options::default() })
+        .unwrap();
+    let traces = e.traces.as_ref().unwrap();
+    let n = e.steps;
+    let periods = grainlogic::evaluate::steady::TRACE_PERIODS;
+    assert_eq!(traces.output.len(), 3);
+    for (case, trace) in &traces.output {
+        assert_eq!(e.steady.as_ref().unwrap()[case.label()].status, "periodic");
+        assert_eq!(trace.len(), periods * n, "{case:?}");
+        assert!(trace.iter().zip(&trace[n..]).all(|(a, b)| a == b), "{case:?}: periodic sample for sample");
+        let driven = grainlogic::evaluate::case_amplitudes(*case, scene.drive.amplitude).iter().sum::<f64>();
+        let read = grainlogic::physics::shooting::amplitude_at_drive(trace, periods) / driven;
+        let want = e.gains.get(*case).unwrap();
+        assert!(((read - want) / want).abs() < 1e-4, "{case:?}: trace reads {read}, gain {want}");
+    }
+    // Its period is the evaluation's: the step times the samples.
+    assert!((e.dt * n as f64 - 2.0 * std::f64::consts::PI / scene.drive.omega).abs() < 1e-12);
+}

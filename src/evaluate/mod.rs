@@ -291,6 +291,11 @@ impl Evaluator {
             cfg.steps = st.steps_per_period;
             spectrum = st.spectrum;
             steady_cases = Some(st.cases);
+            if let Some(t) = traces.as_mut() {
+                // The steady response over whole periods at the first
+                // solve's step (`dt`).
+                t.output.extend(st.outputs);
+            }
         } else if !cases.is_empty() {
             let mut last = None;
             if let Some(tol) = scene.integration.tolerance {

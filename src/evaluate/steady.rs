@@ -86,7 +86,15 @@ pub struct Steady {
     pub steps_per_period: usize,
     /// Its time step.
     pub dt: f64,
+    /// Per case, the output over whole periods of the response at that
+    /// step (samples 1, 2, ... of a period): a periodic orbit repeated
+    /// over [`TRACE_PERIODS`] periods, a subharmonic one over as many of
+    /// its own, an aperiodic case's last [`SPREAD_PERIODS`].
+    pub outputs: Vec<(Case, Vec<f64>)>,
 }
+
+/// Drive periods of a periodic response kept as its trace.
+pub const TRACE_PERIODS: usize = 8;
 
 /// Steps per period for a time step of at most `dt`.
 pub fn steps_per_period(omega: f64, dt: f64) -> usize {
@@ -109,6 +117,7 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
         steps: 0,
         steps_per_period: n,
         dt: 2.0 * std::f64::consts::PI / base / n as f64,
+        outputs: Vec::new(),
     };
     let tolerance = scene.integration.tolerance;
     let amps: Vec<[f64; 2]> =
@@ -165,7 +174,9 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
             weights: waveform.components().iter().map(|c| c.1).collect(),
         };
         let at = |steps| problem(p.amps, steps);
-        let (g, mut info, steps) = one_case(p, &at, n, &read, tolerance, w)?;
+        let Outcome { gains: g, mut info, steps, signal } = one_case(p, &at, n, &read, tolerance, w)?;
+        let repeats = if info.status == "aperiodic" { 1 } else { TRACE_PERIODS.div_ceil(info.order.max(1)) };
+        out.outputs.push((case, signal.repeat(repeats)));
         out.steps += steps;
         for (a, v) in out.spectrum.iter_mut().zip(&g) {
             a.gains.insert(case, *v);
@@ -187,6 +198,16 @@ struct Work {
     newton: usize,
     /// Where a run from rest has got to: its state and periods.
     warm: (Vec<f64>, usize),
+}
+
+/// What one case's steady state gave: its gain at each of the drive's
+/// frequencies, how it was found, the steps simulated, and its output over
+/// whole periods at the first solve's step.
+struct Outcome {
+    gains: Vec<f64>,
+    info: SteadyCase,
+    steps: usize,
+    signal: Vec<f64>,
 }
 
 type ProblemAt<'p> = dyn Fn(usize) -> Problem<'p> + 'p;
@@ -224,7 +245,7 @@ fn one_case<'p>(
     read: &Reading,
     tolerance: Option<f64>,
     work: Work,
-) -> Result<(Vec<f64>, SteadyCase, usize), Error> {
+) -> Result<Outcome, Error> {
     let Work { solved, mut periods, newton, warm } = work;
     let mut unstable = None;
     if solved.orbit.converged {
@@ -235,7 +256,7 @@ fn one_case<'p>(
         // An unstable orbit is not the response: run long from rest.
         unstable = Some(rho);
     }
-    let (g, mut info, steps, last) = long_run(p, read, n, warm)?;
+    let (Outcome { gains: g, mut info, steps, signal }, last) = long_run(p, read, n, warm)?;
     info.periods += periods;
     info.newton = newton;
     if info.status == "periodic" {
@@ -257,7 +278,7 @@ fn one_case<'p>(
         // Why it did not settle there: that orbit's radius.
         info.spectral_radius = unstable;
     }
-    Ok((g, info, steps + periods * n))
+    Ok(Outcome { gains: g, info, steps: steps + periods * n, signal })
 }
 
 /// The monodromy at a converged orbit and its spectral radius: the last
@@ -293,13 +314,14 @@ fn settled<'p>(
     work: (usize, usize),
     tolerance: Option<f64>,
     read: &Reading,
-) -> Result<(Vec<f64>, SteadyCase, usize), Error> {
+) -> Result<Outcome, Error> {
     let (mut periods, mut newton) = work;
     let mut g = read.gains(&orbit.output, 1);
     let mut errors = vec![None; g.len()];
     let mut steps = periods * n;
     let mut finest = n;
     let mut residual = orbit.residual;
+    let mut signal = orbit.output.clone();
     if let Some(tol) = tolerance {
         // Richardson: the scheme is second order, so a gain at step h is
         // g + c h^2 + ...; halve h until the estimate of the error of each
@@ -334,6 +356,10 @@ fn settled<'p>(
                 within &= e <= tol * g[j].abs();
             }
             extrapolated = Some(g.clone());
+            // The finest orbit's output at the first solve's steps
+            // (sample k of n is step (k + 1) finest/n of the fine one).
+            let r = finest / n;
+            signal = fine.output.iter().skip(r - 1).step_by(r).copied().collect();
             state = fine.state;
             coarse = gf;
             if !fine.converged || within {
@@ -352,19 +378,14 @@ fn settled<'p>(
         steps_per_period: finest,
         errors,
     };
-    Ok((g, info, steps))
+    Ok(Outcome { gains: g, info, steps, signal })
 }
 
 /// A case that shooting did not settle: a long run from rest, examined.
 /// `warm` is the state a run from rest has reached and after how many
 /// periods; the run goes on from there to [`WARM_UP`] periods and then
-/// [`SPREAD_PERIODS`] more.
-fn long_run(
-    p: &Problem<'_>,
-    read: &Reading,
-    n: usize,
-    warm: (Vec<f64>, usize),
-) -> Result<(Vec<f64>, SteadyCase, usize, Vec<f64>), Error> {
+/// [`SPREAD_PERIODS`] more. Returns what it gives and the run's last state.
+fn long_run(p: &Problem<'_>, read: &Reading, n: usize, warm: (Vec<f64>, usize)) -> Result<(Outcome, Vec<f64>), Error> {
     let total = WARM_UP.saturating_sub(warm.1) + SPREAD_PERIODS;
     let (ends, signal) = shooting::long_run(p, &warm.0, total, SPREAD_PERIODS)?;
     let last = ends.len() - 1;
@@ -384,7 +405,7 @@ fn long_run(
                 steps_per_period: n,
                 errors: vec![None; g.len()],
             };
-            return Ok((g, info, total * n, ends[last].clone()));
+            return Ok((Outcome { gains: g, info, steps: total * n, signal: tail.to_vec() }, ends[last].clone()));
         }
     }
     // Aperiodic: the amplitudes of each of the last periods, per component.
@@ -408,7 +429,7 @@ fn long_run(
         steps_per_period: n,
         errors,
     };
-    Ok((mean, info, total * n, ends[last].clone()))
+    Ok((Outcome { gains: mean, info, steps: total * n, signal }, ends[last].clone()))
 }
 
 /// The fitness of a steady evaluation. Where a case is aperiodic its gain

@@ -367,16 +367,39 @@ pub fn spectrum(d: &DesignFile, title: &str) -> Result<String, Error> {
         chart
             .draw_series(freqs.iter().enumerate().map(|(k, &f)| Cross::new((k as f64, f), 4, RGBColor(31, 119, 180))))
             .map_err(draw_err("spectrum"))?;
-        let w = d.evaluation.omega;
-        chart
-            .draw_series(DashedLineSeries::new(vec![(-1.0, w), (n, w)], 6, 4, RED.stroke_width(1)))
-            .map_err(draw_err("spectrum"))?
-            .label(format!("drive omega = {w}"))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        let drive = drive_omegas(d);
+        for (k, &w) in drive.iter().enumerate() {
+            let line = chart
+                .draw_series(DashedLineSeries::new(vec![(-1.0, w), (n, w)], 6, 4, RED.stroke_width(1)))
+                .map_err(draw_err("spectrum"))?;
+            if k == 0 {
+                line.label(drive_label(&drive)).legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+            }
+        }
         legend(&mut chart, SeriesLabelPosition::UpperLeft, "spectrum")?;
         root.present().map_err(draw_err("spectrum"))?;
     }
     Ok(svg)
+}
+
+/// A gain for a legend: four decimals, or three digits where it is small.
+fn gain_text(g: f64) -> String {
+    if g.abs() >= 0.01 || g == 0.0 {
+        format!("{g:.4}")
+    } else {
+        format!("{g:.3e}")
+    }
+}
+
+/// The drive's frequencies (one, or each of its components).
+fn drive_omegas(d: &DesignFile) -> Vec<f64> {
+    d.evaluation.spectrum().iter().map(|a| a.omega).collect()
+}
+
+/// The legend of the drive frequencies' lines.
+fn drive_label(drive: &[f64]) -> String {
+    let list: Vec<String> = drive.iter().map(|w| format!("{w}")).collect();
+    format!("drive omega = {}", list.join(", "))
 }
 
 /// The output's response for each input case: its displacement in time
@@ -408,10 +431,16 @@ pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
             chart
                 .draw_series(LineSeries::new(v.iter().enumerate().step_by(stride).map(|(n, x)| (n as f64 * dt, *x)), c))
                 .map_err(draw_err("response"))?
-                .label(format!(
-                    "case {label}, gain {:.4}",
-                    Case::from_label(label).and_then(|c| d.evaluation.gains.get(c)).unwrap_or(0.0)
-                ))
+                .label({
+                    let at: Vec<String> = d
+                        .evaluation
+                        .spectrum()
+                        .iter()
+                        .map(|a| gain_text(Case::from_label(label).and_then(|c| a.gains.get(c)).unwrap_or(0.0)))
+                        .collect();
+                    let what = if at.len() > 1 { "gains" } else { "gain" };
+                    format!("case {label}, {what} {}", at.join(", "))
+                })
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
         }
         legend(&mut chart, SeriesLabelPosition::UpperRight, "response")?;
@@ -420,11 +449,12 @@ pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
             .map(|(_, v)| {
                 let half = &v[v.len() / 2..];
                 let (w, m) = crate::evaluate::measure::spectrum(half, dt);
-                let keep: Vec<usize> = (1..w.len()).filter(|&k| w[k] < 4.0 * d.evaluation.omega).collect();
+                let top = 4.0 * drive_omegas(d).into_iter().fold(0.0, f64::max);
+                let keep: Vec<usize> = (1..w.len()).filter(|&k| w[k] < top).collect();
                 (keep.iter().map(|&k| w[k]).collect(), keep.iter().map(|&k| m[k].max(1e-12)).collect())
             })
             .collect();
-        let wmax = 4.0 * d.evaluation.omega;
+        let wmax = 4.0 * drive_omegas(d).into_iter().fold(0.0, f64::max);
         let (mlo, mhi) = (
             spectra.iter().flat_map(|(_, m)| m.iter().copied()).fold(f64::INFINITY, f64::min).max(1e-12),
             spectra.iter().flat_map(|(_, m)| m.iter().copied()).fold(0.0, f64::max).max(1e-11) * 2.0,
@@ -439,6 +469,7 @@ pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
             .configure_mesh()
             .x_desc("angular frequency")
             .y_desc("|X(w)| (second half)")
+            .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()
             .map_err(draw_err("response"))?;
         for (k, (w, m)) in spectra.iter().enumerate() {
@@ -447,12 +478,15 @@ pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
                 .draw_series(LineSeries::new(w.iter().copied().zip(m.iter().copied()), c))
                 .map_err(draw_err("response"))?;
         }
-        let om = d.evaluation.omega;
-        chart
-            .draw_series(DashedLineSeries::new(vec![(om, mlo), (om, mhi)], 6, 4, RED.stroke_width(2)))
-            .map_err(draw_err("response"))?
-            .label(format!("drive omega = {om}"))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        let drive = drive_omegas(d);
+        for (k, &om) in drive.iter().enumerate() {
+            let line = chart
+                .draw_series(DashedLineSeries::new(vec![(om, mlo), (om, mhi)], 6, 4, RED.stroke_width(2)))
+                .map_err(draw_err("response"))?;
+            if k == 0 {
+                line.label(drive_label(&drive)).legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+            }
+        }
         legend(&mut chart, SeriesLabelPosition::UpperRight, "response")?;
         root.present().map_err(draw_err("response"))?;
     }

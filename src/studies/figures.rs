@@ -125,3 +125,22 @@ fn evolution_figures(dir: &Path, s: &EvolveSummary) -> Result<Vec<PathBuf>, Erro
     }
     Ok(written)
 }
+
+/// The figures of one design in `dir`: its packing, vibrational spectrum
+/// and output response (`packing`, `spectrum`, `response`, each `.svg` and
+/// `.png`), from a new evaluation with modes and signals, which is also
+/// written as `design.json`. Returns the files written.
+pub fn design(ev: &crate::Evaluator, genome: &str, dir: &Path) -> Result<Vec<PathBuf>, Error> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?;
+    let d = crate::search::write_best_design(ev, genome, &dir.join("design.json"))?;
+    let name = format!("{} {genome}", ev.scene().name);
+    plot::save(dir, "packing", &plot::packing(&d, &name)?)?;
+    plot::save(dir, "spectrum", &plot::spectrum(&d, &format!("{name}: vibrational spectrum"))?)?;
+    let mut written = vec![dir.join("design.json")];
+    written.extend(["packing.svg", "packing.png", "spectrum.svg", "spectrum.png"].map(|f| dir.join(f)));
+    if !d.output_signal.is_empty() {
+        plot::save(dir, "response", &plot::response(&d, &format!("{name}: output response"))?)?;
+        written.extend(["response.svg", "response.png"].map(|f| dir.join(f)));
+    }
+    Ok(written)
+}

@@ -45,6 +45,11 @@ pub struct Args {
     /// Record every K-th step only.
     #[arg(long, value_name = "K", default_value_t = 1)]
     record_every: usize,
+    /// Also draw the design's packing, vibrational spectrum and output
+    /// response (`packing`, `spectrum`, `response`, SVG and PNG, with
+    /// `design.json`) into this folder.
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<ExitCode> {
@@ -93,6 +98,10 @@ pub fn run(a: Args) -> Result<ExitCode> {
     match a.format {
         Format::Json => println!("{}", serde_json::to_string_pretty(&e)?),
         Format::Text => print!("{}", text::evaluation(&e)),
+    }
+    if let Some(dir) = &a.plot {
+        let files = grainlogic::studies::figures::design(&ev, &e.genome, dir)?;
+        eprintln!("{} files written to {}", files.len(), dir.display());
     }
     Ok(ExitCode::SUCCESS)
 }
