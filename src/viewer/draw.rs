@@ -312,8 +312,8 @@ pub const MODE_ROLES: [&str; 3] = ["near_drive", "below_gap", "above_gap"];
 pub struct TruthRow {
     /// The case label ("11", "10", "01").
     pub label: String,
-    /// The gain.
-    pub gain: f64,
+    /// The gain at each drive frequency.
+    pub gains: Vec<f64>,
 }
 
 /// The truth table and the fitness terms, as Markdown.
@@ -323,26 +323,37 @@ pub fn truth_table(
     rows: &[TruthRow],
     fitness: (&str, f64),
     band_gap: Option<(f64, f64, f64)>,
-    omega: f64,
+    drive: &[f64],
 ) -> String {
-    let mut s = format!("**{scene}** · genome `{genome}` · drive ω = {omega:.4}\n\n");
-    s.push_str("| input A | input B | case | output gain |\n|:-:|:-:|:-:|--:|\n");
+    let omegas: Vec<String> = drive.iter().map(|w| format!("{w:.4}")).collect();
+    let mut s = format!("**{scene}** · genome `{genome}` · drive ω = {}\n\n", omegas.join(" + "));
+    let several = drive.len() > 1;
+    let head: Vec<String> =
+        if several { omegas.iter().map(|w| format!("gain at ω = {w}")).collect() } else { vec!["output gain".into()] };
+    s.push_str(&format!("| input A | input B | case | {} |\n|:-:|:-:|:-:|", head.join(" | ")));
+    s.push_str(&"--:|".repeat(head.len()));
+    s.push('\n');
     for r in rows {
         let bits: Vec<char> = r.label.chars().collect();
         let a = bits.first().copied().unwrap_or('?');
         let b = bits.get(1).copied().unwrap_or('?');
-        s.push_str(&format!("| {a} | {b} | G{} | {:.6} |\n", r.label, r.gain));
+        let g: Vec<String> = r.gains.iter().map(|g| format!("{g:.6}")).collect();
+        s.push_str(&format!("| {a} | {b} | G{} | {} |\n", r.label, g.join(" | ")));
     }
-    let g = |l: &str| rows.iter().find(|r| r.label == l).map(|r| r.gain);
     s.push('\n');
-    if let (Some(g11), Some(g10), Some(g01)) = (g("11"), g("10"), g("01")) {
+    for (j, w) in omegas.iter().enumerate() {
+        let g = |l: &str| rows.iter().find(|r| r.label == l).and_then(|r| r.gains.get(j).copied());
+        let Some((g11, g10, g01)) = g("11").zip(g("10")).zip(g("01")).map(|((a, b), c)| (a, b, c)) else {
+            continue;
+        };
+        let at = if several { format!(" at ω = {w}") } else { String::new() };
         let mean = 0.5 * (g10 + g01);
         s.push_str(&format!(
-            "AND-ness = G11 / ((G10 + G01)/2) = {g11:.6} / {mean:.6} = **{:.4}**\n\n",
+            "AND-ness{at} = G11 / ((G10 + G01)/2) = {g11:.6} / {mean:.6} = **{:.4}**\n\n",
             crate::evaluate::fitness::and_ness(g11, g10, g01)
         ));
         s.push_str(&format!(
-            "XOR-ness = ((G10 + G01)/2) / G11 = {mean:.6} / {g11:.6} = **{:.4}**\n\n",
+            "XOR-ness{at} = ((G10 + G01)/2) / G11 = {mean:.6} / {g11:.6} = **{:.4}**\n\n",
             crate::evaluate::fitness::xor_ness(g11, g10, g01)
         ));
     }
@@ -428,15 +439,28 @@ mod tests {
     #[test]
     fn the_truth_table_shows_each_case_and_the_paper_fitness_terms() {
         let rows = [
-            TruthRow { label: "11".into(), gain: 0.4 },
-            TruthRow { label: "10".into(), gain: 0.1 },
-            TruthRow { label: "01".into(), gain: 0.3 },
+            TruthRow { label: "11".into(), gains: vec![0.4] },
+            TruthRow { label: "10".into(), gains: vec![0.1] },
+            TruthRow { label: "01".into(), gains: vec![0.3] },
         ];
-        let t = truth_table("and-mass", "0101", &rows, ("and-ness", 2.0), Some((1.0, 2.0, 3.0)), 2.5);
+        let t = truth_table("and-mass", "0101", &rows, ("and-ness", 2.0), Some((1.0, 2.0, 3.0)), &[2.5]);
         assert!(t.contains("| 1 | 0 | G10 | 0.100000 |"), "{t}");
         assert!(t.contains("= **2.0000**"), "{t}");
         assert!(t.contains("= **0.5000**"), "{t}");
         assert!(t.contains("band gap 1.0000"), "{t}");
+        // With two drive frequencies: a column and the gates at each.
+        let rows = [
+            TruthRow { label: "11".into(), gains: vec![0.4, 0.1] },
+            TruthRow { label: "10".into(), gains: vec![0.1, 0.2] },
+            TruthRow { label: "01".into(), gains: vec![0.3, 0.2] },
+        ];
+        let t = truth_table("two", "0101", &rows, ("and-ness", 2.0), None, &[7.0, 10.5]);
+        assert!(t.contains("drive ω = 7.0000 + 10.5000"), "{t}");
+        assert!(t.contains("| 1 | 0 | G10 | 0.100000 | 0.200000 |"), "{t}");
+        assert!(
+            t.contains("XOR-ness at ω = 10.5000 = ((G10 + G01)/2) / G11 = 0.200000 / 0.100000 = **2.0000**"),
+            "{t}"
+        );
     }
 
     #[test]

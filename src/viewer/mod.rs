@@ -142,6 +142,8 @@ pub struct CaseView {
     pub spectrum: (Vec<f64>, Vec<f64>),
     /// The gain of this case.
     pub gain: f64,
+    /// Its gain at each of the drive's frequencies (the first is `gain`).
+    pub gains: Vec<f64>,
     /// Each disk's response at the drive frequency, from the drawn frames.
     pub response: draw::Response,
 }
@@ -173,8 +175,10 @@ pub struct EvaluationView {
     pub lx: f64,
     /// Box height.
     pub ly: f64,
-    /// Drive frequency.
+    /// Drive frequency (the first component's).
     pub omega: f64,
+    /// Every drive frequency, the first first (empty: `omega` alone).
+    pub drive: Vec<f64>,
     /// Cases by label.
     pub cases: BTreeMap<String, CaseView>,
     /// Eigenfrequencies, when computed.
@@ -221,7 +225,28 @@ impl CaseView {
     }
 }
 
+/// A value per drive frequency: those listed, or `one` alone.
+fn per_frequency(listed: &[f64], one: f64) -> Vec<f64> {
+    if listed.is_empty() {
+        vec![one]
+    } else {
+        listed.to_vec()
+    }
+}
+
+impl CaseView {
+    /// The gain at each drive frequency, or the one gain.
+    pub fn gains_or_gain(&self) -> Vec<f64> {
+        per_frequency(&self.gains, self.gain)
+    }
+}
+
 impl EvaluationView {
+    /// Every drive frequency (`omega` alone when none is listed).
+    pub fn drive_frequencies(&self) -> Vec<f64> {
+        per_frequency(&self.drive, self.omega)
+    }
+
     /// The input particles, then the output.
     pub fn ports(&self) -> Vec<usize> {
         self.inputs.iter().copied().chain([self.output]).collect()
@@ -338,6 +363,7 @@ impl EvaluationView {
         };
         // Samples of the time series that are drawn: every `stride`-th.
         let stride = (drawn / every) as usize;
+        let drive_omegas: Vec<f64> = analysed.spectrum().iter().map(|a| a.omega).collect();
         let mut cases = BTreeMap::new();
         for (label, series) in std::mem::take(&mut rec.outputs) {
             let output: Vec<f64> = series.iter().map(|v| v - rest(out)).collect();
@@ -345,7 +371,7 @@ impl EvaluationView {
                 Some(s) => s.iter().zip(&inputs).map(|(s, &i)| s.iter().map(|v| v - rest(i)).collect()).collect(),
                 None => Vec::new(),
             };
-            let spectrum = spectrum(&output, dt, e.omega);
+            let spectrum = spectrum(&output, dt, drive_omegas.iter().copied().fold(e.omega, f64::max));
             let thin = |s: &[f64]| s.iter().step_by(stride).copied().collect::<Vec<f64>>();
             // Sample k was taken at step k * every, as the recorder writes it.
             let steps: Vec<u64> = (0..output.len() as u64).step_by(stride).map(|k| k * every).collect();
@@ -360,8 +386,16 @@ impl EvaluationView {
                 )));
             }
             let gain = Case::from_label(&label).and_then(|c| analysed.gains.get(c)).unwrap_or(0.0);
+            let gains = analysed
+                .spectrum()
+                .iter()
+                .map(|a| Case::from_label(&label).and_then(|c| a.gains.get(c)).unwrap_or(0.0))
+                .collect();
             let (drive, output) = (drive.iter().map(|d| thin(d)).collect(), thin(&output));
-            cases.insert(label, CaseView { steps, times, frames, spectrum, drive, output, gain, ..Default::default() });
+            cases.insert(
+                label,
+                CaseView { steps, times, frames, spectrum, drive, output, gain, gains, ..Default::default() },
+            );
         }
         let bits = scene.genome.bytes().map(|b| b - b'0').collect();
         let n2 = 2 * p.x.len();
@@ -383,6 +417,7 @@ impl EvaluationView {
             lx: p.lx,
             ly: p.ly,
             omega: e.omega,
+            drive: drive_omegas,
             cases,
             eigenfrequencies: rec.modes.as_ref().map(|m| m.frequencies.clone()),
             band_gap: rec.modes.as_ref().and_then(|m| m.band_gap.as_ref()).map(|b| (b.width, b.low, b.high)),
@@ -503,6 +538,7 @@ impl crate::physics::dynamics::Observer for LiveLogger<'_> {
         self.view.y0 = info.y0.clone();
         self.view.labels = info.labels.clone();
         self.view.omega = info.omega;
+        self.view.drive = info.waveform.components().iter().map(|c| c.0).collect();
         self.view.along_y = info.direction == crate::scene::Direction::Y;
         let n = info.x0.len();
         let block = Block {

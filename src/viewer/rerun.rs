@@ -375,34 +375,38 @@ impl Viewer {
     pub fn log_results(&self, v: &EvaluationView) -> Result<(), Error> {
         for (label, c) in &v.cases {
             let base = layout::case_entity(label);
-            self.spectrum(&format!("{base}/spectrum"), &c.spectrum, v.omega)?;
+            self.spectrum(&format!("{base}/spectrum"), &c.spectrum, &v.drive_frequencies())?;
             self.response(&format!("{base}/response"), v, c)?;
         }
         if v.with_modes {
             self.modes(v)?;
         }
         let rows: Vec<draw::TruthRow> =
-            v.cases.iter().map(|(l, c)| draw::TruthRow { label: l.clone(), gain: c.gain }).collect();
-        let text = draw::truth_table(&v.scene, &v.genome, &rows, (&v.fitness.0, v.fitness.1), v.band_gap, v.omega);
+            v.cases.iter().map(|(l, c)| draw::TruthRow { label: l.clone(), gains: c.gains_or_gain() }).collect();
+        let drive = v.drive_frequencies();
+        let text = draw::truth_table(&v.scene, &v.genome, &rows, (&v.fitness.0, v.fitness.1), v.band_gap, &drive);
         self.static_("evaluation", &rerun::TextDocument::from_markdown(text))
     }
 
     /// The output's spectrum as a plot with a log scale, and the drive
     /// frequency as a marked line in it.
-    fn spectrum(&self, path: &str, spectrum: &(Vec<f64>, Vec<f64>), omega: f64) -> Result<(), Error> {
+    fn spectrum(&self, path: &str, spectrum: &(Vec<f64>, Vec<f64>), drive: &[f64]) -> Result<(), Error> {
         let (w, m) = spectrum;
         let peak = m.iter().copied().filter(|x| x.is_finite()).fold(0.0, f64::max);
         let floor = m.iter().copied().filter(|&x| x > peak * 1e-8).fold(peak, f64::min);
+        let top = drive.iter().copied().fold(0.0, f64::max);
         let plot = Plot {
-            x: draw::Axis::linear("ω (angular frequency)", 0.0, 4.0 * omega),
+            x: draw::Axis::linear("ω (angular frequency)", 0.0, 4.0 * top),
             y: draw::Axis::log("|X(ω)| of the output", floor, peak),
             width: PLOT_W,
             height: 0.7 * PLOT_H,
         };
-        let (a, b) = (plot.at(omega, plot.y.lo), plot.at(omega, plot.y.hi));
         let mut axes = Layer::axes(&plot);
-        axes.line(vec![a, b], draw::DRIVE, 0.004);
-        axes.text([b[0] + 0.1 * PLOT_W as f32, 0.8 * b[1]], format!("drive ω = {omega:.4}"), draw::DRIVE);
+        for &omega in drive {
+            let (a, b) = (plot.at(omega, plot.y.lo), plot.at(omega, plot.y.hi));
+            axes.line(vec![a, b], draw::DRIVE, 0.004);
+            axes.text([b[0] + 0.1 * PLOT_W as f32, 0.8 * b[1]], format!("drive ω = {omega:.4}"), draw::DRIVE);
+        }
         self.layer(format!("{path}/axes"), &axes, false)?;
         let line: Vec<[f32; 2]> = w.iter().zip(m).map(|(&w, &m)| plot.at(w, m.max(plot.y.lo))).collect();
         self.put2d(
@@ -476,7 +480,8 @@ impl Viewer {
     /// drive and at the gap's edges as arrows.
     fn modes(&self, v: &EvaluationView) -> Result<(), Error> {
         let f = v.eigenfrequencies.clone().unwrap_or_default();
-        let top = f.iter().copied().fold(v.omega, f64::max);
+        let drive = v.drive_frequencies();
+        let top = f.iter().copied().fold(drive.iter().copied().fold(v.omega, f64::max), f64::max);
         let plot = Plot {
             x: draw::Axis::linear("mode index", 0.0, f.len().max(1) as f64 + 1.0),
             y: draw::Axis::linear("eigenfrequency ω", 0.0, 1.05 * top),
@@ -508,13 +513,13 @@ impl Viewer {
                 .with_radii([0.003])
                 .with_show_labels(true),
         )?;
-        let (a, b) = (plot.at(plot.x.lo, v.omega), plot.at(plot.x.hi, v.omega));
+        let lines: Vec<[[f32; 2]; 2]> = drive.iter().map(|&w| [plot.at(plot.x.lo, w), plot.at(plot.x.hi, w)]).collect();
         self.put2d(
             format!("{path}/drive_frequency"),
-            &rerun::LineStrips2D::new([[a, b]])
+            &rerun::LineStrips2D::new(lines)
                 .with_colors([draw::DRIVE])
                 .with_radii([0.003])
-                .with_labels([format!("drive ω = {:.4}", v.omega)])
+                .with_labels(drive.iter().map(|w| format!("drive ω = {w:.4}")))
                 .with_show_labels(true),
         )?;
         let n = v.x0.len();
