@@ -397,9 +397,16 @@ pub struct SteadyBench {
     pub failures: usize,
 }
 
-/// The paper preset a `-steady` preset is built on.
-fn paper_of(steady: &str) -> String {
-    steady.trim_end_matches("-steady").to_string()
+/// The paper preset a steady scene is compared with: the one its name is
+/// built on (`and-mass` for `and-mass-steady` and `and-mass-steady-pareto`),
+/// else the AND preset of its material's contrast (`and-mass` for
+/// `and-xor-mass-steady`).
+fn paper_of(name: &str, scene: &Scene) -> String {
+    let stem = name.split("-steady").next().unwrap_or(name);
+    if PRESETS.iter().any(|(n, _)| *n == stem) {
+        return stem.to_string();
+    }
+    format!("and-{}", crate::scene::Named::name(scene.material.contrast))
 }
 
 /// [`SteadyBench`] of every `-steady` preset (or those named), over
@@ -416,7 +423,7 @@ fn steady_one(name: &str, count: usize, seed: u64) -> Result<SteadyBench, Error>
     if ev.scene().measurement.estimator != crate::scene::Estimator::Steady {
         return Err(Error::Invalid(format!("--scene {name}: its estimator is not \"steady\"")));
     }
-    let paper_name = paper_of(name);
+    let paper_name = paper_of(name, ev.scene());
     let paper = Evaluator::new(Scene::load(&paper_name)?);
     let gs = genomes(ev.scene(), count, seed);
     ev.evaluate(first(&gs)?, Options::default())?;
