@@ -11,6 +11,13 @@ use std::path::Path;
 
 /// A human-readable summary of an evaluation.
 pub fn evaluation(e: &Evaluation) -> String {
+    evaluation_named(e, &[])
+}
+
+/// [`evaluation`], with the objectives named as the scene writes them
+/// (`names`, the scene's `fitness.objectives`; unnamed when the counts
+/// differ).
+pub fn evaluation_named(e: &Evaluation, names: &[String]) -> String {
     let mut s = String::new();
     let _ =
         writeln!(s, "scene     {}{}", e.scene, e.preset.as_ref().map(|p| format!(" (preset {p})")).unwrap_or_default());
@@ -60,8 +67,13 @@ pub fn evaluation(e: &Evaluation) -> String {
     }
     let _ = writeln!(s, "fitness   {} = {:.9}", e.fitness.name, e.fitness.value);
     if !e.objectives.is_empty() {
-        let v: Vec<String> = e.objectives.iter().map(|v| format!("{v:.9}")).collect();
-        let _ = writeln!(s, "objective {} (fitness.objectives, in order)", v.join(", "));
+        if names.len() == e.objectives.len() {
+            let v: Vec<String> = names.iter().zip(&e.objectives).map(|(n, v)| format!("{n} = {v:.9}")).collect();
+            let _ = writeln!(s, "objective {}", v.join(", "));
+        } else {
+            let v: Vec<String> = e.objectives.iter().map(|v| format!("{v:.9}")).collect();
+            let _ = writeln!(s, "objective {} (fitness.objectives, in order)", v.join(", "));
+        }
     }
     if let Some(why) = &e.objective_error {
         let _ = writeln!(s, "objective cannot be computed: {why}");

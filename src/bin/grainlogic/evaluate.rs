@@ -97,7 +97,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
     };
     match a.format {
         Format::Json => println!("{}", serde_json::to_string_pretty(&e)?),
-        Format::Text => print!("{}", text::evaluation(&e)),
+        Format::Text => print!("{}", text::evaluation_named(&e, &ev.scene().fitness.objectives)),
     }
     if let Some(dir) = &a.plot {
         let files = grainlogic::studies::figures::design(&ev, &e.genome, dir)?;
