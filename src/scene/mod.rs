@@ -420,8 +420,9 @@ pub struct Component {
 /// The most components a drive may have.
 pub const MAX_COMPONENTS: usize = 4;
 /// The most periods of the first component a drive's common period may
-/// hold (and the highest harmonic of that period a component may be).
+/// hold.
 pub const MAX_COMMON_PERIODS: usize = 32;
+/// The highest harmonic of the common period a component may be.
 const MAX_HARMONIC: usize = 256;
 
 /// `[drive]` as written: `omega` and `amplitude`, or `components`.
