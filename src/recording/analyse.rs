@@ -116,10 +116,11 @@ impl Signals {
         if !(e.settle.is_finite() && e.settle >= 0.0) {
             return Err(bad("settle", e.settle, "a non-negative number"));
         }
-        // The drive's components, as a scene's are checked.
-        let mut drive = vec![e.omega];
+        // The drive's components, checked as a scene's are; their common
+        // period's frequency is what a lock-in window holds whole periods of.
+        let (mut drive, mut base) = (vec![e.omega], e.omega);
         if !e.drive_omegas.is_empty() {
-            let scene = crate::scene::Drive {
+            let components = crate::scene::Drive {
                 omega: e.omega,
                 amplitude: e.amplitude,
                 more: e
@@ -135,7 +136,7 @@ impl Signals {
                 && e.drive_omegas.len() <= crate::scene::MAX_COMPONENTS
                 && first == (Some(&e.omega), Some(&e.amplitude))
                 && e.drive_omegas.iter().chain(&e.drive_amplitudes).all(|v| v.is_finite() && *v > 0.0);
-            if !fits || scene.common_period().is_none() {
+            let Some((common, _)) = components.common_period().filter(|_| fits) else {
                 return Err(Error::Invalid(format!(
                     "{}: /evaluation drive_omegas {:?} and drive_amplitudes {:?} are not a drive's components \
                      (as many of each, at most {}, positive, the first being omega and amplitude, with a common period)",
@@ -144,16 +145,9 @@ impl Signals {
                     e.drive_amplitudes,
                     crate::scene::MAX_COMPONENTS
                 )));
-            }
-            drive = e.drive_omegas.clone();
+            };
+            (drive, base) = (e.drive_omegas.clone(), common);
         }
-        let base = crate::scene::Drive {
-            omega: e.omega,
-            amplitude: 1.0,
-            more: drive[1..].iter().map(|&omega| crate::scene::Component { omega, amplitude: 1.0 }).collect(),
-        }
-        .common_period()
-        .map_or(e.omega, |p| p.0);
         for (label, a) in &rec.amplitudes {
             if a.iter().any(|v| !(v.is_finite() && *v >= 0.0)) || !a.iter().any(|&v| v > 0.0) {
                 return Err(Error::Invalid(format!(
