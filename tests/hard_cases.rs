@@ -89,7 +89,7 @@ fn without_drive_or_damping_energy_stays_in_a_band_without_drift() {
     let ev = Evaluator::new(loaded(s.clone()));
     let relaxed = ev.evaluate(&g, Options::default()).unwrap().relaxed;
     let sys = System::new(&s, &g);
-    let inputs = s.ports.inputs;
+    let inputs = s.ports.inputs.clone();
     // A small random velocity on the free disks (the inputs are held still).
     let mut state = 12345u64;
     let mut rnd = || {
@@ -118,7 +118,7 @@ fn without_drive_or_damping_energy_stays_in_a_band_without_drift() {
             scheme: Scheme::Paper,
             neighbor_list: NeighborList::Exact,
             waveform: grainlogic::physics::dynamics::Waveform::single(7.0),
-            inputs,
+            driven: inputs.clone(),
             output: s.ports.output,
             direction: Direction::X,
             initial_velocity: Some((vx.clone(), vy.clone())),
@@ -161,7 +161,7 @@ fn a_disk_sent_from_the_interior_bounces_off_the_wall() {
         scheme: Scheme::Paper,
         neighbor_list: NeighborList::Exact,
         waveform: grainlogic::physics::dynamics::Waveform::single(7.0),
-        inputs: s.ports.inputs,
+        driven: s.ports.inputs.clone(),
         output: 7,
         direction: Direction::Y,
         initial_velocity: Some((vx, vy)),
@@ -308,7 +308,7 @@ fn degenerate_modes_of_a_ring_are_sorted_orthonormal_and_analytic() {
     s.lattice.columns = 8;
     s.lattice.compression = 0.05;
     s.effects.walls = false;
-    s.ports.inputs = [0, 1];
+    s.ports.inputs = vec![0, 1];
     s.ports.output = 2;
     let g = Genome::parse("00000000", &s).unwrap();
     let sys = System::new(&s, &g);

@@ -13,7 +13,7 @@ fn run_config(dt: f64, steps: usize, scheme: Scheme) -> RunConfig {
         scheme,
         neighbor_list: NeighborList::Exact,
         waveform: grainlogic::physics::dynamics::Waveform::single(7.0),
-        inputs: [0, 1],
+        driven: vec![0, 1],
         output: 2,
         direction: Direction::X,
         initial_velocity: None,
@@ -32,7 +32,7 @@ fn tethered_trio(kt: f64, damping: Option<f64>) -> System {
     scene.effects.walls = false;
     scene.effects.tether = Some(grainlogic::scene::Tether { k: kt });
     scene.effects.damping = damping.map(|b| grainlogic::scene::Damping { b });
-    scene.ports.inputs = [0, 1];
+    scene.ports.inputs = vec![0, 1];
     scene.ports.output = 2;
     let g = Genome::parse("001", &scene).unwrap();
     let mut sys = System::new(&scene, &g);
@@ -146,7 +146,7 @@ fn small_drive_gains_match_the_linear_response_of_the_hessian() {
     let lu = dyn_m.lu();
     let out = free.iter().position(|&d| d == 2 * scene.ports.output).unwrap();
     for case in grainlogic::scene::Case::ALL {
-        let bits = case.bits();
+        let bits: Vec<bool> = (0..2).map(|k| case.driven(k)).collect();
         let rhs = DVector::<Complex<f64>>::from_fn(free.len(), |a, _| {
             let mut s = 0.0;
             for (kk, &d) in driven.iter().enumerate() {
@@ -173,7 +173,7 @@ fn example_run(preset: &str, steps: usize) -> (System, Vec<f64>, Vec<f64>, RunCo
     let mut sys = System::new(ev.scene(), &g);
     sys.set_anchors(&e.relaxed.x, &e.relaxed.y);
     let mut cfg = run_config(e.dt, steps, Scheme::Paper);
-    (cfg.inputs, cfg.output) = (ev.scene().ports.inputs, ev.scene().ports.output);
+    (cfg.driven, cfg.output) = (ev.scene().ports.driven(), ev.scene().ports.output);
     (sys, e.relaxed.x, e.relaxed.y, cfg)
 }
 

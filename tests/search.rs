@@ -415,7 +415,7 @@ fn an_objective_the_scene_cannot_compute_is_refused_with_its_key() {
     let t = text.replace("kind = \"and-ness\"", "kind = \"g11\"\nobjectives = [\"G10 - G01\", \"band_gap\"]");
     let s = Scene::from_toml(&t, "test.toml").unwrap();
     assert_eq!(s.simulated_cases(), grainlogic::scene::Case::ALL.to_vec());
-    assert!(s.fitness.reads_modes());
+    assert!(s.fitness.reads_modes(s.ports.case_set()));
     // `gain(case, omega)` at the drive's frequency may read any case.
     let t = text.replace("kind = \"and-ness\"", "kind = \"g11\"\nobjectives = [\"gain(\\\"10\\\", 7)\"]");
     let s = Scene::from_toml(&t, "test.toml").unwrap();

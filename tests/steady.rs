@@ -33,8 +33,8 @@ fn linear_gains_at(scene: &Scene, genome: &str, w: f64) -> Vec<(Case, f64)> {
     let r = relax::relax(&sys, &scene.relaxation, System::min_pair_k(scene), scene.integration.neighbor_list);
     sys.set_anchors(&r.x, &r.y);
     let k = sys.hessian(&r.x, &r.y, sys.dynamic_effects());
-    let inputs = scene.ports.inputs;
-    let free: Vec<usize> = (0..sys.n).filter(|i| !inputs.contains(i)).collect();
+    let driven = scene.ports.driven();
+    let free: Vec<usize> = (0..sys.n).filter(|i| !driven.contains(i)).collect();
     let dofs: Vec<usize> = free.iter().flat_map(|&i| [2 * i, 2 * i + 1]).collect();
     let b = sys.damping().unwrap_or(0.0);
     let dir = if scene.ports.direction == Direction::X { 0 } else { 1 };
@@ -44,12 +44,13 @@ fn linear_gains_at(scene: &Scene, genome: &str, w: f64) -> Vec<(Case, f64)> {
         Complex::new(k[(dofs[r], dofs[c])], 0.0) + diag
     });
     let lu = a.lu();
-    [Case::C11, Case::C10, Case::C01]
+    scene
+        .simulated_cases()
         .into_iter()
         .map(|case| {
-            let amps = grainlogic::evaluate::case_amplitudes(case, scene.drive.amplitude);
+            let amps = scene.ports.amplitudes(case, scene.drive.amplitude);
             let rhs = DVector::<Complex<f64>>::from_fn(dofs.len(), |r, _| {
-                let f: f64 = (0..2).map(|n| k[(dofs[r], 2 * inputs[n] + dir)] * amps[n]).sum();
+                let f: f64 = driven.iter().zip(&amps).map(|(&i, a)| k[(dofs[r], 2 * i + dir)] * a).sum();
                 Complex::new(0.0, f)
             });
             let u = lu.solve(&rhs).unwrap();
@@ -94,6 +95,45 @@ fn at_a_small_drive_the_steady_gains_are_the_linear_response() {
             let rel = ((limit - want) / want).abs();
             assert!(rel < 1e-8, "{preset} {case:?}: limit {limit} against linear {want} ({rel:e}); at A {g1}, 2A {g2}");
         }
+    }
+}
+
+/// Ports beyond the paper's, in the linear limit: a bias port driven in
+/// every case (so case 00 is measured, as NAND needs), and three inputs
+/// (seven cases, run as two groups of lanes). Each case's gain divides by
+/// the amplitudes of every particle it drives, bias included, and must be
+/// the frequency-domain response of that drive.
+#[test]
+fn with_a_bias_port_or_three_inputs_the_steady_gains_are_the_linear_response() {
+    let genome = "101011010110100000010100001111";
+    let base = Scene::load("and-mass-steady").unwrap().scene;
+    let mut biased = base.clone();
+    biased.ports.bias = vec![3];
+    biased.fitness.objectives = vec!["nand@7".into(), "G00".into()];
+    let mut three = base.clone();
+    three.ports.inputs = vec![1, 3, 5];
+    three.fitness.objectives = vec!["and@7".into()];
+    for (name, mut scene, cases) in [("bias", biased, 4), ("three inputs", three, 7)] {
+        scene.integration.tolerance = Some(1e-10);
+        scene.validate().unwrap();
+        assert_eq!(scene.simulated_cases().len(), cases, "{name}");
+        let at = |a: f64| {
+            let mut s = scene.clone();
+            s.drive.amplitude = a;
+            evaluate(s, genome)
+        };
+        let (small, double) = (at(AMPLITUDE), at(2.0 * AMPLITUDE));
+        let linear = linear_gains(&scene, genome);
+        assert_eq!(linear.len(), cases);
+        for (case, want) in linear {
+            let info = &small.steady.as_ref().unwrap()[case.label()];
+            assert_eq!(info.status, "periodic", "{name} {case:?}: {info:?}");
+            let (g1, g2) = (small.gains.get(case).unwrap(), double.gains.get(case).unwrap());
+            let limit = (4.0 * g1 - g2) / 3.0;
+            let rel = ((limit - want) / want).abs();
+            assert!(rel < 1e-8, "{name} {case:?}: limit {limit} against linear {want} ({rel:e})");
+        }
+        assert_eq!(small.gains.len(), cases, "{name}: every case's gain is reported");
     }
 }
 
@@ -295,7 +335,7 @@ fn a_steady_evaluations_trace_is_its_orbit_over_whole_periods() {
         assert_eq!(e.steady.as_ref().unwrap()[case.label()].status, "periodic");
         assert_eq!(trace.len(), periods * n, "{case:?}");
         assert!(trace.iter().zip(&trace[n..]).all(|(a, b)| a == b), "{case:?}: periodic sample for sample");
-        let driven = grainlogic::evaluate::case_amplitudes(*case, scene.drive.amplitude).iter().sum::<f64>();
+        let driven = scene.ports.amplitudes(*case, scene.drive.amplitude).iter().sum::<f64>();
         let read = grainlogic::physics::shooting::amplitude_at_drive(trace, periods) / driven;
         let want = e.gains.get(*case).unwrap();
         assert!(((read - want) / want).abs() < 1e-4, "{case:?}: trace reads {read}, gain {want}");

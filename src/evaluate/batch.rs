@@ -87,7 +87,7 @@ impl Evaluator {
                     sys: &s.sys,
                     x0: &s.relaxed.x,
                     y0: &s.relaxed.y,
-                    amps: case_amplitudes(s.cases[c], amplitude),
+                    amps: self.scene().ports.amplitudes(s.cases[c], amplitude),
                     label: s.cases[c].label(),
                 }
             };

@@ -2,7 +2,7 @@
 
 use crate::error::Error;
 use crate::evaluate::fitness::safe_ratio;
-use crate::scene::Case;
+use crate::scene::{Case, MAX_INPUTS};
 use serde::de::{MapAccess, Visitor};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -21,12 +21,11 @@ pub fn gain(output: f64, driven_inputs: impl IntoIterator<Item = f64>) -> f64 {
 /// `G10`, `G11`), which is also the order of [`Gains::iter`].
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Gains {
-    /// By [`Case::index`].
-    values: [Option<f64>; 3],
+    /// By [`Case::slot`], of cases of `inputs` inputs.
+    values: [Option<f64>; 1 << MAX_INPUTS],
+    /// The number of inputs of the cases measured (0 before the first).
+    inputs: u8,
 }
-
-/// The cases in the order of their gain keys.
-const KEY_ORDER: [Case; 3] = [Case::C01, Case::C10, Case::C11];
 
 impl Gains {
     /// No gains.
@@ -34,14 +33,27 @@ impl Gains {
         Gains::default()
     }
 
-    /// Set the gain of `case`.
+    /// Set the gain of `case`. Gains hold the cases of one number of
+    /// inputs: a case of another replaces every gain measured before.
     pub fn insert(&mut self, case: Case, gain: f64) {
-        self.values[case.index()] = Some(gain);
+        if case.inputs() != self.inputs as usize {
+            *self = Gains { inputs: case.inputs() as u8, ..Gains::default() };
+        }
+        self.values[case.slot()] = Some(gain);
     }
 
     /// The gain of `case`, if it was measured.
     pub fn get(&self, case: Case) -> Option<f64> {
-        self.values[case.index()]
+        if case.inputs() == self.inputs as usize {
+            self.values[case.slot()]
+        } else {
+            None
+        }
+    }
+
+    /// The number of inputs of the cases measured (0 if none was).
+    pub fn inputs(&self) -> usize {
+        self.inputs as usize
     }
 
     /// The gain of `case`, or an error saying it was not measured.
@@ -68,7 +80,8 @@ impl Gains {
 
     /// The measured gains, in the order of their keys (G01, G10, G11).
     pub fn iter(&self) -> impl Iterator<Item = (Case, f64)> + '_ {
-        KEY_ORDER.into_iter().filter_map(|c| self.get(c).map(|g| (c, g)))
+        let n = self.inputs();
+        self.values.iter().enumerate().filter_map(move |(b, g)| Some((Case::of(n, b)?, (*g)?)))
     }
 
     /// The measured gains' values, in the order of [`Gains::iter`].
@@ -105,9 +118,9 @@ pub fn at_frequency(spectrum: &[AtFrequency], omega: f64) -> Option<&Gains> {
 impl std::ops::Index<Case> for Gains {
     type Output = f64;
     fn index(&self, case: Case) -> &f64 {
-        match &self.values[case.index()] {
-            Some(g) => g,
-            None => panic!("no gain {} was measured", case.gain_key()),
+        match self.values.get(case.slot()).filter(|_| case.inputs() == self.inputs()) {
+            Some(Some(g)) => g,
+            _ => panic!("no gain {} was measured", case.gain_key()),
         }
     }
 }
@@ -138,14 +151,23 @@ impl<'de> Deserialize<'de> for Gains {
         impl<'de> Visitor<'de> for V {
             type Value = Gains;
             fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-                f.write_str("a map from G11, G10 or G01 to a gain")
+                f.write_str("a map from gain keys such as G11, G10 or G01 to gains")
             }
             fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Gains, A::Error> {
                 let mut g = Gains::new();
                 while let Some(key) = map.next_key::<String>()? {
                     let case = Case::from_gain_key(&key).ok_or_else(|| {
-                        serde::de::Error::custom(format!("unknown gain {key:?} (expected G11, G10 or G01)"))
+                        serde::de::Error::custom(format!(
+                            "unknown gain {key:?} (expected G and a case, one digit per input: G11, G10, G01)"
+                        ))
                     })?;
+                    if g.inputs() != 0 && case.inputs() != g.inputs() {
+                        return Err(serde::de::Error::custom(format!(
+                            "the gain {key:?} is of {} inputs, the others of {}",
+                            case.inputs(),
+                            g.inputs()
+                        )));
+                    }
                     g.insert(case, map.next_value()?);
                 }
                 Ok(g)

@@ -19,12 +19,12 @@ pub use result::{
 
 use crate::error::Error;
 use crate::evaluate::measure::EstimatorSettings;
-use crate::physics::dynamics::{self, Observer, RunConfig, RunResult};
+use crate::physics::dynamics::{self, Amplitudes, Observer, RunConfig, RunResult};
 use crate::physics::modes::{self, Modes};
 use crate::physics::relax::{self, Relaxed};
 use crate::physics::system::System;
 use crate::scene::genome::Genome;
-use crate::scene::{Case, Direction, Estimator, LoadedScene, Named, RelaxMethod, Scene, TimeStep};
+use crate::scene::{Case, Direction, Estimator, LoadedScene, Named, RelaxMethod, Scene, TimeStep, MAX_DRIVEN};
 pub use gains::{AtFrequency, Gains};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -80,7 +80,7 @@ pub struct Evaluator {
     drive: OnceLock<(f64, Arc<[f64]>)>,
     /// The inputs' amplitudes at each drive frequency where they do not
     /// depend on the genome (see `Evaluator::input_amplitudes`).
-    inputs: OnceLock<Vec<[f64; 2]>>,
+    inputs: OnceLock<Vec<Amplitudes>>,
     /// The objectives the scene lists, parsed once.
     objectives: Vec<crate::scene::objective::Objective>,
     relaxations: AtomicUsize,
@@ -91,7 +91,7 @@ impl Evaluator {
     /// An evaluator for a loaded scene.
     pub fn new(loaded: LoadedScene) -> Evaluator {
         Evaluator {
-            objectives: loaded.scene.fitness.listed_objectives(),
+            objectives: loaded.scene.fitness.listed_objectives(loaded.scene.ports.case_set()),
             loaded,
             shared: OnceLock::new(),
             drive: OnceLock::new(),
@@ -246,7 +246,7 @@ impl Evaluator {
             scheme: scene.integration.scheme,
             neighbor_list: scene.integration.neighbor_list,
             waveform: scene.drive.waveform(),
-            inputs: scene.ports.inputs,
+            driven: scene.ports.driven(),
             output: scene.ports.output,
             direction: scene.ports.direction,
             initial_velocity: None,
@@ -346,7 +346,7 @@ impl Evaluator {
         let twin = match opts.twin {
             Some(eps) if !cases.is_empty() && steady_cases.is_none() => {
                 // The inputs are not moved, so their drive is the same.
-                let (x, y) = perturbed(relaxed, eps, &scene.ports.inputs);
+                let (x, y) = perturbed(relaxed, eps, &scene.ports.driven());
                 let moved = Relaxed { x, y, ..(**relaxed).clone() };
                 let (g, _, _) = self.simulate(sys, &moved, &cfg, cases, &est, None, &mut work)?;
                 let worst = g
@@ -453,7 +453,7 @@ impl Evaluator {
         work: &mut Work,
     ) -> Result<(Vec<AtFrequency>, BTreeMap<String, Extremes>, RunResult), Error> {
         let scene = self.scene();
-        let run = run_cases(sys, &relaxed.x, &relaxed.y, cfg, scene.drive.amplitude, cases, observer)?;
+        let run = run_cases(sys, &relaxed.x, &relaxed.y, cfg, scene, cases, observer)?;
         work.cases += cases.len();
         work.steps += cases.len() * cfg.steps;
         let (gains, extremes) = self.measure(relaxed, cfg, cases, est, &run.lanes)?;
@@ -477,7 +477,8 @@ impl Evaluator {
         let mut extremes = BTreeMap::new();
         for (c, lane) in cases.iter().zip(lanes) {
             for ((a, e), inputs) in spectrum.iter_mut().zip(&at).zip(&inputs) {
-                a.gains.insert(*c, case_gain(e, &lane.output, *c, *inputs)?);
+                let on = self.scene().ports.amplitudes(*c, 1.0);
+                a.gains.insert(*c, case_gain(e, &lane.output, &on, inputs)?);
             }
             extremes.insert(
                 c.label().to_string(),
@@ -503,7 +504,7 @@ impl Evaluator {
         relaxed: &Relaxed,
         cfg: &RunConfig,
         est: &EstimatorSettings,
-    ) -> Result<Vec<[f64; 2]>, Error> {
+    ) -> Result<Vec<Amplitudes>, Error> {
         let a = self.scene().drive.amplitude;
         let shared_packing = self.shared.get().is_some_and(|s| std::ptr::eq(&**s, relaxed));
         let shared_drive = match (self.drive.get(), &cfg.drive) {
@@ -550,19 +551,19 @@ pub fn drive_signal(base: f64, a: f64, table: &[f64]) -> Vec<f64> {
     table.iter().map(|s| a * s + base).collect()
 }
 
-/// The estimated amplitude of each input when driven, at each of the
-/// drive's frequencies.
+/// The estimated amplitude of each driven particle when driven, at each
+/// of the drive's frequencies.
 fn input_amplitudes(
     relaxed: &Relaxed,
     cfg: &RunConfig,
     a: f64,
     est: &EstimatorSettings,
-) -> Result<Vec<[f64; 2]>, Error> {
+) -> Result<Vec<Amplitudes>, Error> {
     let table = cfg.drive_table();
     let mut out = Vec::new();
     for e in est.per_component(&cfg.waveform) {
-        let mut amps = [0.0; 2];
-        for (k, &i) in cfg.inputs.iter().enumerate() {
+        let mut amps = [0.0; MAX_DRIVEN];
+        for (k, &i) in cfg.driven.iter().enumerate() {
             let base = match cfg.direction {
                 Direction::X => relaxed.x[i],
                 Direction::Y => relaxed.y[i],
@@ -574,17 +575,17 @@ fn input_amplitudes(
     Ok(out)
 }
 
-/// The gain of one case ([`gains::gain`]) from its output signal and the
-/// amplitudes of the two inputs when driven.
-pub fn case_gain(est: &EstimatorSettings, output: &[f64], case: Case, inputs: [f64; 2]) -> Result<f64, Error> {
-    let bits = case.bits();
+/// The gain of one case ([`gains::gain`]) from its output signal, which
+/// particles it drives (`on[k] > 0`, as [`Ports::amplitudes`] gives) and
+/// the amplitudes of the driven particles when driven.
+pub fn case_gain(est: &EstimatorSettings, output: &[f64], on: &Amplitudes, driven: &Amplitudes) -> Result<f64, Error> {
     let out = est.amplitude(output)?;
-    Ok(gains::gain(out, (0..2).filter(|&k| bits[k]).map(|k| inputs[k])))
+    Ok(gains::gain(out, on.iter().zip(driven).filter(|(o, _)| **o > 0.0).map(|(_, d)| *d)))
 }
 
 /// The relaxed packing with every non-input particle moved by `eps` in a
 /// fixed pseudo-random direction (deterministic).
-fn perturbed(r: &Relaxed, eps: f64, inputs: &[usize; 2]) -> (Vec<f64>, Vec<f64>) {
+fn perturbed(r: &Relaxed, eps: f64, inputs: &[usize]) -> (Vec<f64>, Vec<f64>) {
     let (mut x, mut y) = (r.x.clone(), r.y.clone());
     for i in 0..x.len() {
         if inputs.contains(&i) {
@@ -597,22 +598,30 @@ fn perturbed(r: &Relaxed, eps: f64, inputs: &[usize; 2]) -> (Vec<f64>, Vec<f64>)
     (x, y)
 }
 
-/// The two inputs' amplitudes in a case: `amplitude` where its bit is 1.
-pub fn case_amplitudes(c: Case, amplitude: f64) -> [f64; 2] {
-    c.bits().map(|on| if on { amplitude } else { 0.0 })
-}
-
 /// Run the given cases as lanes of one run.
 pub fn run_cases(
     sys: &System,
     x0: &[f64],
     y0: &[f64],
     cfg: &RunConfig,
-    amplitude: f64,
+    scene: &Scene,
     cases: &[Case],
     observer: Option<&mut dyn Observer>,
 ) -> Result<RunResult, Error> {
-    let amp = |c: Case| case_amplitudes(c, amplitude);
+    if cases.len() > 4 {
+        // Runs of four lanes, one after the other.
+        let mut observer = observer;
+        let mut all = RunResult { lanes: Vec::new(), list_builds: 0, final_states: Vec::new() };
+        for group in cases.chunks(4) {
+            let r =
+                run_cases(sys, x0, y0, cfg, scene, group, observer.as_mut().map(|o| &mut **o as &mut dyn Observer))?;
+            all.lanes.extend(r.lanes);
+            all.list_builds += r.list_builds;
+            all.final_states.extend(r.final_states);
+        }
+        return Ok(all);
+    }
+    let amp = |c: Case| scene.ports.amplitudes(c, scene.drive.amplitude);
     let label = |c: Case| c.label();
     let mut res = match cases {
         [a] => dynamics::run::<1>(sys, x0, y0, cfg, [amp(*a)], [label(*a)], observer)?,
@@ -626,9 +635,19 @@ pub fn run_cases(
             let spec = |c: Case| dynamics::LaneSpec { sys, x0, y0, amps: amp(c), label: label(c) };
             dynamics::run_lanes([spec(*a), spec(*b), spec(*c), spec(*a).at_rest()], cfg, obs)?
         }
-        _ => return Err(Error::Invalid(format!("cannot run {} cases at once", cases.len()))),
+        [a, b, c, d] => dynamics::run::<4>(
+            sys,
+            x0,
+            y0,
+            cfg,
+            [amp(*a), amp(*b), amp(*c), amp(*d)],
+            [label(*a), label(*b), label(*c), label(*d)],
+            observer,
+        )?,
+        _ => return Err(Error::Invalid("no case to run".into())),
     };
     res.lanes.truncate(cases.len());
+    res.final_states.truncate(cases.len());
     Ok(res)
 }
 

@@ -120,13 +120,14 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
         outputs: Vec::new(),
     };
     let tolerance = scene.integration.tolerance;
-    let amps: Vec<[f64; 2]> =
-        cases.iter().map(|&c| crate::evaluate::case_amplitudes(c, scene.drive.amplitude)).collect();
-    let problem = |amps: [f64; 2], steps: usize| Problem {
+    let amps: Vec<crate::physics::dynamics::Amplitudes> =
+        cases.iter().map(|&c| scene.ports.amplitudes(c, scene.drive.amplitude)).collect();
+    let driven = scene.ports.driven();
+    let problem = |amps: crate::physics::dynamics::Amplitudes, steps: usize| Problem {
         sys,
         x0,
         y0,
-        inputs: scene.ports.inputs,
+        driven: driven.clone(),
         output: scene.ports.output,
         direction: scene.ports.direction,
         omega: base,

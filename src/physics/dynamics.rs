@@ -16,7 +16,16 @@ use crate::physics::effects;
 use crate::physics::kernel::{conservative_forces, particle_force, LaneConstants, Lanes, Neighbors};
 use crate::physics::simd::{Lane, Pack, Real};
 use crate::physics::system::System;
-use crate::scene::{Direction, Effect, NeighborList, Scheme};
+use crate::scene::{Direction, Effect, NeighborList, Scheme, MAX_DRIVEN};
+
+/// The amplitudes of a lane's driven particles (inputs, then bias ports),
+/// padded with zeros.
+pub type Amplitudes = [f64; MAX_DRIVEN];
+
+/// The amplitudes `a` (at most [`MAX_DRIVEN`]) padded with zeros.
+pub fn padded(a: &[f64]) -> Amplitudes {
+    std::array::from_fn(|k| a.get(k).copied().unwrap_or(0.0))
+}
 
 /// What a run integrates.
 #[derive(Debug, Clone)]
@@ -31,8 +40,9 @@ pub struct RunConfig {
     pub neighbor_list: NeighborList,
     /// The drive's waveform (one sinusoid, or several superposed).
     pub waveform: Waveform,
-    /// The two input particles.
-    pub inputs: [usize; 2],
+    /// The driven particles (the inputs, then any bias ports), at most
+    /// [`MAX_DRIVEN`].
+    pub driven: Vec<usize>,
     /// The output particle.
     pub output: usize,
     /// Drive and read-out direction.
@@ -111,16 +121,16 @@ pub struct RunInfo {
     pub omega: f64,
     /// The drive's waveform.
     pub waveform: Waveform,
-    /// Input particles.
-    pub inputs: [usize; 2],
+    /// The driven particles (inputs, then bias ports).
+    pub driven: Vec<usize>,
     /// Output particle.
     pub output: usize,
     /// Drive direction.
     pub direction: Direction,
     /// Each lane's label (its case).
     pub labels: Vec<String>,
-    /// Each lane's input amplitudes.
-    pub amplitudes: Vec<[f64; 2]>,
+    /// Each lane's amplitudes of the driven particles, padded with zeros.
+    pub amplitudes: Vec<Amplitudes>,
     /// The starting positions (the relaxed packing).
     pub x0: Vec<f64>,
     /// The starting positions, y.
@@ -177,8 +187,8 @@ pub struct LaneSpec<'a> {
     pub x0: &'a [f64],
     /// Starting positions y.
     pub y0: &'a [f64],
-    /// The two inputs' amplitudes.
-    pub amps: [f64; 2],
+    /// The driven particles' amplitudes (0: not driven in this lane).
+    pub amps: Amplitudes,
     /// The lane's label (its case), for messages and observers.
     pub label: &'a str,
 }
@@ -189,22 +199,24 @@ impl LaneSpec<'_> {
     /// never rebuilds its neighbour list, and as every lane's arithmetic is
     /// its own it leaves the other lanes' results unchanged.
     pub fn at_rest(self) -> Self {
-        LaneSpec { amps: [0.0; 2], label: "00", ..self }
+        LaneSpec { amps: [0.0; MAX_DRIVEN], label: "00", ..self }
     }
 }
 
 /// Integrate `L` lanes of one system from positions `(x0, y0)` at rest;
-/// `amps[l]` holds lane l's amplitudes of the two inputs.
+/// `amps[l]` holds lane l's amplitudes of the driven particles (as many
+/// as `cfg.driven`; missing ones are 0).
 pub fn run<const L: usize>(
     sys: &System,
     x0: &[f64],
     y0: &[f64],
     cfg: &RunConfig,
-    amps: [[f64; 2]; L],
+    amps: [impl AsRef<[f64]>; L],
     labels: [&str; L],
     observer: Option<&mut dyn Observer>,
 ) -> Result<RunResult, Error> {
-    let lanes: [LaneSpec<'_>; L] = std::array::from_fn(|l| LaneSpec { sys, x0, y0, amps: amps[l], label: labels[l] });
+    let lanes: [LaneSpec<'_>; L] =
+        std::array::from_fn(|l| LaneSpec { sys, x0, y0, amps: padded(amps[l].as_ref()), label: labels[l] });
     run_lanes(lanes, cfg, observer)
 }
 
@@ -303,7 +315,7 @@ fn run_impl<const L: usize, V: Lane<L>>(
             steps: cfg.steps,
             omega: cfg.waveform.omega(),
             waveform: cfg.waveform.clone(),
-            inputs: cfg.inputs,
+            driven: cfg.driven.clone(),
             output: cfg.output,
             direction: cfg.direction,
             labels: labels.iter().map(|s| s.to_string()).collect(),
@@ -318,17 +330,27 @@ fn run_impl<const L: usize, V: Lane<L>>(
         *px = drift(Pack(*px), Pack(m.vx), Pack(m.ax), dt_p, dt2h_p).0;
         *py = drift(Pack(*py), Pack(m.vy), Pack(m.ay), dt_p, dt2h_p).0;
     }
-    // Each lane's inputs: their positions at rest along the drive and across it.
-    let [in1, in2] = cfg.inputs;
-    let rest = specs.map(|s| match cfg.direction {
-        Direction::X => [s.x0[in1], s.x0[in2], s.y0[in1], s.y0[in2]],
-        Direction::Y => [s.y0[in1], s.y0[in2], s.x0[in1], s.x0[in2]],
-    });
+    // Each driven particle's positions at rest along the drive and across
+    // it, and its amplitude, in every lane.
+    let (along, across) = match cfg.direction {
+        Direction::X => (specs.map(|s| s.x0), specs.map(|s| s.y0)),
+        Direction::Y => (specs.map(|s| s.y0), specs.map(|s| s.x0)),
+    };
+    let ports: Vec<Port<L>> = cfg
+        .driven
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| Port {
+            i,
+            rest: std::array::from_fn(|l| along[l][i]),
+            fixed: std::array::from_fn(|l| across[l][i]),
+            amp: std::array::from_fn(|l| amps[l][k]),
+        })
+        .collect();
     let mut st = Steps {
         sys,
         cfg,
-        rest,
-        amps,
+        ports: &ports,
         labels,
         consts: &consts,
         nb: &mut nb,
@@ -379,13 +401,21 @@ struct Motion<const L: usize> {
     ay: [f64; L],
 }
 
+/// A driven particle in every lane: its position along the drive at rest,
+/// its fixed position across it, and its amplitude.
+struct Port<const L: usize> {
+    i: usize,
+    rest: [f64; L],
+    fixed: [f64; L],
+    amp: [f64; L],
+}
+
 /// The state the step loop works on.
 struct Steps<'a, 'o, const L: usize> {
     sys: &'a System,
     cfg: &'a RunConfig,
-    /// Per lane, the inputs' rest positions along the drive, then across.
-    rest: [[f64; 4]; L],
-    amps: [[f64; 2]; L],
+    /// The driven particles.
+    ports: &'a [Port<L>],
     labels: [&'a str; L],
     consts: &'a LaneConstants<L>,
     nb: &'a mut Neighbors<L>,
@@ -406,7 +436,6 @@ impl<const L: usize> Steps<'_, '_, L> {
         let b = &sys.boundary;
         let dt = cfg.dt;
         let (dt2h, half_dt) = (dt * dt / 2.0, dt / 2.0);
-        let [in1, in2] = cfg.inputs;
         let mut scratch_x = if self.observer.is_some() { vec![0.0; n] } else { Vec::new() };
         let mut scratch_y = scratch_x.clone();
         let out = cfg.output;
@@ -419,25 +448,20 @@ impl<const L: usize> Steps<'_, '_, L> {
         // Whether the tether's x displacement needs its minimum image (the
         // same forces either way; skipped where it cannot change them).
         let mut tether_wrap = TETHER && !self.nb.tethers_image_free(b, self.consts);
-        // The inputs' lanes across the drive, which it holds fixed.
-        let fix1: [f64; L] = std::array::from_fn(|l| self.rest[l][2]);
-        let fix2: [f64; L] = std::array::from_fn(|l| self.rest[l][3]);
         for (step, &s) in drive[..cfg.steps].iter().enumerate() {
             let (x, y) = (&mut *self.x, &mut *self.y);
             // 2. drive: each input's lanes written at once, so that the
             // loads of them that follow read one store.
-            let d1: [f64; L] = std::array::from_fn(|l| self.amps[l][0] * s + self.rest[l][0]);
-            let d2: [f64; L] = std::array::from_fn(|l| self.amps[l][1] * s + self.rest[l][1]);
-            match cfg.direction {
-                Direction::X => (x[in1], y[in1], x[in2], y[in2]) = (d1, fix1, d2, fix2),
-                Direction::Y => (y[in1], x[in1], y[in2], x[in2]) = (d1, fix1, d2, fix2),
+            let (along, across) = match cfg.direction {
+                Direction::X => (&mut *x, &mut *y),
+                Direction::Y => (&mut *y, &mut *x),
+            };
+            for p in self.ports {
+                along[p.i] = std::array::from_fn(|l| p.amp[l] * s + p.rest[l]);
+                across[p.i] = p.fixed;
             }
-            for l in 0..L {
-                let o = match cfg.direction {
-                    Direction::X => x[out][l],
-                    Direction::Y => y[out][l],
-                };
-                self.lanes[l].output.push(o);
+            for (lane, &o) in self.lanes.iter_mut().zip(&along[out]) {
+                lane.output.push(o);
             }
             if let Some(obs) = self.observer.as_deref_mut().filter(|o| o.wants(step)) {
                 for l in 0..L {
@@ -457,8 +481,11 @@ impl<const L: usize> Steps<'_, '_, L> {
             // particles, their own forces, 4. velocities and the next step's
             // 1. positions, noting whether a list has to be rebuilt. The drive
             // moves the inputs after that pass; they are checked here.
-            let rebuilt =
-                if moved { self.nb.update(sys, x, y) } else { self.nb.update_checking(sys, x, y, cfg.inputs) };
+            let rebuilt = if moved {
+                self.nb.update(sys, x, y)
+            } else {
+                self.nb.update_checking(sys, x, y, cfg.driven.iter().copied())
+            };
             if TETHER && rebuilt {
                 tether_wrap = !self.nb.tethers_image_free(b, self.consts);
             }

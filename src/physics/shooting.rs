@@ -32,8 +32,8 @@ pub struct Problem<'a> {
     pub x0: &'a [f64],
     /// The relaxed packing, y.
     pub y0: &'a [f64],
-    /// Input particles.
-    pub inputs: [usize; 2],
+    /// The driven particles (inputs, then bias ports).
+    pub driven: Vec<usize>,
     /// Output particle.
     pub output: usize,
     /// Drive direction.
@@ -44,16 +44,16 @@ pub struct Problem<'a> {
     pub omega: f64,
     /// The drive's waveform; each component a whole harmonic of `omega`.
     pub waveform: crate::physics::dynamics::Waveform,
-    /// The two inputs' amplitudes in this case.
-    pub amps: [f64; 2],
+    /// The driven particles' amplitudes in this case (0: not driven).
+    pub amps: crate::physics::dynamics::Amplitudes,
     /// Steps per drive period.
     pub steps: usize,
 }
 
 impl Problem<'_> {
-    /// The free disks (all but the inputs), in the order of the state.
+    /// The free disks (all but the driven ones), in the order of the state.
     pub fn free(&self) -> Vec<usize> {
-        (0..self.sys.n).filter(|i| !self.inputs.contains(i)).collect()
+        (0..self.sys.n).filter(|i| !self.driven.contains(i)).collect()
     }
 
     /// The time step, `T / N`.
@@ -276,7 +276,7 @@ impl<'a> Model<'a> {
     /// Set the inputs to their drive at step `k`.
     fn drive(&self, x: &mut [f64], y: &mut [f64], k: usize) {
         let s = self.phase[k];
-        for (n, &i) in self.p.inputs.iter().enumerate() {
+        for (n, &i) in self.p.driven.iter().enumerate() {
             let along = self.p.amps[n] * s;
             match self.p.direction {
                 Direction::X => {
@@ -577,7 +577,7 @@ fn response_at(
     k: &DMatrix<f64>,
     free: &[usize],
     w: f64,
-    amps: [f64; 2],
+    amps: crate::physics::dynamics::Amplitudes,
 ) -> Result<DVector<f64>, Error> {
     let sys = p.sys;
     let d = 2 * free.len();
@@ -612,7 +612,7 @@ fn response_at(
     for (fa, &i) in free.iter().enumerate() {
         for c in 0..2 {
             let mut f = 0.0;
-            for (n, &inp) in p.inputs.iter().enumerate() {
+            for (n, &inp) in p.driven.iter().enumerate() {
                 f -= k[(2 * i + c, 2 * inp + dir)] * amps[n];
             }
             // u_input = -i amps: real part 0, imaginary part -amps.
@@ -846,7 +846,7 @@ pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>
         scheme: crate::scene::Scheme::SecondOrder,
         neighbor_list: crate::scene::NeighborList::Exact,
         waveform: p.waveform.clone(),
-        inputs: p.inputs,
+        driven: p.driven.clone(),
         output: p.output,
         direction: p.direction,
         initial_velocity: None,
@@ -855,7 +855,8 @@ pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>
     let free = p.free();
     let mut states = Vec::with_capacity(problems.len());
     for group in problems.chunks(4) {
-        let labels: Vec<String> = group.iter().map(|q| format!("warm-up of the case {:?}", q.amps)).collect();
+        let labels: Vec<String> =
+            group.iter().map(|q| format!("warm-up of the case {:?}", &q.amps[..q.driven.len()])).collect();
         fn lane<'b>(q: &Problem<'b>, label: &'b str) -> LaneSpec<'b> {
             LaneSpec { sys: q.sys, x0: q.x0, y0: q.y0, amps: q.amps, label }
         }
@@ -958,12 +959,12 @@ mod tests {
             sys,
             x0: x,
             y0: y,
-            inputs: scene.ports.inputs,
+            driven: scene.ports.driven(),
             output: scene.ports.output,
             direction: scene.ports.direction,
             omega: scene.drive.omega,
             waveform: crate::physics::dynamics::Waveform::single(scene.drive.omega),
-            amps,
+            amps: crate::physics::dynamics::padded(&amps),
             steps,
         }
     }

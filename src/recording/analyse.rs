@@ -252,13 +252,27 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
     }
     // At each of the drive's frequencies, unless one is asked for.
     let omegas = if opts.omega.is_some() { vec![omega] } else { sig.drive.clone() };
+    // The recorded cases, all of one number of inputs.
+    let mut cases = Vec::new();
+    for label in sig.output.keys() {
+        let case = Case::from_label(label).ok_or_else(|| {
+            Error::Invalid(format!("{}: the recorded case {label:?} is not a case", rec.path.display()))
+        })?;
+        if cases.first().is_some_and(|c: &Case| c.inputs() != case.inputs()) {
+            return Err(Error::Invalid(format!(
+                "{}: the recorded cases {:?} and {label:?} are of different numbers of inputs",
+                rec.path.display(),
+                cases[0].label()
+            )));
+        }
+        cases.push(case);
+    }
+    cases.sort();
     let mut spectrum = Vec::new();
     for w in omegas {
         let mut gains = Gains::new();
-        for case in Case::ALL {
-            if sig.output.contains_key(case.label()) {
-                gains.insert(case, sig.gain(case.label(), w, opts.estimator)?);
-            }
+        for &case in &cases {
+            gains.insert(case, sig.gain(case.label(), w, opts.estimator)?);
         }
         spectrum.push(crate::evaluate::AtFrequency { omega: w, gains });
     }

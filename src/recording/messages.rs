@@ -135,7 +135,7 @@ pub fn in_memory(
             let output = traces.output.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone());
             rec.outputs.insert(label.clone(), output.unwrap_or_default());
             let inputs = info
-                .inputs
+                .driven
                 .iter()
                 .zip(info.amplitudes[k])
                 .map(|(&i, a)| {
@@ -144,7 +144,7 @@ pub fn in_memory(
                 })
                 .collect();
             rec.inputs.insert(label.clone(), inputs);
-            rec.amplitudes.insert(label.clone(), info.amplitudes[k].to_vec());
+            rec.amplitudes.insert(label.clone(), info.amplitudes[k][..info.driven.len()].to_vec());
         }
         rec.packing = Some(packing_message(&ev.loaded, genome, &info.x0, &info.y0));
     }

@@ -187,11 +187,11 @@ impl Sink {
                             drive.step = step;
                             drive.time = time;
                             drive.particle.clear();
-                            drive.particle.extend(info.inputs.iter().map(|&i| i as u32));
+                            drive.particle.extend(info.driven.iter().map(|&i| i as u32));
                             drive.position.clear();
-                            drive.position.extend(info.inputs.iter().map(|&i| along(i)));
+                            drive.position.extend(info.driven.iter().map(|&i| along(i)));
                             drive.amplitude.clear();
-                            drive.amplitude.extend_from_slice(&info.amplitudes[lane]);
+                            drive.amplitude.extend_from_slice(&info.amplitudes[lane][..info.driven.len()]);
                             drive.output = Some(along(info.output));
                             let r = self.write(drive_ch, t, &drive);
                             self.drive = drive;

@@ -369,8 +369,15 @@ pub enum Direction {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Ports {
-    /// Indices of the two driven input particles. Default: [2, 4].
-    pub inputs: [usize; 2],
+    /// Indices of the input particles, 2 to 4 of them, each driven in the
+    /// cases whose digit for it is 1. Default: [2, 4].
+    pub inputs: Vec<usize>,
+    /// Indices of bias particles, driven in every case (at most 2), so that
+    /// the case with no input driven ("00") is a case too, as a NAND gate
+    /// needs. A gain divides the output by the amplitudes of every driven
+    /// particle, bias included. Default: none.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub bias: Vec<usize>,
     /// Index of the output particle. Default: 27.
     pub output: usize,
     /// Drive and read-out direction. Default: "x".
@@ -379,7 +386,30 @@ pub struct Ports {
 
 impl Default for Ports {
     fn default() -> Self {
-        Ports { inputs: [2, 4], output: 27, direction: Direction::X }
+        Ports { inputs: vec![2, 4], bias: Vec::new(), output: 27, direction: Direction::X }
+    }
+}
+
+impl Ports {
+    /// The driven particles: the inputs, then the bias ports.
+    pub fn driven(&self) -> Vec<usize> {
+        self.inputs.iter().chain(&self.bias).copied().collect()
+    }
+
+    /// The cases these ports have.
+    pub fn case_set(&self) -> CaseSet {
+        CaseSet { inputs: self.inputs.len(), bias: !self.bias.is_empty() }
+    }
+
+    /// Each driven particle's amplitude in `case` (inputs, then bias ports;
+    /// 0 where not driven), padded with zeros to [`MAX_DRIVEN`].
+    pub fn amplitudes(&self, case: Case, amplitude: f64) -> [f64; MAX_DRIVEN] {
+        let mut a = [0.0; MAX_DRIVEN];
+        for (k, v) in a.iter_mut().enumerate().take(self.inputs.len() + self.bias.len()) {
+            let on = if k < self.inputs.len() { case.driven(k) } else { true };
+            *v = if on { amplitude } else { 0.0 };
+        }
+        a
     }
 }
 
@@ -524,68 +554,175 @@ impl Drive {
     }
 }
 
-/// An input case: which of the two inputs is driven.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-pub enum Case {
-    /// Both inputs driven.
-    #[serde(rename = "11")]
-    C11,
-    /// Only the first input driven.
-    #[serde(rename = "10")]
-    C10,
-    /// Only the second input driven.
-    #[serde(rename = "01")]
-    C01,
+/// The most input ports a scene may have (each case is one pattern of
+/// them, so there are at most `2^4 = 16` cases).
+pub const MAX_INPUTS: usize = 4;
+
+/// The most bias ports (driven in every case) a scene may have.
+pub const MAX_BIAS: usize = 2;
+
+/// The most driven particles: the inputs and the bias ports.
+pub const MAX_DRIVEN: usize = MAX_INPUTS + MAX_BIAS;
+
+/// Every case's label by the number of inputs and the case's bits.
+const LABELS: [&[&str]; MAX_INPUTS] = [
+    &["0", "1"],
+    &["00", "01", "10", "11"],
+    &["000", "001", "010", "011", "100", "101", "110", "111"],
+    &[
+        "0000", "0001", "0010", "0011", "0100", "0101", "0110", "0111", "1000", "1001", "1010", "1011", "1100", "1101",
+        "1110", "1111",
+    ],
+];
+
+/// Every case's gain key, as [`LABELS`].
+const GAIN_KEYS: [&[&str]; MAX_INPUTS] = [
+    &["G0", "G1"],
+    &["G00", "G01", "G10", "G11"],
+    &["G000", "G001", "G010", "G011", "G100", "G101", "G110", "G111"],
+    &[
+        "G0000", "G0001", "G0010", "G0011", "G0100", "G0101", "G0110", "G0111", "G1000", "G1001", "G1010", "G1011",
+        "G1100", "G1101", "G1110", "G1111",
+    ],
+];
+
+/// An input case: which inputs are driven, written as one digit per input
+/// in the order of `ports.inputs` ("10": the first driven, the second
+/// not). Bias ports are driven in every case, so with one the case with
+/// no input driven ("00") is a case too.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Case {
+    /// The number of inputs (1..=[`MAX_INPUTS`]).
+    inputs: u8,
+    /// The label read as a binary number: the first input is the highest bit.
+    bits: u8,
 }
 
 impl Case {
-    /// All cases in their canonical order.
+    /// Both of two inputs driven.
+    pub const C11: Case = Case { inputs: 2, bits: 0b11 };
+    /// Only the first of two inputs driven.
+    pub const C10: Case = Case { inputs: 2, bits: 0b10 };
+    /// Only the second of two inputs driven.
+    pub const C01: Case = Case { inputs: 2, bits: 0b01 };
+    /// Neither of two inputs driven (a case only with a bias port).
+    pub const C00: Case = Case { inputs: 2, bits: 0 };
+
+    /// The paper's cases (two inputs, no bias) in their canonical order.
     pub const ALL: [Case; 3] = [Case::C11, Case::C10, Case::C01];
+
+    /// The case of `inputs` inputs whose label, read as a binary number, is
+    /// `bits`, if there is one.
+    pub fn of(inputs: usize, bits: usize) -> Option<Case> {
+        ((1..=MAX_INPUTS).contains(&inputs) && bits < 1 << inputs)
+            .then_some(Case { inputs: inputs as u8, bits: bits as u8 })
+    }
 
     /// The label used in output keys, e.g. "11".
     pub fn label(self) -> &'static str {
-        match self {
-            Case::C11 => "11",
-            Case::C10 => "10",
-            Case::C01 => "01",
-        }
+        LABELS[self.inputs as usize - 1][self.bits as usize]
     }
 
     /// The gain's key, e.g. "G11".
     pub fn gain_key(self) -> &'static str {
-        match self {
-            Case::C11 => "G11",
-            Case::C10 => "G10",
-            Case::C01 => "G01",
-        }
+        GAIN_KEYS[self.inputs as usize - 1][self.bits as usize]
     }
 
-    /// Whether input 1 and input 2 are driven.
-    pub fn bits(self) -> [bool; 2] {
-        match self {
-            Case::C11 => [true, true],
-            Case::C10 => [true, false],
-            Case::C01 => [false, true],
-        }
+    /// The number of inputs of the scene the case belongs to.
+    pub fn inputs(self) -> usize {
+        self.inputs as usize
     }
 
-    /// Parse "11", "10" or "01".
+    /// Whether input `k` (0-based, in the order of `ports.inputs`) is driven.
+    pub fn driven(self, k: usize) -> bool {
+        k < self.inputs() && self.bits >> (self.inputs() - 1 - k) & 1 == 1
+    }
+
+    /// How many inputs are driven.
+    pub fn ones(self) -> usize {
+        self.bits.count_ones() as usize
+    }
+
+    /// Parse a label, one digit 0 or 1 per input ("11", "010").
     pub fn from_label(s: &str) -> Option<Case> {
-        Case::ALL.into_iter().find(|c| c.label() == s)
-    }
-
-    /// Parse a gain's key, "G11", "G10" or "G01".
-    pub fn from_gain_key(s: &str) -> Option<Case> {
-        Case::ALL.into_iter().find(|c| c.gain_key() == s)
-    }
-
-    /// The case's position in [`Case::ALL`].
-    pub fn index(self) -> usize {
-        match self {
-            Case::C11 => 0,
-            Case::C10 => 1,
-            Case::C01 => 2,
+        let n = s.len();
+        if !(1..=MAX_INPUTS).contains(&n) || !s.bytes().all(|b| matches!(b, b'0' | b'1')) {
+            return None;
         }
+        let bits = u8::from_str_radix(s, 2).ok()?;
+        Some(Case { inputs: n as u8, bits })
+    }
+
+    /// Parse a gain's key, "G" and a label ("G11", "G010").
+    pub fn from_gain_key(s: &str) -> Option<Case> {
+        s.strip_prefix('G').and_then(Case::from_label)
+    }
+
+    /// The case's slot among all cases of its number of inputs (its bits).
+    pub fn slot(self) -> usize {
+        self.bits as usize
+    }
+}
+
+/// Canonical order: by the number of inputs, then the labels read as
+/// binary numbers from the largest down ("11" before "10" before "01").
+impl Ord for Case {
+    fn cmp(&self, other: &Case) -> std::cmp::Ordering {
+        (self.inputs, other.bits).cmp(&(other.inputs, self.bits))
+    }
+}
+
+impl PartialOrd for Case {
+    fn partial_cmp(&self, other: &Case) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Serialize for Case {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.label())
+    }
+}
+
+impl<'de> Deserialize<'de> for Case {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Case, D::Error> {
+        let s = String::deserialize(d)?;
+        Case::from_label(&s).ok_or_else(|| {
+            serde::de::Error::custom(format!("{s:?} is not a case: one digit 0 or 1 per input, as \"10\""))
+        })
+    }
+}
+
+/// The cases of a port layout: every pattern of its inputs, the one with
+/// none driven only when a bias port drives the packing then.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CaseSet {
+    /// The number of inputs.
+    pub inputs: usize,
+    /// Whether there is a bias port.
+    pub bias: bool,
+}
+
+impl CaseSet {
+    /// The paper's: two inputs, no bias.
+    pub const PAIR: CaseSet = CaseSet { inputs: 2, bias: false };
+
+    /// Its cases in canonical order: the labels read as binary numbers,
+    /// from the largest down ("11", "10", "01", then "00" with a bias).
+    pub fn all(self) -> Vec<Case> {
+        let n = self.inputs.clamp(1, MAX_INPUTS);
+        let low = if self.bias { 0 } else { 1 };
+        (low..1usize << n).rev().map(|b| Case { inputs: n as u8, bits: b as u8 }).collect()
+    }
+
+    /// Whether `case` is one of them.
+    pub fn contains(self, case: Case) -> bool {
+        case.inputs() == self.inputs && (self.bias || case.bits != 0)
+    }
+
+    /// The labels of its cases, for messages ("11, 10, 01").
+    pub fn labels(self) -> String {
+        self.all().iter().map(|c| c.label()).collect::<Vec<_>>().join(", ")
     }
 }
 
@@ -814,11 +951,14 @@ pub enum FitnessKind {
 }
 
 impl FitnessKind {
-    /// The cases the fitness reads.
-    pub fn cases_read(self) -> Vec<Case> {
+    /// The cases the fitness reads, of those of `set`: for AND-ness and
+    /// XOR-ness every case with an input driven (the paper's 11, 10, 01 for
+    /// two inputs), for `g11` the one with every input driven.
+    pub fn cases_read(self, set: CaseSet) -> Vec<Case> {
+        let driven = set.all().into_iter().filter(|c| c.ones() > 0);
         match self {
-            FitnessKind::AndNess | FitnessKind::XorNess => Case::ALL.to_vec(),
-            FitnessKind::G11 => vec![Case::C11],
+            FitnessKind::AndNess | FitnessKind::XorNess => driven.collect(),
+            FitnessKind::G11 => driven.take(1).collect(),
             FitnessKind::BandGap => Vec::new(),
         }
     }
@@ -857,24 +997,24 @@ impl Default for Fitness {
 }
 
 impl Fitness {
-    /// The objectives, parsed: those listed, or `kind` alone. (Validation
-    /// refuses a scene with an objective that does not parse; one built in
-    /// code without validation loses it here.)
-    pub fn objectives(&self) -> Vec<objective::Objective> {
+    /// The objectives, parsed for the cases of `set`: those listed, or
+    /// `kind` alone. (Validation refuses a scene with an objective that
+    /// does not parse; one built in code without validation loses it here.)
+    pub fn objectives(&self, set: CaseSet) -> Vec<objective::Objective> {
         if self.objectives.is_empty() {
             return vec![objective::Objective::kind(self.kind)];
         }
-        self.listed_objectives()
+        self.listed_objectives(set)
     }
 
     /// The objectives the scene lists (none when it lists none).
-    pub fn listed_objectives(&self) -> Vec<objective::Objective> {
-        self.objectives.iter().filter_map(|t| objective::Objective::parse(t).ok()).collect()
+    pub fn listed_objectives(&self, set: CaseSet) -> Vec<objective::Objective> {
+        self.objectives.iter().filter_map(|t| objective::Objective::parse(t, set).ok()).collect()
     }
 
     /// Whether the fitness or an objective reads the modes.
-    pub fn reads_modes(&self) -> bool {
-        self.kind.reads_modes() || self.objectives().iter().any(|o| o.reads_modes())
+    pub fn reads_modes(&self, set: CaseSet) -> bool {
+        self.kind.reads_modes() || self.objectives(set).iter().any(|o| o.reads_modes())
     }
 }
 
@@ -888,6 +1028,7 @@ pub struct GenomeRules {
     /// the first `zeros` particles light when `zeros` is set).
     pub example: Option<String>,
 }
+
 
 /// Search settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -912,7 +1053,7 @@ impl Default for Search {
 }
 
 /// The presets embedded in the binary: (name, TOML).
-pub const PRESETS: [(&str, &str); 11] = [
+pub const PRESETS: [(&str, &str); 12] = [
     ("and-mass", include_str!("presets/and-mass.toml")),
     ("and-stiffness", include_str!("presets/and-stiffness.toml")),
     ("xor-mass", include_str!("presets/xor-mass.toml")),
@@ -924,6 +1065,7 @@ pub const PRESETS: [(&str, &str); 11] = [
     ("xor-stiffness-steady", include_str!("presets/xor-stiffness-steady.toml")),
     ("and-mass-steady-pareto", include_str!("presets/and-mass-steady-pareto.toml")),
     ("and-xor-mass-steady", include_str!("presets/and-xor-mass-steady.toml")),
+    ("nand-nand-mass-steady", include_str!("presets/nand-nand-mass-steady.toml")),
 ];
 
 /// The largest scene file read (a scene is a few kilobytes).
@@ -1122,32 +1264,7 @@ impl Scene {
             }
         }
         let n = self.particles();
-        for (k, &i) in self.ports.inputs.iter().enumerate() {
-            if i >= n {
-                return Err(InvalidValue::new(
-                    "ports.inputs",
-                    format!("`ports.inputs[{k}]` = {i} is not a particle (0..{n})"),
-                ));
-            }
-        }
-        if self.ports.inputs[0] == self.ports.inputs[1] {
-            return Err(InvalidValue::new(
-                "ports.inputs",
-                format!("`ports.inputs` names particle {} twice", self.ports.inputs[0]),
-            ));
-        }
-        if self.ports.output >= n {
-            return Err(InvalidValue::new(
-                "ports.output",
-                format!("`ports.output` = {} is not a particle (0..{n})", self.ports.output),
-            ));
-        }
-        if self.ports.inputs.contains(&self.ports.output) {
-            return Err(InvalidValue::new(
-                "ports.output",
-                format!("`ports.output` = {} is also an input", self.ports.output),
-            ));
-        }
+        self.validate_ports()?;
         if self.needs_dynamics() {
             // Gains divide by the inputs' amplitudes: a drive of zero would
             // make every gain a division by zero.
@@ -1236,7 +1353,7 @@ impl Scene {
                     ),
                 ));
             }
-            let o = objective::Objective::parse(text).map_err(|e| {
+            let o = objective::Objective::parse(text, self.ports.case_set()).map_err(|e| {
                 InvalidValue::new("fitness.objectives", format!("`fitness.objectives[{k}]` = {text:?}: {e}"))
             })?;
             if let Some(w) = o.gate_omega().filter(|&w| self.drive.component_at(w).is_none()) {
@@ -1253,7 +1370,16 @@ impl Scene {
             }
             // `gain(case, omega)` must name a case and a frequency of the
             // drive: tried on gains of 1 at the drive's frequencies.
-            let ones: crate::evaluate::Gains = Case::ALL.into_iter().map(|c| (c, 1.0)).collect();
+            if let Some(g) = o.foreign_gains(self.ports.case_set()).first() {
+                return Err(InvalidValue::new(
+                    "fitness.objectives",
+                    format!(
+                        "`fitness.objectives[{k}]` = {text:?} reads {g}, not a case of these ports (their cases: {})",
+                        self.ports.case_set().labels()
+                    ),
+                ));
+            }
+            let ones: crate::evaluate::Gains = self.ports.case_set().all().into_iter().map(|c| (c, 1.0)).collect();
             let trial: Vec<crate::evaluate::AtFrequency> = self
                 .drive
                 .components()
@@ -1302,14 +1428,71 @@ impl Scene {
         Ok(())
     }
 
+    /// The ports name distinct particles, 2 to [`MAX_INPUTS`] inputs and at
+    /// most [`MAX_BIAS`] bias ports.
+    fn validate_ports(&self) -> Result<(), InvalidValue> {
+        let n = self.particles();
+        let p = &self.ports;
+        if !(2..=MAX_INPUTS).contains(&p.inputs.len()) {
+            return Err(InvalidValue::new(
+                "ports.inputs",
+                format!("`ports.inputs` lists {} particles; a gate has 2 to {MAX_INPUTS} inputs", p.inputs.len()),
+            ));
+        }
+        if p.bias.len() > MAX_BIAS {
+            return Err(InvalidValue::new(
+                "ports.bias",
+                format!("`ports.bias` lists {} particles; at most {MAX_BIAS} are supported", p.bias.len()),
+            ));
+        }
+        let named = p.inputs.iter().map(|&i| ("inputs", i)).chain(p.bias.iter().map(|&i| ("bias", i)));
+        let mut seen: Vec<(&str, usize)> = Vec::new();
+        for (k, (key, i)) in named.enumerate() {
+            let at = if key == "inputs" { k } else { k - p.inputs.len() };
+            let field = format!("ports.{key}");
+            if i >= n {
+                return Err(InvalidValue::new(&field, format!("`ports.{key}[{at}]` = {i} is not a particle (0..{n})")));
+            }
+            if let Some((other, _)) = seen.iter().find(|s| s.1 == i) {
+                return Err(InvalidValue::new(
+                    &field,
+                    format!("`ports.{key}[{at}]` = {i} names a particle `ports.{other}` already names"),
+                ));
+            }
+            seen.push((key, i));
+        }
+        if p.output >= n {
+            return Err(InvalidValue::new(
+                "ports.output",
+                format!("`ports.output` = {} is not a particle (0..{n})", p.output),
+            ));
+        }
+        if let Some((key, _)) = seen.iter().find(|s| s.1 == p.output) {
+            let what = if *key == "inputs" { "an input" } else { "a bias port" };
+            return Err(InvalidValue::new("ports.output", format!("`ports.output` = {} is also {what}", p.output)));
+        }
+        if let Some(c) = self.cases.iter().find(|c| !p.case_set().contains(**c)) {
+            return Err(InvalidValue::new(
+                "cases",
+                format!(
+                    "`cases` lists {:?}, not a case of these ports (their cases: {})",
+                    c.label(),
+                    p.case_set().labels()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// The cases this scene simulates: those the fitness and the objectives
     /// read plus any the scene lists, in canonical order.
     pub fn simulated_cases(&self) -> Vec<Case> {
-        let mut read = self.fitness.kind.cases_read();
+        let set = self.ports.case_set();
+        let mut read = self.fitness.kind.cases_read(set);
         if !self.fitness.objectives.is_empty() {
-            read.extend(self.fitness.objectives().iter().flat_map(|o| o.cases_read()));
+            read.extend(self.fitness.objectives(set).iter().flat_map(|o| o.cases_read(set)));
         }
-        Case::ALL.into_iter().filter(|c| read.contains(c) || self.cases.contains(c)).collect()
+        set.all().into_iter().filter(|c| read.contains(c) || self.cases.contains(c)).collect()
     }
 
     /// Whether any driven dynamics is run.

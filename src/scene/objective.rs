@@ -4,13 +4,20 @@
 //! reads). Parsed and checked here, with the scene; their values are
 //! computed by `evaluate::fitness`.
 
-use crate::scene::{Case, FitnessKind, Named};
+use crate::scene::{Case, CaseSet, FitnessKind, Named};
 
-/// The names a fitness expression may read: the gains, the band gap's
-/// width and edges, and, in steady state, the number of simulated cases
-/// whose response is a periodic orbit (`periodic`; an objective such as
-/// `"periodic"` favours designs whose every case settles).
+/// The names a fitness expression may read besides the gains (`G11`, and
+/// with other ports `G00`, `G101` and so on: "G" and a case's label): the
+/// band gap's width and edges, and, in steady state, the number of
+/// simulated cases whose response is a periodic orbit (`periodic`; an
+/// objective such as `"periodic"` favours designs whose every case settles).
 pub const EXPRESSION_NAMES: [&str; 7] = ["G11", "G10", "G01", "band_gap", "gap_low", "gap_high", "periodic"];
+
+/// Whether an expression may read `name`: one of [`EXPRESSION_NAMES`] or
+/// the gain of some case (which the scene checks it has).
+pub fn is_expression_name(name: &str) -> bool {
+    EXPRESSION_NAMES.contains(&name) || Case::from_gain_key(name).is_some()
+}
 
 /// Parse a fitness expression over [`EXPRESSION_NAMES`], the `math::`
 /// functions, `min`, `max`, `floor`, `ceil`, `round`, `if`, and the
@@ -23,7 +30,7 @@ pub fn parse_expression(text: &str, more: &[(&str, &str)]) -> Result<evalexpr::N
     let signatures: Vec<&str> = more.iter().map(|m| m.1).collect();
     let also = if more.is_empty() { String::new() } else { format!(" and the function {}", signatures.join(", ")) };
     for v in tree.iter_read_variable_identifiers() {
-        if !EXPRESSION_NAMES.contains(&v) {
+        if !is_expression_name(v) {
             return Err(format!("unknown name {v:?}; the names are {}{also}", EXPRESSION_NAMES.join(", ")));
         }
     }
@@ -58,43 +65,69 @@ pub(crate) enum ObjectiveForm {
     Kind(FitnessKind),
     /// An expression, checked.
     Expression(evalexpr::Node),
-    /// A gate at one frequency: the output wanted (`true` loud) in the
-    /// cases 11, 10 and 01.
-    Gate { omega: f64, table: [bool; 3] },
+    /// A gate at one frequency: the output wanted (`true` loud) in each
+    /// of the ports' cases.
+    Gate { omega: f64, table: Vec<(Case, bool)> },
 }
 
-/// A gate by name or truth table: `and` (100), `xor` (011), or the output
-/// wanted in the cases 11, 10 and 01 as three bits, at least one of them
-/// 1 and one 0.
-fn gate_table(name: &str) -> Result<[bool; 3], String> {
-    let bits = match name {
-        "and" => "100",
-        "xor" => "011",
-        other => other,
+/// A gate's output (true: loud) for `ones` driven inputs of `n`.
+type GateRule = fn(usize, usize) -> bool;
+
+/// The gates known by name, each as its output (true: loud) for the
+/// number of driven inputs out of all the inputs.
+const GATES: [(&str, GateRule); 6] = [
+    ("and", |ones, n| ones == n),
+    ("or", |ones, _| ones > 0),
+    ("xor", |ones, _| ones % 2 == 1),
+    ("nand", |ones, n| ones != n),
+    ("nor", |ones, _| ones == 0),
+    ("xnor", |ones, _| ones % 2 == 0),
+];
+
+/// A gate by name (`and`, `or`, `xor`, `nand`, `nor`, `xnor`) or truth
+/// table over the cases of `set`: the output wanted in each case in their
+/// canonical order, as one bit each ("100" for AND of two inputs: the
+/// cases 11, 10, 01; four bits with a bias port: 11, 10, 01, 00); at
+/// least one case wanted loud and one quiet.
+fn gate_table(name: &str, set: CaseSet) -> Result<Vec<(Case, bool)>, String> {
+    let cases = set.all();
+    let table: Vec<(Case, bool)> = if let Some((_, f)) = GATES.iter().find(|g| g.0 == name) {
+        if f(0, set.inputs) && !set.bias {
+            return Err(format!(
+                "the gate {name:?} wants the output loud with no input driven, which needs a bias port (`ports.bias`)"
+            ));
+        }
+        cases.iter().map(|&c| (c, f(c.ones(), set.inputs))).collect()
+    } else {
+        let b = name.as_bytes();
+        if b.len() != cases.len() || !b.iter().all(|c| matches!(c, b'0' | b'1')) {
+            let names: Vec<&str> = GATES.iter().map(|g| g.0).collect();
+            return Err(format!(
+                "unknown gate {name:?}: a gate is one of {} or its outputs in the cases {} as {} bits",
+                names.join(", "),
+                set.labels(),
+                cases.len()
+            ));
+        }
+        cases.iter().zip(b).map(|(&c, &bit)| (c, bit == b'1')).collect()
     };
-    let b = bits.as_bytes();
-    if b.len() != 3 || !b.iter().all(|c| matches!(c, b'0' | b'1')) {
-        return Err(format!(
-            "unknown gate {name:?}: a gate is \"and\", \"xor\" or its outputs in the cases 11, 10, 01 as three bits, as \"010\""
-        ));
-    }
-    let t = [b[0] == b'1', b[1] == b'1', b[2] == b'1'];
-    if t.iter().all(|&v| v) || t.iter().all(|&v| !v) {
+    if table.iter().all(|t| t.1) || table.iter().all(|t| !t.1) {
         return Err(format!("the gate {name:?} wants every case alike: it needs a case with output 1 and one with 0"));
     }
-    Ok(t)
+    Ok(table)
 }
 
 impl Objective {
     /// A built-in fitness by name (`and-ness`, `xor-ness`, `band-gap`,
-    /// `g11`), else an expression; the error says what is wrong.
-    pub fn parse(text: &str) -> Result<Objective, String> {
+    /// `g11`), a gate over the cases of `set`, else an expression; the
+    /// error says what is wrong.
+    pub fn parse(text: &str, set: CaseSet) -> Result<Objective, String> {
         let t = text.trim();
         let form =
             match (FitnessKind::from_name(t), t.split_once('@')) {
                 (Some(k), _) => ObjectiveForm::Kind(k),
                 (None, Some((gate, omega))) if !gate.contains(['(', '"']) => {
-                    let table = gate_table(gate.trim())?;
+                    let table = gate_table(gate.trim(), set)?;
                     let omega: f64 =
                         omega.trim().parse().ok().filter(|w: &f64| w.is_finite() && *w > 0.0).ok_or_else(|| {
                             format!("the gate's frequency {:?} is not a positive number", omega.trim())
@@ -124,19 +157,32 @@ impl Objective {
         &self.text
     }
 
-    /// The cases it reads.
-    pub fn cases_read(&self) -> Vec<Case> {
+    /// The cases it reads, of those of `set` (an expression may name
+    /// others, which the scene refuses).
+    pub fn cases_read(&self, set: CaseSet) -> Vec<Case> {
         match &self.form {
-            ObjectiveForm::Kind(k) => k.cases_read(),
+            ObjectiveForm::Kind(k) => k.cases_read(set),
             ObjectiveForm::Expression(t) => {
                 // `gain(case, omega)` may read any case.
                 if t.iter_function_identifiers().any(|f| f == GAIN_FUNCTION.0) {
-                    return Case::ALL.to_vec();
+                    return set.all();
                 }
                 let names: Vec<&str> = t.iter_read_variable_identifiers().collect();
-                Case::ALL.into_iter().filter(|c| names.contains(&c.gain_key())).collect()
+                set.all().into_iter().filter(|c| names.contains(&c.gain_key())).collect()
             }
-            ObjectiveForm::Gate { .. } => Case::ALL.to_vec(),
+            ObjectiveForm::Gate { table, .. } => table.iter().map(|t| t.0).collect(),
+        }
+    }
+
+    /// The gains its expression names that are not cases of `set`.
+    pub fn foreign_gains(&self, set: CaseSet) -> Vec<String> {
+        match &self.form {
+            ObjectiveForm::Expression(t) => t
+                .iter_read_variable_identifiers()
+                .filter(|v| Case::from_gain_key(v).is_some_and(|c| !set.contains(c)))
+                .map(str::to_string)
+                .collect(),
+            _ => Vec::new(),
         }
     }
 

@@ -583,7 +583,7 @@ impl Checkpoint {
                 self.generations
             )));
         }
-        let objectives = if algorithm.is_afpo() { 0 } else { scene.fitness.objectives().len() };
+        let objectives = if algorithm.is_afpo() { 0 } else { scene.fitness.objectives(scene.ports.case_set()).len() };
         for (k, m) in self.population.iter().enumerate() {
             Genome::parse(&m.genome, scene).map_err(|e| bad(format!("member {k}: {e}")))?;
             if m.objectives.len() != objectives || m.objectives.iter().any(|v| !v.is_finite()) {
@@ -744,7 +744,11 @@ pub struct Evolution<'a, A: Algorithm> {
 impl<'a, A: Algorithm> Evolution<'a, A> {
     /// A search loop over an evaluator with an algorithm.
     pub fn new(ev: &'a Evaluator, algo: A) -> Self {
-        let objectives = if algo.multi_objective() { ev.scene().fitness.objectives() } else { Vec::new() };
+        let objectives = if algo.multi_objective() {
+            ev.scene().fitness.objectives(ev.scene().ports.case_set())
+        } else {
+            Vec::new()
+        };
         Evolution { ev, algo, objectives, unscored: (0, None), cache: HashMap::new(), order: Vec::new() }
     }
 
@@ -1017,7 +1021,9 @@ pub fn evolve_replicate(
     let scene = ev.scene();
     let objectives = match cfg.algorithm {
         AlgorithmKind::Afpo => Vec::new(),
-        AlgorithmKind::Nsga2 => scene.fitness.objectives().iter().map(|o| o.text().to_string()).collect(),
+        AlgorithmKind::Nsga2 => {
+            scene.fitness.objectives(scene.ports.case_set()).iter().map(|o| o.text().to_string()).collect()
+        }
     };
     let file = ReplicateFile {
         algorithm: cfg.algorithm,
@@ -1194,7 +1200,10 @@ pub struct DesignFile {
     /// Box height.
     pub ly: f64,
     /// Input particles.
-    pub inputs: [usize; 2],
+    pub inputs: Vec<usize>,
+    /// Bias particles (driven in every case).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bias: Vec<usize>,
     /// Output particle.
     pub output: usize,
     /// Output coordinate per step, by case label.
@@ -1217,7 +1226,8 @@ pub fn write_best_design(ev: &Evaluator, genome: &str, path: &Path) -> Result<De
         radius: sys.radius.clone(),
         lx: sys.boundary.lx,
         ly: sys.boundary.ly,
-        inputs: scene.ports.inputs,
+        inputs: scene.ports.inputs.clone(),
+        bias: scene.ports.bias.clone(),
         output: scene.ports.output,
         output_signal: traces.output.into_iter().map(|(c, v)| (c.label().to_string(), v)).collect(),
         contrast: scene.material.contrast.name(),

@@ -246,8 +246,9 @@ fn decimated_gains(ev: &Evaluator, e: &mut crate::evaluate::Evaluation, k: usize
     for (case, signal) in &traces.output {
         let s: Vec<f64> = signal.iter().step_by(k).copied().collect();
         let mut driven = Vec::with_capacity(2);
-        for (b, &i) in case.bits().iter().zip(&scene.ports.inputs) {
-            if *b {
+        let on = scene.ports.amplitudes(*case, 1.0);
+        for (b, &i) in on.iter().zip(&scene.ports.driven()) {
+            if *b > 0.0 {
                 let base = match scene.ports.direction {
                     crate::scene::Direction::X => e.relaxed.x[i],
                     crate::scene::Direction::Y => e.relaxed.y[i],

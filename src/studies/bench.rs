@@ -547,7 +547,8 @@ pub fn resized(scene: &Scene, rows: usize, columns: usize) -> Scene {
     let mut s = scene.clone();
     s.lattice.rows = rows;
     s.lattice.columns = columns;
-    s.ports.inputs = scene.ports.inputs.map(place);
+    s.ports.inputs = scene.ports.inputs.iter().map(|&p| place(p)).collect();
+    s.ports.bias = scene.ports.bias.iter().map(|&p| place(p)).collect();
     s.ports.output = place(scene.ports.output);
     s.genome.zeros = scene.genome.zeros.map(|z| (z * rows * columns + r0 * c0 / 2) / (r0 * c0));
     s.genome.example = None;

@@ -330,15 +330,17 @@ pub fn truth_table(
     let several = drive.len() > 1;
     let head: Vec<String> =
         if several { omegas.iter().map(|w| format!("gain at ω = {w}")).collect() } else { vec!["output gain".into()] };
-    s.push_str(&format!("| input A | input B | case | {} |\n|:-:|:-:|:-:|", head.join(" | ")));
+    // One column per input (A, B, ...), as many as the labels have digits.
+    let inputs = rows.iter().map(|r| r.label.len()).max().unwrap_or(2).clamp(1, 8);
+    let names: Vec<String> = (0..inputs).map(|k| format!("input {}", (b'A' + k as u8) as char)).collect();
+    s.push_str(&format!("| {} | case | {} |\n|", names.join(" | "), head.join(" | ")));
+    s.push_str(&":-:|".repeat(inputs + 1));
     s.push_str(&"--:|".repeat(head.len()));
     s.push('\n');
     for r in rows {
-        let bits: Vec<char> = r.label.chars().collect();
-        let a = bits.first().copied().unwrap_or('?');
-        let b = bits.get(1).copied().unwrap_or('?');
+        let bits: Vec<String> = (0..inputs).map(|k| r.label.chars().nth(k).unwrap_or('?').to_string()).collect();
         let g: Vec<String> = r.gains.iter().map(|g| format!("{g:.6}")).collect();
-        s.push_str(&format!("| {a} | {b} | G{} | {} |\n", r.label, g.join(" | ")));
+        s.push_str(&format!("| {} | G{} | {} |\n", bits.join(" | "), r.label, g.join(" | ")));
     }
     s.push('\n');
     for (j, w) in omegas.iter().enumerate() {

@@ -543,7 +543,7 @@ impl crate::physics::dynamics::Observer for LiveLogger<'_> {
         let n = info.x0.len();
         let block = Block {
             frames: Track::new(n),
-            drive: vec![Vec::with_capacity(BLOCK_FRAMES); info.inputs.len()],
+            drive: vec![Vec::with_capacity(BLOCK_FRAMES); info.driven.len()],
             ..Block::default()
         };
         self.blocks = vec![block; info.labels.len()];
@@ -567,7 +567,7 @@ impl crate::physics::dynamics::Observer for LiveLogger<'_> {
         let b = &mut self.blocks[lane];
         b.frames.push(step as u64, step as f64 * info.dt, x, y);
         self.kept[lane].push(step as u64, step as f64 * info.dt, x, y);
-        for (d, &i) in b.drive.iter_mut().zip(&info.inputs) {
+        for (d, &i) in b.drive.iter_mut().zip(&info.driven) {
             d.push(along[i] - rest[i]);
         }
         b.output.push(along[info.output] - rest[info.output]);

@@ -217,7 +217,8 @@ fn algorithm_label(cfg: &EvolveConfig, scene: &Scene) -> String {
     match cfg.algorithm {
         AlgorithmKind::Afpo => "AFPO".into(),
         AlgorithmKind::Nsga2 => {
-            let o: Vec<String> = scene.fitness.objectives().iter().map(|o| o.text().to_string()).collect();
+            let o: Vec<String> =
+                scene.fitness.objectives(scene.ports.case_set()).iter().map(|o| o.text().to_string()).collect();
             format!("NSGA-II on {}", o.join(", "))
         }
     }
