@@ -299,7 +299,7 @@ fn evaluating_genomes_together_gives_each_one_its_own_result_bit_for_bit() {
         // Seven genomes (three cases each: five four-lane runs, the last
         // one short) and a malformed one in their midst.
         let mut genomes: Vec<Genome> = (0..7).map(|_| Genome::random(ev.scene(), &mut rng)).collect();
-        genomes.insert(3, Genome { bits: vec![1; 29] });
+        genomes.insert(3, Genome { bits: vec![1; 29], ports: None });
         // A mass scene's one relaxation is counted by the evaluation that
         // runs it: run it before both.
         ev.evaluate(&genomes[0], Options::default()).unwrap();
@@ -470,4 +470,76 @@ fn afpo_on_a_scene_with_objectives_ignores_them() {
     // The records keep the objectives the evaluator computed.
     let evals = std::fs::read_to_string(out.join("replicate-0/evaluations.jsonl")).unwrap();
     assert!(evals.lines().all(|l| l.contains("\"objectives\":[")), "{evals}");
+}
+
+/// `and-mass` with its ports as genes (inputs on the bottom row, the output
+/// on the top row).
+fn free_ports(rule: &str) -> Scene {
+    let mut s = Scene::load("and-mass").unwrap().scene;
+    s.genome.ports = match rule {
+        "rows" => grainlogic::scene::PortGenes::Rows,
+        _ => grainlogic::scene::PortGenes::Anywhere,
+    };
+    s.validate().unwrap();
+    s
+}
+
+#[test]
+fn a_genome_that_places_its_ports_is_the_scene_with_those_ports_bit_for_bit() {
+    use grainlogic::evaluate::{Evaluator, Options};
+    use grainlogic::LoadedScene;
+    let loaded = |scene: Scene| LoadedScene { source: scene.to_toml(), scene, preset: None, origin: "test".into() };
+    let scene = free_ports("rows");
+    let ev = Evaluator::new(loaded(scene.clone()));
+    let bits = "010101111111000110101110111110";
+    for (inputs, output) in [(vec![0, 5], 24), (vec![3, 1], 29), (vec![2, 4], 27)] {
+        let text = format!("{bits}:{}:{output}", inputs.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(","));
+        let g = Genome::parse(&text, &scene).unwrap();
+        assert_eq!(g.to_string(), text, "written as read");
+        let placed = ev.evaluate(&g, Options::default()).unwrap();
+        // The same design in a scene whose [ports] are those ports.
+        let mut fixed = Scene::load("and-mass").unwrap().scene;
+        fixed.ports.inputs = inputs.clone();
+        fixed.ports.output = output;
+        let plain = Genome::parse(bits, &fixed).unwrap();
+        let want = Evaluator::new(loaded(fixed)).evaluate(&plain, Options::default()).unwrap();
+        for c in grainlogic::scene::Case::ALL {
+            assert_eq!(placed.gains.get(c).unwrap().to_bits(), want.gains.get(c).unwrap().to_bits(), "{text} {c:?}");
+        }
+        assert_eq!(placed.fitness.value.to_bits(), want.fitness.value.to_bits());
+        // Together with other genomes, the same again.
+        let together = ev.evaluate_many(&[plain.clone(), g.clone()]);
+        assert_eq!(together[1].as_ref().unwrap().gains, placed.gains, "{text}");
+    }
+    // Another port layout gives another response.
+    let a = ev.evaluate(&Genome::parse(&format!("{bits}:0,5:24"), &scene).unwrap(), Options::default()).unwrap();
+    let b = ev.evaluate(&Genome::parse(&format!("{bits}:1,5:24"), &scene).unwrap(), Options::default()).unwrap();
+    assert_ne!(a.gains, b.gains);
+}
+
+#[test]
+fn random_and_mutated_genomes_place_valid_ports_and_move_them() {
+    for rule in ["rows", "anywhere"] {
+        let scene = free_ports(rule);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (mut moved, mut sites) = (0, std::collections::BTreeSet::new());
+        for _ in 0..500 {
+            let g = Genome::random(&scene, &mut rng);
+            let p = g.ports.clone().expect("random genomes place ports where they are genes");
+            assert!(Genome::parse(&g.to_string(), &scene).is_ok(), "{rule}: {g}");
+            let m = grainlogic::search::mutate(&scene, &g, 0.3, &mut rng);
+            Genome::parse(&m.to_string(), &scene).unwrap_or_else(|e| panic!("{rule}: mutant {m}: {e}"));
+            moved += usize::from(m.ports != g.ports);
+            sites.extend(p.inputs.iter().copied());
+            if rule == "rows" {
+                assert!(p.inputs.iter().all(|&i| i < 6) && (24..30).contains(&p.output), "{rule}: {g}");
+            }
+        }
+        assert!(moved > 100, "{rule}: mutation moved ports in {moved} of 500");
+        let expected = if rule == "rows" { 6 } else { 30 };
+        assert_eq!(sites.len(), expected, "{rule}: every site is drawn");
+    }
+    // A scene whose ports are fixed: the genome's bits only.
+    let fixed = Scene::load("and-mass").unwrap().scene;
+    assert!(Genome::random(&fixed, &mut ChaCha8Rng::seed_from_u64(3)).ports.is_none());
 }

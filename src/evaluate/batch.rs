@@ -51,6 +51,12 @@ impl Evaluator {
         let mut batch: Vec<(usize, Setup)> = Vec::new();
         let mut systems = Vec::new();
         for (k, g) in genomes.iter().enumerate() {
+            // A genome that places its own ports is evaluated in its own
+            // scene ([`Evaluator::evaluate`]).
+            if self.ports_scene(g).is_some() {
+                out[k] = Some(self.evaluate(g, Options::default()));
+                continue;
+            }
             match self.system(g) {
                 Err(e) => out[k] = Some(Err(e)),
                 Ok(sys) => systems.push((k, sys)),

@@ -163,8 +163,34 @@ impl Evaluator {
                 "the twin's displacement (--twin) must be a positive length, got {eps}"
             )));
         }
+        if let Some(other) = self.ports_scene(genome) {
+            let r = other.evaluate(genome, opts);
+            // The packing does not depend on the ports: kept for the next.
+            if let Some(s) = other.shared.get() {
+                let _ = self.shared.set(s.clone());
+            }
+            self.relaxations.fetch_add(other.relaxations(), Ordering::Relaxed);
+            self.eigensolves.fetch_add(other.eigensolves(), Ordering::Relaxed);
+            return r;
+        }
         let setup = self.setup(genome, opts.modes, opts.keep_traces)?;
         self.complete(genome, setup, opts)
+    }
+
+    /// An evaluator of the scene with the ports `genome` places, where they
+    /// are not the scene's own; it shares the relaxed packing and the drive
+    /// table, which do not depend on the ports.
+    pub fn ports_scene(&self, genome: &Genome) -> Option<Evaluator> {
+        let std::borrow::Cow::Owned(scene) = self.scene().with_ports_of(genome) else { return None };
+        let loaded = LoadedScene { scene, ..self.loaded.clone() };
+        let ev = Evaluator::new(loaded);
+        if let Some(s) = self.shared.get() {
+            let _ = ev.shared.set(s.clone());
+        }
+        if let Some(d) = self.drive.get() {
+            let _ = ev.drive.set(d.clone());
+        }
+        Some(ev)
     }
 
     /// An evaluation up to its dynamics: the system, its relaxation, the

@@ -228,7 +228,9 @@ fn check_packing(rec: &Recording, p: &proto::Packing) -> Result<(), Error> {
         return Err(bad("holds a value that is not a finite number".into()));
     }
     if let Some(s) = &rec.scene {
-        if s.genome.len() != n || !s.genome.bytes().all(|b| b == b'0' || b == b'1') {
+        // The bits, then the ports where the genome places them.
+        let bits = s.genome.split(':').next().unwrap_or_default();
+        if bits.len() != n || !bits.bytes().all(|b| b == b'0' || b == b'1') {
             return Err(Error::Invalid(format!(
                 "{}: /scene genome {:?} is not one 0/1 per disk ({n})",
                 rec.path.display(),

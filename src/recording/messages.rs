@@ -25,7 +25,8 @@ pub fn scene_message(scene: &LoadedScene, genome: &Genome) -> proto::Scene {
 
 /// The `/packing` message of the run starting at `(x, y)`.
 pub fn packing_message(loaded: &LoadedScene, genome: &Genome, x: &[f64], y: &[f64]) -> proto::Packing {
-    let scene = &loaded.scene;
+    // The ports the genome places, where it places them.
+    let scene = &*loaded.scene.with_ports_of(genome);
     let sys = System::new(scene, genome);
     proto::Packing {
         x: x.to_vec(),

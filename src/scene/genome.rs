@@ -1,15 +1,33 @@
-//! Genomes: one bit per particle.
+//! Genomes: one bit per particle and, where the scene makes the ports
+//! genes (`genome.ports`), where the inputs and the output are.
 
 use crate::error::Error;
-use crate::scene::Scene;
+use crate::scene::{PortGenes, Scene};
 use rand::Rng;
 
-/// One bit per particle; `bits[i]` selects particle i's material.
+/// One bit per particle; `bits[i]` selects particle i's material. Written
+/// as the bits (`0101...`), then, where it carries ports, `:I1,I2:OUT`.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct Genome {
     /// The bits, 0 or 1.
     pub bits: Vec<u8>,
+    /// The ports it places (only where the scene's `genome.ports` lets it);
+    /// none: the scene's `[ports]`.
+    pub ports: Option<PortChoice>,
 }
+
+/// The ports a genome places: its inputs, in order, and its output.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct PortChoice {
+    /// The input disks.
+    pub inputs: Vec<usize>,
+    /// The output disk.
+    pub output: usize,
+}
+
+/// The longest genome text read (a 40 x 40 lattice's bits and its ports
+/// fit many times over).
+const MAX_TEXT: usize = 1 << 16;
 
 impl Genome {
     /// Parse a string of '0' and '1' of the scene's length, obeying its
@@ -20,6 +38,13 @@ impl Genome {
 
     /// [`Genome::parse`], with the error's message alone.
     pub(crate) fn problems(s: &str, scene: &Scene) -> Result<Genome, String> {
+        if s.len() > MAX_TEXT {
+            return Err(format!("is {} bytes long, more than any scene's genome ({MAX_TEXT})", s.len()));
+        }
+        let (s, ports) = match s.split_once(':') {
+            None => (s, None),
+            Some((bits, ports)) => (bits, Some(PortChoice::parse(ports, scene)?)),
+        };
         let n = scene.particles();
         let count = s.chars().count();
         if count != n {
@@ -33,7 +58,7 @@ impl Genome {
                 other => return Err(format!("character {i} is {other:?}; only '0' and '1' are allowed")),
             }
         }
-        let g = Genome { bits };
+        let g = Genome { bits, ports };
         g.rules(scene)?;
         Ok(g)
     }
@@ -46,6 +71,9 @@ impl Genome {
     fn rules(&self, scene: &Scene) -> Result<(), String> {
         if self.bits.len() != scene.particles() {
             return Err(format!("has {} bits; the scene has {} particles", self.bits.len(), scene.particles()));
+        }
+        if let Some(p) = &self.ports {
+            p.check(scene)?;
         }
         if let Some(z) = scene.genome.zeros {
             let zeros = self.zeros();
@@ -61,11 +89,20 @@ impl Genome {
         self.bits.iter().filter(|&&b| b == 0).count()
     }
 
-    /// A uniformly random genome obeying the scene's rules.
+    /// A uniformly random genome obeying the scene's rules, with random
+    /// ports where they are genes.
     pub fn random<R: Rng>(scene: &Scene, rng: &mut R) -> Genome {
+        let mut g = Genome::random_bits(scene, rng);
+        if !scene.genome.ports.is_fixed() {
+            g.ports = Some(PortChoice::random(scene, rng));
+        }
+        g
+    }
+
+    fn random_bits<R: Rng>(scene: &Scene, rng: &mut R) -> Genome {
         let n = scene.particles();
         match scene.genome.zeros {
-            None => Genome { bits: (0..n).map(|_| rng.random_range(0..2u8)).collect() },
+            None => Genome { bits: (0..n).map(|_| rng.random_range(0..2u8)).collect(), ports: None },
             Some(z) => {
                 // A uniform choice of z positions for the zeros (partial Fisher-Yates).
                 let mut idx: Vec<usize> = (0..n).collect();
@@ -77,7 +114,7 @@ impl Genome {
                 for &i in &idx[..z] {
                     bits[i] = 0;
                 }
-                Genome { bits }
+                Genome { bits, ports: None }
             }
         }
     }
@@ -91,7 +128,90 @@ impl Genome {
         }
         let n = scene.particles();
         let z = scene.genome.zeros.unwrap_or(n);
-        Genome { bits: (0..n).map(|i| u8::from(i >= z)).collect() }
+        Genome { bits: (0..n).map(|i| u8::from(i >= z)).collect(), ports: None }
+    }
+}
+
+impl PortChoice {
+    /// Parse `I1,I2:OUT`, checked against the scene.
+    fn parse(s: &str, scene: &Scene) -> Result<PortChoice, String> {
+        if scene.genome.ports.is_fixed() {
+            return Err(format!(
+                "places ports ({s:?}), but the scene's ports are fixed (set `genome.ports` to \"rows\" or \"anywhere\")"
+            ));
+        }
+        let (inputs, output) = s
+            .split_once(':')
+            .ok_or_else(|| format!("has ports {s:?}; they are written `:I1,I2:OUT`, the inputs then the output"))?;
+        let disk = |t: &str| -> Result<usize, String> {
+            t.trim().parse::<usize>().map_err(|_| format!("has a port {t:?} that is not a disk's index"))
+        };
+        let inputs = inputs.split(',').map(disk).collect::<Result<Vec<_>, _>>()?;
+        let p = PortChoice { inputs, output: disk(output)? };
+        p.check(scene)?;
+        Ok(p)
+    }
+
+    /// The ports are as many inputs as `[ports]` has, each where
+    /// `genome.ports` allows, all distinct.
+    fn check(&self, scene: &Scene) -> Result<(), String> {
+        let want = scene.ports.inputs.len();
+        if self.inputs.len() != want {
+            return Err(format!("places {} inputs; the scene has {want}", self.inputs.len()));
+        }
+        let (ins, outs) = scene.port_sites();
+        let rule = match scene.genome.ports {
+            PortGenes::Rows => "the bottom row",
+            _ => "a disk that is not a bias disk",
+        };
+        for (k, &i) in self.inputs.iter().enumerate() {
+            if !ins.contains(&i) {
+                return Err(format!("puts input {k} on disk {i}, not on {rule} (`genome.ports`)"));
+            }
+            if self.inputs[..k].contains(&i) {
+                return Err(format!("puts two inputs on disk {i}"));
+            }
+        }
+        let rule = if scene.genome.ports == PortGenes::Rows { "the top row" } else { rule };
+        if !outs.contains(&self.output) {
+            return Err(format!("puts the output on disk {}, not on {rule} (`genome.ports`)", self.output));
+        }
+        if self.inputs.contains(&self.output) {
+            return Err(format!("puts the output on disk {}, an input", self.output));
+        }
+        Ok(())
+    }
+
+    /// Uniformly random ports where the scene allows them.
+    pub fn random<R: Rng>(scene: &Scene, rng: &mut R) -> PortChoice {
+        let (mut ins, outs) = scene.port_sites();
+        let mut inputs = Vec::new();
+        for _ in 0..scene.ports.inputs.len() {
+            inputs.push(ins.swap_remove(rng.random_range(0..ins.len())));
+        }
+        let outs: Vec<usize> = outs.into_iter().filter(|o| !inputs.contains(o)).collect();
+        PortChoice { inputs, output: outs[rng.random_range(0..outs.len())] }
+    }
+
+    /// Move each port, with probability `rate`, to a random free site.
+    pub fn mutate<R: Rng>(&mut self, scene: &Scene, rate: f64, rng: &mut R) {
+        let (ins, outs) = scene.port_sites();
+        for k in 0..self.inputs.len() {
+            if rng.random::<f64>() < rate {
+                let free: Vec<usize> =
+                    ins.iter().copied().filter(|i| !self.inputs.contains(i) && *i != self.output).collect();
+                if !free.is_empty() {
+                    self.inputs[k] = free[rng.random_range(0..free.len())];
+                }
+            }
+        }
+        if rng.random::<f64>() < rate {
+            let free: Vec<usize> =
+                outs.iter().copied().filter(|o| !self.inputs.contains(o) && *o != self.output).collect();
+            if !free.is_empty() {
+                self.output = free[rng.random_range(0..free.len())];
+            }
+        }
     }
 }
 
@@ -99,6 +219,10 @@ impl std::fmt::Display for Genome {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         for &b in &self.bits {
             f.write_str(if b == 0 { "0" } else { "1" })?;
+        }
+        if let Some(p) = &self.ports {
+            let inputs: Vec<String> = p.inputs.iter().map(usize::to_string).collect();
+            write!(f, ":{}:{}", inputs.join(","), p.output)?;
         }
         Ok(())
     }

@@ -1027,8 +1027,35 @@ pub struct GenomeRules {
     /// A genome to evaluate when none is given. Default: none (all zeros, or
     /// the first `zeros` particles light when `zeros` is set).
     pub example: Option<String>,
+    /// Whether the ports are genes: "fixed" (those of `[ports]`), "rows"
+    /// (each input anywhere on the bottom row, the output anywhere on the
+    /// top row) or "anywhere" (any disks). A genome then ends with its
+    /// ports, `BITS:I1,I2:OUT` (`010...1:1,4:26`); one without them has the
+    /// ports of `[ports]`. Bias disks stay where `[ports]` puts them.
+    /// Default: "fixed".
+    #[serde(skip_serializing_if = "PortGenes::is_fixed")]
+    pub ports: PortGenes,
 }
 
+/// Where a genome may put the ports ([`GenomeRules::ports`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PortGenes {
+    /// The ports of `[ports]`.
+    #[default]
+    Fixed,
+    /// Inputs on the bottom row, the output on the top row.
+    Rows,
+    /// Any disks.
+    Anywhere,
+}
+
+impl PortGenes {
+    /// Whether the ports are not genes.
+    pub fn is_fixed(&self) -> bool {
+        *self == PortGenes::Fixed
+    }
+}
 
 /// Search settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -1053,7 +1080,7 @@ impl Default for Search {
 }
 
 /// The presets embedded in the binary: (name, TOML).
-pub const PRESETS: [(&str, &str); 12] = [
+pub const PRESETS: [(&str, &str); 13] = [
     ("and-mass", include_str!("presets/and-mass.toml")),
     ("and-stiffness", include_str!("presets/and-stiffness.toml")),
     ("xor-mass", include_str!("presets/xor-mass.toml")),
@@ -1066,6 +1093,7 @@ pub const PRESETS: [(&str, &str); 12] = [
     ("and-mass-steady-pareto", include_str!("presets/and-mass-steady-pareto.toml")),
     ("and-xor-mass-steady", include_str!("presets/and-xor-mass-steady.toml")),
     ("nand-nand-mass-steady", include_str!("presets/nand-nand-mass-steady.toml")),
+    ("and-mass-steady-10x12", include_str!("presets/and-mass-steady-10x12.toml")),
 ];
 
 /// The largest scene file read (a scene is a few kilobytes).
@@ -1471,6 +1499,21 @@ impl Scene {
             let what = if *key == "inputs" { "an input" } else { "a bias port" };
             return Err(InvalidValue::new("ports.output", format!("`ports.output` = {} is also {what}", p.output)));
         }
+        if !self.genome.ports.is_fixed() {
+            let (ins, outs) = self.port_sites();
+            let n_in = p.inputs.len();
+            if ins.len() < n_in || !(outs.len() > n_in || outs.iter().any(|o| !ins.contains(o))) {
+                return Err(InvalidValue::new(
+                    "genome.ports",
+                    format!(
+                        "`genome.ports` = {:?} leaves {} sites for {n_in} inputs and {} for the output: too few",
+                        self.genome.ports,
+                        ins.len(),
+                        outs.len()
+                    ),
+                ));
+            }
+        }
         if let Some(c) = self.cases.iter().find(|c| !p.case_set().contains(**c)) {
             return Err(InvalidValue::new(
                 "cases",
@@ -1482,6 +1525,32 @@ impl Scene {
             ));
         }
         Ok(())
+    }
+
+    /// Where a genome may put the inputs and the output (by
+    /// `genome.ports`; none when the ports are fixed): the disks of the
+    /// bottom row and of the top row, or every disk; never a bias disk.
+    pub fn port_sites(&self) -> (Vec<usize>, Vec<usize>) {
+        let (n, c) = (self.particles(), self.lattice.columns);
+        let free = |i: &usize| !self.ports.bias.contains(i);
+        match self.genome.ports {
+            PortGenes::Fixed => (Vec::new(), Vec::new()),
+            PortGenes::Rows => ((0..c.min(n)).filter(free).collect(), (n.saturating_sub(c)..n).filter(free).collect()),
+            PortGenes::Anywhere => ((0..n).filter(free).collect(), (0..n).filter(free).collect()),
+        }
+    }
+
+    /// The scene with the ports a genome carries, if it carries any.
+    pub fn with_ports_of(&self, genome: &genome::Genome) -> std::borrow::Cow<'_, Scene> {
+        match &genome.ports {
+            Some(p) if p.inputs != self.ports.inputs || p.output != self.ports.output => {
+                let mut s = self.clone();
+                s.ports.inputs = p.inputs.clone();
+                s.ports.output = p.output;
+                std::borrow::Cow::Owned(s)
+            }
+            _ => std::borrow::Cow::Borrowed(self),
+        }
     }
 
     /// The cases this scene simulates: those the fitness and the objectives

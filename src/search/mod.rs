@@ -365,7 +365,8 @@ impl Afpo {
 
 /// Mutate a genome: flip each bit with probability `rate` or, when the
 /// scene fixes the number of zeros, swap each 0 with a random 1 with that
-/// probability (the count never changes).
+/// probability (the count never changes); then move each port it places,
+/// with that probability, to a free site the scene allows.
 pub fn mutate(scene: &Scene, g: &Genome, rate: f64, rng: &mut ChaCha8Rng) -> Genome {
     let mut bits = g.bits.clone();
     if scene.genome.zeros.is_some() {
@@ -384,7 +385,11 @@ pub fn mutate(scene: &Scene, g: &Genome, rate: f64, rng: &mut ChaCha8Rng) -> Gen
             }
         }
     }
-    Genome { bits }
+    let mut ports = g.ports.clone();
+    if let Some(p) = ports.as_mut() {
+        p.mutate(scene, rate, rng);
+    }
+    Genome { bits, ports }
 }
 
 /// Draws before a contraction gives up on tournaments (see [`Afpo::contract`]).
@@ -1217,7 +1222,7 @@ pub fn write_best_design(ev: &Evaluator, genome: &str, path: &Path) -> Result<De
     let g = ev.genome(genome)?;
     let mut e = ev.evaluate(&g, Options { modes: true, keep_traces: true, ..Options::default() })?;
     let traces = e.traces.take().unwrap_or_default();
-    let scene = ev.scene();
+    let scene = &*ev.scene().with_ports_of(&g);
     let sys = crate::physics::system::System::new(scene, &g);
     let d = DesignFile {
         evaluation: e,

@@ -397,7 +397,7 @@ impl EvaluationView {
                 CaseView { steps, times, frames, spectrum, drive, output, gain, gains, ..Default::default() },
             );
         }
-        let bits = scene.genome.bytes().map(|b| b - b'0').collect();
+        let bits = scene.genome.split(':').next().unwrap_or_default().bytes().map(|b| b - b'0').collect();
         let n2 = 2 * p.x.len();
         let mode_shapes = rec.modes.as_ref().map(|m| m.shapes.clone()).filter(|s| {
             let cols = rec.modes.as_ref().map_or(0, |m| m.frequencies.len());
