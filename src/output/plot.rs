@@ -13,6 +13,19 @@ fn draw_err<E: std::fmt::Debug>(what: &str) -> impl Fn(E) -> Error + '_ {
     move |e| Error::Invalid(format!("drawing {what}: {e:?}"))
 }
 
+/// The series colours, one per replicate or case (eight: a 3-input
+/// scene's seven cases, or a bias scene's four, each their own).
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
 /// Write `svg` as `stem.svg` and its rendering as `stem.png`.
 pub fn save(dir: &Path, stem: &str, svg: &str) -> Result<(), Error> {
     io::write_atomic(&dir.join(format!("{stem}.svg")), svg.as_bytes())?;
@@ -147,7 +160,7 @@ pub fn fitness_curves(logs: &[Vec<GenerationLog>], title: &str, ylabel: &str) ->
             .build_cartesian_2d(0.0..(gens - 1) as f64, 0.0..hi)
             .map_err(draw_err("fitness"))?;
         chart.configure_mesh().x_desc("generation").y_desc(ylabel).draw().map_err(draw_err("fitness"))?;
-        let palette = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
+        let palette = PALETTE;
         for (r, log) in logs.iter().enumerate() {
             let c = palette[r % palette.len()];
             chart
@@ -229,7 +242,7 @@ pub fn pareto_fronts(
             .build_cartesian_2d(pad(x0, x1), pad(y0, y1))
             .map_err(draw_err("front"))?;
         chart.configure_mesh().x_desc(names.0).y_desc(names.1).draw().map_err(draw_err("front"))?;
-        let palette = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
+        let palette = PALETTE;
         for (r, log) in logs.iter().enumerate() {
             let c = palette[r % palette.len()];
             if let Some(first) = log.first() {
@@ -413,7 +426,7 @@ pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
         let (top, bottom) = root.split_vertically(380);
         let dt = d.evaluation.dt;
         let base = d.evaluation.relaxed.x[d.output];
-        let palette = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44)];
+        let palette = PALETTE;
         let series: Vec<(&String, Vec<f64>)> =
             d.output_signal.iter().map(|(k, v)| (k, v.iter().map(|x| x - base).collect::<Vec<f64>>())).collect();
         let steps = series.iter().map(|(_, v)| v.len()).max().unwrap_or(1);
@@ -426,7 +439,7 @@ pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
             .map_err(draw_err("response"))?;
         chart.configure_mesh().x_desc("time").y_desc("output x displacement").draw().map_err(draw_err("response"))?;
         for (k, (label, v)) in series.iter().enumerate() {
-            let c = palette[k % 3];
+            let c = palette[k % palette.len()];
             let stride = (v.len() / 2000).max(1);
             chart
                 .draw_series(LineSeries::new(v.iter().enumerate().step_by(stride).map(|(n, x)| (n as f64 * dt, *x)), c))
@@ -473,7 +486,7 @@ pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
             .draw()
             .map_err(draw_err("response"))?;
         for (k, (w, m)) in spectra.iter().enumerate() {
-            let c = palette[k % 3];
+            let c = palette[k % palette.len()];
             chart
                 .draw_series(LineSeries::new(w.iter().copied().zip(m.iter().copied()), c))
                 .map_err(draw_err("response"))?;
