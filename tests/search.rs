@@ -299,7 +299,7 @@ fn evaluating_genomes_together_gives_each_one_its_own_result_bit_for_bit() {
         // Seven genomes (three cases each: five four-lane runs, the last
         // one short) and a malformed one in their midst.
         let mut genomes: Vec<Genome> = (0..7).map(|_| Genome::random(ev.scene(), &mut rng)).collect();
-        genomes.insert(3, Genome { bits: vec![1; 29], ports: None });
+        genomes.insert(3, Genome { bits: vec![1; 29], sizes: None, ports: None });
         // A mass scene's one relaxation is counted by the evaluation that
         // runs it: run it before both.
         ev.evaluate(&genomes[0], Options::default()).unwrap();
@@ -542,4 +542,46 @@ fn random_and_mutated_genomes_place_valid_ports_and_move_them() {
     // A scene whose ports are fixed: the genome's bits only.
     let fixed = Scene::load("and-mass").unwrap().scene;
     assert!(Genome::random(&fixed, &mut ChaCha8Rng::seed_from_u64(3)).ports.is_none());
+}
+
+#[test]
+fn size_genes_set_each_disk_and_relax_each_packing_and_one_size_is_the_plain_scene() {
+    use grainlogic::evaluate::{Evaluator, Options};
+    use grainlogic::LoadedScene;
+    let loaded = |scene: Scene| LoadedScene { source: scene.to_toml(), scene, preset: None, origin: "test".into() };
+    let bits = "010101111111000110101110111110";
+    let plain_scene = Scene::load("and-mass").unwrap().scene;
+    let mut sized = plain_scene.clone();
+    sized.genome.sizes = Some([1.0, 1.12]);
+    sized.validate().unwrap();
+    assert!(sized.genome_moves_equilibrium(), "sizes move the packing, even with a mass contrast");
+    let ev = Evaluator::new(loaded(sized.clone()));
+    // Every disk of the first size, 1.0 D: the plain scene, bit for bit.
+    let zeros = Genome::parse(&format!("{bits}/{}", "0".repeat(30)), &sized).unwrap();
+    let want = Evaluator::new(loaded(plain_scene.clone()))
+        .evaluate(&Genome::parse(bits, &plain_scene).unwrap(), Options::default())
+        .unwrap();
+    let got = ev.evaluate(&zeros, Options::default()).unwrap();
+    assert_eq!(got.gains, want.gains);
+    assert_eq!(got.relaxed.x, want.relaxed.x);
+    // Larger disks push the packing apart: another equilibrium, relaxed
+    // for this genome, with contacts that still hold (no disk is free).
+    let text = format!("{bits}/{}", "011010011100101000111010010110");
+    let g = Genome::parse(&text, &sized).unwrap();
+    assert_eq!(g.to_string(), text);
+    let e = ev.evaluate(&g, Options::default()).unwrap();
+    assert!(e.relaxation.converged && e.work.relaxations == 1, "{:?}", e.relaxation);
+    let moved = e.relaxed.x.iter().zip(&want.relaxed.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(moved > 1e-4, "the packing moved by {moved}");
+    assert_ne!(e.gains, want.gains);
+    // Random and mutated genomes carry valid sizes, and mutation flips some.
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut flipped = 0;
+    for _ in 0..200 {
+        let g = Genome::random(&sized, &mut rng);
+        let m = grainlogic::search::mutate(&sized, &g, 0.05, &mut rng);
+        assert_eq!(Genome::parse(&m.to_string(), &sized).unwrap(), m);
+        flipped += m.sizes.as_ref().unwrap().iter().zip(g.sizes.as_ref().unwrap()).filter(|(a, b)| a != b).count();
+    }
+    assert!((150..450).contains(&flipped), "{flipped} of 6000 size bits flipped at rate 0.05");
 }

@@ -109,7 +109,11 @@ impl System {
         System {
             n,
             boundary: Boundary { lx, ly, periodic_x: scene.boundary.periodic_x },
-            radius: vec![0.5 * diameter; n],
+            radius: match (scene.genome.sizes, &genome.sizes) {
+                (Some(rel), Some(s)) => s.iter().map(|&b| 0.5 * diameter * rel[usize::from(b != 0)]).collect(),
+                (Some(rel), None) => vec![0.5 * diameter * rel[0]; n],
+                (None, _) => vec![0.5 * diameter; n],
+            },
             mass,
             stiffness,
             pair_rule: scene.material.pair_rule,

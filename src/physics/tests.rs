@@ -12,9 +12,22 @@ const ALL: EffectSet = EffectSet::CONSERVATIVE;
 /// A tethered stiffness-contrast system with a disordered, overlapping
 /// configuration: every effect is active somewhere.
 fn messy_system() -> (System, Vec<f64>, Vec<f64>) {
+    messy("101100111000101011110000111010", None)
+}
+
+/// [`messy_system`] of two disk sizes (`genome.sizes`): contacts between
+/// disks of unlike radii too.
+fn messy_sized() -> (System, Vec<f64>, Vec<f64>) {
+    let (sys, x, y) = messy("101100111000101011110000111010/011010011100101000111010010110", Some([0.95, 1.08]));
+    assert!(sys.radius.iter().any(|&r| r != sys.radius[0]), "two sizes");
+    (sys, x, y)
+}
+
+fn messy(genome: &str, sizes: Option<[f64; 2]>) -> (System, Vec<f64>, Vec<f64>) {
     let mut scene = Scene::load("and-stiffness").unwrap().scene;
     scene.effects.tether = Some(crate::scene::Tether { k: 1.3 });
-    let g = Genome::parse("101100111000101011110000111010", &scene).unwrap();
+    scene.genome.sizes = sizes;
+    let g = Genome::parse(genome, &scene).unwrap();
     let mut sys = System::new(&scene, &g);
     let (mut x, mut y) = (sys.site_x.clone(), sys.site_y.clone());
     for i in 0..sys.n {
@@ -45,19 +58,24 @@ fn moved(x: &[f64], y: &[f64], i: usize, dim: usize, h: f64) -> (Vec<f64>, Vec<f
 
 #[test]
 fn every_effect_force_is_minus_the_energy_gradient() {
-    let (sys, x, y) = messy_system();
-    let h = 1e-7;
-    for which in
-        [Effect::Contact, Effect::Walls, Effect::Tether].map(|e| EffectSet::NONE.with(e)).into_iter().chain([ALL])
-    {
-        let (fx, fy) = sys.forces(&x, &y, which);
-        let scale = fx.iter().chain(&fy).map(|f| f.abs()).fold(0.0, f64::max);
-        assert!(scale > 1e-3, "{which:?}: the configuration must exercise the effect");
-        for i in 0..sys.n {
-            for (dim, f) in [(0, fx[i]), (1, fy[i])] {
-                let ((xp, yp), (xm, ym)) = (moved(&x, &y, i, dim, h), moved(&x, &y, i, dim, -h));
-                let grad = (sys.energy(&xp, &yp, which) - sys.energy(&xm, &ym, which)) / (2.0 * h);
-                assert!((f + grad).abs() < 1e-6 * scale, "{which:?} particle {i} dim {dim}: F = {f}, -dV = {}", -grad);
+    for (sys, x, y) in [messy_system(), messy_sized()] {
+        let h = 1e-7;
+        for which in
+            [Effect::Contact, Effect::Walls, Effect::Tether].map(|e| EffectSet::NONE.with(e)).into_iter().chain([ALL])
+        {
+            let (fx, fy) = sys.forces(&x, &y, which);
+            let scale = fx.iter().chain(&fy).map(|f| f.abs()).fold(0.0, f64::max);
+            assert!(scale > 1e-3, "{which:?}: the configuration must exercise the effect");
+            for i in 0..sys.n {
+                for (dim, f) in [(0, fx[i]), (1, fy[i])] {
+                    let ((xp, yp), (xm, ym)) = (moved(&x, &y, i, dim, h), moved(&x, &y, i, dim, -h));
+                    let grad = (sys.energy(&xp, &yp, which) - sys.energy(&xm, &ym, which)) / (2.0 * h);
+                    assert!(
+                        (f + grad).abs() < 1e-6 * scale,
+                        "{which:?} particle {i} dim {dim}: F = {f}, -dV = {}",
+                        -grad
+                    );
+                }
             }
         }
     }
@@ -65,24 +83,25 @@ fn every_effect_force_is_minus_the_energy_gradient() {
 
 #[test]
 fn every_effect_hessian_is_the_force_jacobian() {
-    let (sys, x, y) = messy_system();
-    let h = 1e-7;
-    for which in
-        [Effect::Contact, Effect::Walls, Effect::Tether].map(|e| EffectSet::NONE.with(e)).into_iter().chain([ALL])
-    {
-        let k = sys.hessian(&x, &y, which);
-        let scale = k.iter().map(|v| v.abs()).fold(0.0, f64::max);
-        assert!(scale > 1.0);
-        assert!((&k - k.transpose()).abs().max() < 1e-12 * scale, "{which:?}: Hessian not symmetric");
-        for b in 0..2 * sys.n {
-            let (i, dim) = (b / 2, b % 2);
-            let ((xp, yp), (xm, ym)) = (moved(&x, &y, i, dim, h), moved(&x, &y, i, dim, -h));
-            let (fxp, fyp) = sys.forces(&xp, &yp, which);
-            let (fxm, fym) = sys.forces(&xm, &ym, which);
-            for a in 0..2 * sys.n {
-                let (fp, fm) = if a % 2 == 0 { (fxp[a / 2], fxm[a / 2]) } else { (fyp[a / 2], fym[a / 2]) };
-                let fd = -(fp - fm) / (2.0 * h);
-                assert!((k[(a, b)] - fd).abs() < 1e-5 * scale, "{which:?} K[{a},{b}] = {} vs FD {fd}", k[(a, b)]);
+    for (sys, x, y) in [messy_system(), messy_sized()] {
+        let h = 1e-7;
+        for which in
+            [Effect::Contact, Effect::Walls, Effect::Tether].map(|e| EffectSet::NONE.with(e)).into_iter().chain([ALL])
+        {
+            let k = sys.hessian(&x, &y, which);
+            let scale = k.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            assert!(scale > 1.0);
+            assert!((&k - k.transpose()).abs().max() < 1e-12 * scale, "{which:?}: Hessian not symmetric");
+            for b in 0..2 * sys.n {
+                let (i, dim) = (b / 2, b % 2);
+                let ((xp, yp), (xm, ym)) = (moved(&x, &y, i, dim, h), moved(&x, &y, i, dim, -h));
+                let (fxp, fyp) = sys.forces(&xp, &yp, which);
+                let (fxm, fym) = sys.forces(&xm, &ym, which);
+                for a in 0..2 * sys.n {
+                    let (fp, fm) = if a % 2 == 0 { (fxp[a / 2], fxm[a / 2]) } else { (fyp[a / 2], fym[a / 2]) };
+                    let fd = -(fp - fm) / (2.0 * h);
+                    assert!((k[(a, b)] - fd).abs() < 1e-5 * scale, "{which:?} K[{a},{b}] = {} vs FD {fd}", k[(a, b)]);
+                }
             }
         }
     }

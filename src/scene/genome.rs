@@ -1,4 +1,5 @@
-//! Genomes: one bit per particle and, where the scene makes the ports
+//! Genomes: one bit per particle, where the scene asks for it one size
+//! bit per particle (`genome.sizes`), and, where the scene makes the ports
 //! genes (`genome.ports`), where the inputs and the output are.
 
 use crate::error::Error;
@@ -6,11 +7,15 @@ use crate::scene::{PortGenes, Scene};
 use rand::Rng;
 
 /// One bit per particle; `bits[i]` selects particle i's material. Written
-/// as the bits (`0101...`), then, where it carries ports, `:I1,I2:OUT`.
+/// as the bits (`0101...`), then, where it carries sizes, `/` and the size
+/// bits, then, where it carries ports, `:I1,I2:OUT`.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct Genome {
     /// The bits, 0 or 1.
     pub bits: Vec<u8>,
+    /// Each disk's size bit (only where the scene's `genome.sizes` lets
+    /// it); none: every disk of the first size.
+    pub sizes: Option<Vec<u8>>,
     /// The ports it places (only where the scene's `genome.ports` lets it);
     /// none: the scene's `[ports]`.
     pub ports: Option<PortChoice>,
@@ -45,6 +50,10 @@ impl Genome {
             None => (s, None),
             Some((bits, ports)) => (bits, Some(PortChoice::parse(ports, scene)?)),
         };
+        let (s, sizes) = match s.split_once('/') {
+            None => (s, None),
+            Some((bits, sizes)) => (bits, Some(size_bits(sizes, scene)?)),
+        };
         let n = scene.particles();
         let count = s.chars().count();
         if count != n {
@@ -58,7 +67,7 @@ impl Genome {
                 other => return Err(format!("character {i} is {other:?}; only '0' and '1' are allowed")),
             }
         }
-        let g = Genome { bits, ports };
+        let g = Genome { bits, sizes, ports };
         g.rules(scene)?;
         Ok(g)
     }
@@ -74,6 +83,11 @@ impl Genome {
         }
         if let Some(p) = &self.ports {
             p.check(scene)?;
+        }
+        if let Some(s) = &self.sizes {
+            if scene.genome.sizes.is_none() || s.len() != scene.particles() {
+                return Err(format!("has {} size bits; the scene has {} particles", s.len(), scene.particles()));
+            }
         }
         if let Some(z) = scene.genome.zeros {
             let zeros = self.zeros();
@@ -93,6 +107,9 @@ impl Genome {
     /// ports where they are genes.
     pub fn random<R: Rng>(scene: &Scene, rng: &mut R) -> Genome {
         let mut g = Genome::random_bits(scene, rng);
+        if scene.genome.sizes.is_some() {
+            g.sizes = Some((0..scene.particles()).map(|_| rng.random_range(0..2u8)).collect());
+        }
         if !scene.genome.ports.is_fixed() {
             g.ports = Some(PortChoice::random(scene, rng));
         }
@@ -102,7 +119,7 @@ impl Genome {
     fn random_bits<R: Rng>(scene: &Scene, rng: &mut R) -> Genome {
         let n = scene.particles();
         match scene.genome.zeros {
-            None => Genome { bits: (0..n).map(|_| rng.random_range(0..2u8)).collect(), ports: None },
+            None => Genome { bits: (0..n).map(|_| rng.random_range(0..2u8)).collect(), sizes: None, ports: None },
             Some(z) => {
                 // A uniform choice of z positions for the zeros (partial Fisher-Yates).
                 let mut idx: Vec<usize> = (0..n).collect();
@@ -114,7 +131,7 @@ impl Genome {
                 for &i in &idx[..z] {
                     bits[i] = 0;
                 }
-                Genome { bits, ports: None }
+                Genome { bits, sizes: None, ports: None }
             }
         }
     }
@@ -128,8 +145,31 @@ impl Genome {
         }
         let n = scene.particles();
         let z = scene.genome.zeros.unwrap_or(n);
-        Genome { bits: (0..n).map(|i| u8::from(i >= z)).collect(), ports: None }
+        Genome { bits: (0..n).map(|i| u8::from(i >= z)).collect(), sizes: None, ports: None }
     }
+}
+
+/// One size bit per disk, where the scene's `genome.sizes` asks for them.
+fn size_bits(s: &str, scene: &Scene) -> Result<Vec<u8>, String> {
+    if scene.genome.sizes.is_none() {
+        return Err(format!(
+            "gives sizes ({} characters after `/`), but the scene's disks have one size (set `genome.sizes`)",
+            s.chars().count()
+        ));
+    }
+    let n = scene.particles();
+    let count = s.chars().count();
+    if count != n {
+        return Err(format!("has {count} size characters; the scene has {n} particles, one 0/1 each"));
+    }
+    s.chars()
+        .enumerate()
+        .map(|(i, c)| match c {
+            '0' => Ok(0),
+            '1' => Ok(1),
+            other => Err(format!("size character {i} is {other:?}; only '0' and '1' are allowed")),
+        })
+        .collect()
 }
 
 impl PortChoice {
@@ -219,6 +259,12 @@ impl std::fmt::Display for Genome {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         for &b in &self.bits {
             f.write_str(if b == 0 { "0" } else { "1" })?;
+        }
+        if let Some(s) = &self.sizes {
+            f.write_str("/")?;
+            for &b in s {
+                f.write_str(if b == 0 { "0" } else { "1" })?;
+            }
         }
         if let Some(p) = &self.ports {
             let inputs: Vec<String> = p.inputs.iter().map(usize::to_string).collect();

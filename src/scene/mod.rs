@@ -1035,6 +1035,14 @@ pub struct GenomeRules {
     /// Default: "fixed".
     #[serde(skip_serializing_if = "PortGenes::is_fixed")]
     pub ports: PortGenes,
+    /// If set, a genome also chooses each disk's size: the diameters of
+    /// size bit 0 and 1, relative to the lattice's common diameter `D`
+    /// (each in [0.5, 1.5]), as `sizes = [0.9, 1.1]`. The sizes are a second
+    /// string of one 0/1 per disk after the bits, `BITS/SIZES` (before any
+    /// ports); without it every disk has the first size. The packing is
+    /// relaxed for each genome. Default: none (every disk of diameter `D`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sizes: Option<[f64; 2]>,
 }
 
 /// Where a genome may put the ports ([`GenomeRules::ports`]).
@@ -1499,6 +1507,14 @@ impl Scene {
             let what = if *key == "inputs" { "an input" } else { "a bias port" };
             return Err(InvalidValue::new("ports.output", format!("`ports.output` = {} is also {what}", p.output)));
         }
+        if let Some(s) = self.genome.sizes {
+            if !s.iter().all(|v| (0.5..=1.5).contains(v)) {
+                return Err(InvalidValue::new(
+                    "genome.sizes",
+                    format!("`genome.sizes` = [{}, {}]: each relative diameter must be in [0.5, 1.5]", s[0], s[1]),
+                ));
+            }
+        }
         if !self.genome.ports.is_fixed() {
             let (ins, outs) = self.port_sites();
             let n_in = p.inputs.len();
@@ -1572,9 +1588,12 @@ impl Scene {
     /// Whether the equilibrium can depend on the genome. With a mass contrast
     /// it cannot: forces do not depend on masses.
     pub fn genome_moves_equilibrium(&self) -> bool {
-        self.material.contrast == Contrast::Stiffness
-            && (self.effects.contact || self.effects.walls)
-            && self.material.values[0] != self.material.values[1]
+        let contacts = self.effects.contact || self.effects.walls;
+        let sizes = self.genome.sizes.is_some_and(|s| s[0] != s[1]);
+        contacts
+            && (sizes
+                || (self.material.contrast == Contrast::Stiffness
+                    && self.material.values[0] != self.material.values[1]))
     }
 
     /// The effects the scene uses (damping only with `b > 0`).

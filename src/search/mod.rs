@@ -365,8 +365,9 @@ impl Afpo {
 
 /// Mutate a genome: flip each bit with probability `rate` or, when the
 /// scene fixes the number of zeros, swap each 0 with a random 1 with that
-/// probability (the count never changes); then move each port it places,
-/// with that probability, to a free site the scene allows.
+/// probability (the count never changes); flip each size bit it carries
+/// with that probability; then move each port it places, with that
+/// probability, to a free site the scene allows.
 pub fn mutate(scene: &Scene, g: &Genome, rate: f64, rng: &mut ChaCha8Rng) -> Genome {
     let mut bits = g.bits.clone();
     if scene.genome.zeros.is_some() {
@@ -385,11 +386,17 @@ pub fn mutate(scene: &Scene, g: &Genome, rate: f64, rng: &mut ChaCha8Rng) -> Gen
             }
         }
     }
+    let mut sizes = g.sizes.clone();
+    for b in sizes.iter_mut().flatten() {
+        if rng.random::<f64>() < rate {
+            *b = 1 - *b;
+        }
+    }
     let mut ports = g.ports.clone();
     if let Some(p) = ports.as_mut() {
         p.mutate(scene, rate, rng);
     }
-    Genome { bits, ports }
+    Genome { bits, sizes, ports }
 }
 
 /// Draws before a contraction gives up on tournaments (see [`Afpo::contract`]).

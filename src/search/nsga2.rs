@@ -157,7 +157,12 @@ impl Algorithm for Nsga2 {
                     }
                 }
             }
-            let child = mutate(scene, &Genome { bits, ports: pa.ports.clone() }, self.mutation_rate, rng);
+            let child = mutate(
+                scene,
+                &Genome { bits, sizes: pa.sizes.clone(), ports: pa.ports.clone() },
+                self.mutation_rate,
+                rng,
+            );
             all.push(Member::fresh(child.to_string(), 0, next_id));
         }
         all
