@@ -305,6 +305,37 @@ fn a_recording_of_a_superposed_drive_analyses_to_the_gains_at_each_frequency() {
 }
 
 #[test]
+fn a_recording_with_a_bias_disk_or_three_inputs_analyses_to_every_cases_gain() {
+    let d = Scratch::new("rec-ports");
+    let mut biased = Scene::load("and-mass").unwrap().scene;
+    biased.ports.bias = vec![3];
+    biased.fitness.objectives = vec!["nand@7".into(), "G00".into()];
+    let mut three = Scene::load("and-mass").unwrap().scene;
+    three.ports.inputs = vec![1, 3, 5];
+    for (name, scene, cases) in [("bias", biased, 4), ("three", three, 7)] {
+        let file = d.join(format!("{name}.toml"));
+        std::fs::write(&file, scene.to_toml()).unwrap();
+        let path = d.join(format!("{name}.mcap"));
+        let live = record(file.to_str().unwrap(), None, &path, 1);
+        assert_eq!(live.gains.len(), cases, "{name}");
+        let rec = Recording::read(&path).unwrap();
+        let p = rec.packing.as_ref().unwrap();
+        assert_eq!(p.bias, scene.ports.bias.iter().map(|&i| i as u32).collect::<Vec<_>>(), "{name}");
+        assert_eq!(rec.outputs.len(), cases, "{name}: every case recorded (more than four run in two groups)");
+        // Case 00 drives only the bias: its drive messages name it, driven.
+        if name == "bias" {
+            assert_eq!(rec.amplitudes["00"], vec![0.0, 0.0, 0.01]);
+            assert_eq!(rec.amplitudes["10"], vec![0.01, 0.0, 0.01]);
+        }
+        let a = analyse(&rec, AnalyseOptions::default()).unwrap();
+        for (c, g) in live.gains.iter() {
+            assert!((a.gains[c] - g).abs() <= 1e-12 * g.abs(), "{name} {c:?}: {} vs live {g}", a.gains[c]);
+        }
+        assert_eq!(a.fitness.value.to_bits(), live.fitness.value.to_bits(), "{name}");
+    }
+}
+
+#[test]
 fn rescore_ranks_recordings_by_a_new_expression() {
     let d = Scratch::new("rec-rescore");
     let genomes =

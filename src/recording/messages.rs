@@ -45,6 +45,7 @@ pub fn packing_message(loaded: &LoadedScene, genome: &Genome, x: &[f64], y: &[f6
         tether_k: sys.tether().unwrap_or(0.0),
         damping_b: sys.damping().unwrap_or(0.0),
         pair_rule: scene.material.pair_rule.name(),
+        bias: scene.ports.bias.iter().map(|&i| i as u32).collect(),
     }
 }
 

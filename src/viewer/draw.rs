@@ -15,6 +15,8 @@ pub const LIGHT: Rgba = [250, 200, 90, 255];
 pub const HEAVY: Rgba = [60, 80, 150, 255];
 /// Colour of the inputs' marks and plots.
 pub const INPUT: [Rgba; 2] = [[220, 30, 30, 255], [230, 140, 30, 255]];
+/// Colour of the bias disks' marks and plots.
+pub const BIAS: Rgba = [150, 60, 200, 255];
 /// Colour of the output's mark and plot.
 pub const OUTPUT: Rgba = [0, 170, 0, 255];
 /// Colour of axes drawn in 2D views.

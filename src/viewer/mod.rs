@@ -169,6 +169,8 @@ pub struct EvaluationView {
     pub contrast: String,
     /// Input particles.
     pub inputs: Vec<usize>,
+    /// Bias particles (driven in every case).
+    pub bias: Vec<usize>,
     /// Output particle.
     pub output: usize,
     /// Box.
@@ -247,9 +249,14 @@ impl EvaluationView {
         per_frequency(&self.drive, self.omega)
     }
 
-    /// The input particles, then the output.
+    /// The input particles, the bias particles, then the output.
     pub fn ports(&self) -> Vec<usize> {
-        self.inputs.iter().copied().chain([self.output]).collect()
+        self.driven().into_iter().chain([self.output]).collect()
+    }
+
+    /// The driven particles: the inputs, then the bias particles.
+    pub fn driven(&self) -> Vec<usize> {
+        self.inputs.iter().chain(&self.bias).copied().collect()
     }
 
     /// The relaxed positions, as drawn.
@@ -277,6 +284,7 @@ impl EvaluationView {
     /// The packing part of the view of `genome` in `scene`, whose system is
     /// `sys`: what a live run and an evolution's best design share.
     fn packing(scene: &crate::scene::Scene, sys: &crate::physics::system::System, genome: &crate::Genome) -> Self {
+        let scene = &*scene.with_ports_of(genome);
         EvaluationView {
             scene: scene.name.clone(),
             genome: genome.to_string(),
@@ -284,6 +292,7 @@ impl EvaluationView {
             bits: genome.bits.clone(),
             contrast: scene.material.contrast.name(),
             inputs: scene.ports.inputs.to_vec(),
+            bias: scene.ports.bias.to_vec(),
             output: scene.ports.output,
             lx: sys.boundary.lx,
             ly: sys.boundary.ly,
@@ -353,6 +362,8 @@ impl EvaluationView {
         let analysed = crate::recording::analyse::analyse(&rec, Default::default())?;
         let along_y = p.direction == "y";
         let inputs: Vec<usize> = p.inputs.iter().map(|&i| i as usize).collect();
+        let bias: Vec<usize> = p.bias.iter().map(|&i| i as usize).collect();
+        let driven: Vec<usize> = inputs.iter().chain(&bias).copied().collect();
         let out = p.output as usize;
         let rest = |i: usize| if along_y { p.y[i] } else { p.x[i] };
         let every = e.record_every.max(1);
@@ -368,7 +379,7 @@ impl EvaluationView {
         for (label, series) in std::mem::take(&mut rec.outputs) {
             let output: Vec<f64> = series.iter().map(|v| v - rest(out)).collect();
             let drive: Vec<Vec<f64>> = match rec.inputs.get(&label) {
-                Some(s) => s.iter().zip(&inputs).map(|(s, &i)| s.iter().map(|v| v - rest(i)).collect()).collect(),
+                Some(s) => s.iter().zip(&driven).map(|(s, &i)| s.iter().map(|v| v - rest(i)).collect()).collect(),
                 None => Vec::new(),
             };
             let spectrum = spectrum(&output, dt, drive_omegas.iter().copied().fold(e.omega, f64::max));
@@ -413,6 +424,7 @@ impl EvaluationView {
             bits,
             contrast: p.contrast.clone(),
             inputs,
+            bias,
             output: out,
             lx: p.lx,
             ly: p.ly,

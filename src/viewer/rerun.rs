@@ -5,7 +5,7 @@
 //! its own coordinates (y up) under an entity whose transform flips y, so
 //! that row 0 is at the bottom and hovering reads the true coordinates.
 
-use super::draw::{self, Plot, Rgba, Sketch, HEAVY, INK, INPUT, LIGHT, OUTPUT};
+use super::draw::{self, Plot, Rgba, Sketch, BIAS, HEAVY, INK, INPUT, LIGHT, OUTPUT};
 use super::layout::{self, Kind, Panel};
 use super::*;
 use rerun::blueprint as bp;
@@ -50,8 +50,10 @@ fn port_marks(v: &EvaluationView) -> Vec<(usize, f32, Rgba, String)> {
             let r = 0.4 * v.radius.get(i).copied().unwrap_or(0.05) as f32;
             if i == v.output {
                 (i, r, OUTPUT, format!("out {i}"))
+            } else if v.bias.contains(&i) {
+                (i, r, BIAS, format!("bias ({i})"))
             } else {
-                (i, r, INPUT[k % 2], format!("in {} ({i})", ["A", "B"][k % 2]))
+                (i, r, INPUT[k % 2], format!("in {} ({i})", (b'A' + k as u8) as char))
             }
         })
         .collect()
@@ -326,10 +328,12 @@ impl Viewer {
                 .inputs
                 .iter()
                 .enumerate()
-                .map(|(k, i)| format!("input {} ({i})", ["A", "B"][k % 2]))
+                .map(|(k, i)| format!("input {} ({i})", (b'A' + k as u8) as char))
+                .chain(v.bias.iter().map(|i| format!("bias ({i})")))
                 .chain([format!("output ({})", v.output)])
                 .collect();
-            let series_colours: Vec<Rgba> = (0..v.inputs.len()).map(|k| INPUT[k % 2]).chain([OUTPUT]).collect();
+            let series_colours: Vec<Rgba> =
+                (0..v.inputs.len()).map(|k| INPUT[k % 2]).chain(v.bias.iter().map(|_| BIAS)).chain([OUTPUT]).collect();
             self.static_(
                 format!("{base}/signals"),
                 &rerun::SeriesLines::new().with_names(names).with_colors(series_colours),
