@@ -115,7 +115,7 @@ fn evolution_figures(dir: &Path, s: &EvolveSummary) -> Result<Vec<PathBuf>, Erro
         }
         let d: DesignFile = io::read_json(&best)?;
         let name = format!("{} replicate {} best", s.scene, r.replicate);
-        plot::save(&rdir, "packing", &plot::packing(&d, &format!("{name}: {}", d.evaluation.genome))?)?;
+        plot::save(&rdir, "packing", &plot::packing(&d, &format!("{name}: {}", short_genome(&d.evaluation.genome)))?)?;
         plot::save(&rdir, "spectrum", &plot::spectrum(&d, &format!("{name}: vibrational spectrum"))?)?;
         written.extend(["packing.svg", "packing.png", "spectrum.svg", "spectrum.png"].map(|f| rdir.join(f)));
         if !d.output_signal.is_empty() {
@@ -126,6 +126,32 @@ fn evolution_figures(dir: &Path, s: &EvolveSummary) -> Result<Vec<PathBuf>, Erro
     Ok(written)
 }
 
+/// A genome for a figure's title: whole up to 40 bits, else its first and
+/// last 16 bits around an ellipsis, with its sizes and ports shortened
+/// alike (the full genome is in `design.json`).
+fn short_genome(genome: &str) -> String {
+    let cut = |bits: &str| {
+        let c: Vec<char> = bits.chars().collect();
+        if c.len() <= 40 {
+            bits.to_string()
+        } else {
+            format!("{}…{}", c[..16].iter().collect::<String>(), c[c.len() - 16..].iter().collect::<String>())
+        }
+    };
+    let (bits, ports) = genome.split_once(':').map_or((genome, None), |(b, p)| (b, Some(p)));
+    let mut s: Vec<String> = bits.split('/').map(cut).collect::<Vec<_>>();
+    let mut out = s.remove(0);
+    for part in s {
+        out.push('/');
+        out.push_str(&part);
+    }
+    if let Some(p) = ports {
+        out.push(':');
+        out.push_str(p);
+    }
+    out
+}
+
 /// The figures of one design in `dir`: its packing, vibrational spectrum
 /// and output response (`packing`, `spectrum`, `response`, each `.svg` and
 /// `.png`), from a new evaluation with modes and signals, which is also
@@ -133,7 +159,7 @@ fn evolution_figures(dir: &Path, s: &EvolveSummary) -> Result<Vec<PathBuf>, Erro
 pub fn design(ev: &crate::Evaluator, genome: &str, dir: &Path) -> Result<Vec<PathBuf>, Error> {
     std::fs::create_dir_all(dir).map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?;
     let d = crate::search::write_best_design(ev, genome, &dir.join("design.json"))?;
-    let name = format!("{} {genome}", ev.scene().name);
+    let name = format!("{} {}", ev.scene().name, short_genome(genome));
     plot::save(dir, "packing", &plot::packing(&d, &name)?)?;
     plot::save(dir, "spectrum", &plot::spectrum(&d, &format!("{name}: vibrational spectrum"))?)?;
     let mut written = vec![dir.join("design.json")];
