@@ -132,7 +132,8 @@ impl Objective {
         ctx.set_function(
             "gain".into(),
             Function::new(move |arg: &Value<evalexpr::DefaultNumericTypes>| {
-                let (case, w) = gain_arguments(arg)?;
+                let inputs = spectrum.first().map_or(2, |a| a.gains.inputs());
+                let (case, w) = gain_arguments(arg, inputs)?;
                 let g = at_frequency(&spectrum, w)
                     .ok_or_else(|| evalexpr::EvalexprError::CustomMessage(not_a_drive_frequency(w, &spectrum)))?;
                 let v = Case::from_label(&case).and_then(|c| g.get(c)).ok_or_else(|| {
@@ -172,16 +173,18 @@ pub fn not_a_drive_frequency(omega: f64, spectrum: &[AtFrequency]) -> String {
     )
 }
 
-/// The arguments of `gain(case, omega)`: the case as "11" (or the number
-/// 11, 10 or 1) and the frequency.
+/// The arguments of `gain(case, omega)`: the case as "11" (or a number
+/// such as 11, 10 or 1, its leading zeros added up to the `inputs` digits
+/// of the cases read) and the frequency.
 pub fn gain_arguments(
     arg: &evalexpr::Value<evalexpr::DefaultNumericTypes>,
+    inputs: usize,
 ) -> Result<(String, f64), evalexpr::EvalexprError> {
     use evalexpr::Value;
     let t = arg.as_fixed_len_tuple(2)?;
     let case = match &t[0] {
         Value::String(s) => s.clone(),
-        Value::Int(i) => format!("{i:02}"),
+        Value::Int(i) => format!("{i:0width$}", width = inputs.max(1)),
         other => {
             return Err(evalexpr::EvalexprError::CustomMessage(format!(
                 "{GAIN_CALL_ERROR} case {other}: the case must be \"11\", \"10\" or \"01\""
@@ -245,6 +248,7 @@ mod tests {
         assert_eq!(value("gain(\"01\", 10.5) - G11").unwrap(), 1.0);
         assert!(value("and@8").unwrap_err().to_string().contains("not a frequency of the drive"));
         assert!(value("gain(\"00\", 7)").unwrap_err().to_string().contains(GAIN_CALL_ERROR));
+        assert_eq!(value("gain(1, 7)").unwrap(), 1.0, "the number 1 is case 01");
         assert!(Objective::parse("nand@7", CaseSet::PAIR).unwrap_err().contains("needs a bias port"));
         assert!(Objective::parse("bogus@7", CaseSet::PAIR).unwrap_err().contains("unknown gate"));
         assert!(Objective::parse("1000@7", CaseSet::PAIR).unwrap_err().contains("as 3 bits"));
@@ -284,5 +288,6 @@ mod tests {
         assert_eq!(value("xor@7"), 3.0 * 10.0 / (4.0 * 9.0));
         assert_eq!(value("g11"), 4.0);
         assert_eq!(value("1000000@7"), value("and@7"));
+        assert_eq!(value("gain(11, 7)"), 3.0, "the number 11 is case 011 of three inputs");
     }
 }

@@ -44,10 +44,11 @@ impl FitnessExpr {
             ctx.set_value(k.into(), Value::Float(v)).expect("settable");
         }
         let s = sig.clone();
+        let inputs = sig.output.keys().next().map_or(2, String::len);
         ctx.set_function(
             "gain".into(),
             Function::new(move |arg: &Value<evalexpr::DefaultNumericTypes>| {
-                let (case, w) = crate::evaluate::fitness::gain_arguments(arg)?;
+                let (case, w) = crate::evaluate::fitness::gain_arguments(arg, inputs)?;
                 s.gain(&case, w, None)
                     .map(Value::Float)
                     .map_err(|e| evalexpr::EvalexprError::CustomMessage(format!("gain({case}, {w}): {e}")))
