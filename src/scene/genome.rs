@@ -35,8 +35,10 @@ pub struct PortChoice {
 const MAX_TEXT: usize = 1 << 16;
 
 impl Genome {
-    /// Parse a string of '0' and '1' of the scene's length, obeying its
-    /// rules; the error names the genome and what is wrong with it.
+    /// Parse a string of '0' and '1' of the scene's length, then its sizes
+    /// (`/SIZES`) and ports (`:I1,I2:OUT`) where the scene lets a genome
+    /// choose them, obeying its rules; the error names the genome and what
+    /// is wrong with it.
     pub fn parse(s: &str, scene: &Scene) -> Result<Genome, Error> {
         Genome::problems(s, scene).map_err(|message| Error::Genome { genome: s.to_string(), message })
     }
@@ -104,7 +106,7 @@ impl Genome {
     }
 
     /// A uniformly random genome obeying the scene's rules, with random
-    /// ports where they are genes.
+    /// sizes and ports where they are genes.
     pub fn random<R: Rng>(scene: &Scene, rng: &mut R) -> Genome {
         let mut g = Genome::random_bits(scene, rng);
         if scene.genome.sizes.is_some() {
