@@ -243,6 +243,7 @@ pub fn pareto_fronts(
             .map_err(draw_err("front"))?;
         chart.configure_mesh().x_desc(names.0).y_desc(names.1).draw().map_err(draw_err("front"))?;
         let palette = PALETTE;
+        let mut hidden_objectives = false;
         for (r, log) in logs.iter().enumerate() {
             let c = palette[r % palette.len()];
             if let Some(first) = log.first() {
@@ -254,11 +255,20 @@ pub fn pareto_fronts(
             if let Some(last) = log.last() {
                 let f = shown(last);
                 chart.draw_series(LineSeries::new(f.clone(), c.stroke_width(1))).map_err(draw_err("front"))?;
+                // A design below the front's best in an objective not drawn
+                // (a third, such as `periodic`) is drawn hollow.
+                let (full, below) = split_by_hidden(&last.front, (a, b));
+                let hollow: Vec<(f64, f64)> = below.iter().map(|p| point(p)).collect();
                 chart
-                    .draw_series(f.iter().map(|&p| Circle::new(p, 4, c.filled())))
+                    .draw_series(hollow.iter().map(|&p| Circle::new(p, 4, c.stroke_width(2))))
+                    .map_err(draw_err("front"))?;
+                let full: Vec<(f64, f64)> = full.iter().map(|p| point(p)).collect();
+                chart
+                    .draw_series(full.iter().filter(|p| f.contains(p)).map(|&p| Circle::new(p, 4, c.filled())))
                     .map_err(draw_err("front"))?
                     .label(format!("replicate {r}: generation {}", last.generation))
                     .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+                hidden_objectives |= !below.is_empty();
             }
         }
         chart
@@ -266,10 +276,36 @@ pub fn pareto_fronts(
             .map_err(draw_err("front"))?
             .label("faint: generation 0")
             .legend(|(x, y)| Circle::new((x + 10, y), 3, BLACK.mix(0.35).filled()));
+        if hidden_objectives {
+            chart
+                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+                .map_err(draw_err("front"))?
+                .label("hollow: below the front's best in an objective not drawn")
+                .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.stroke_width(2)));
+        }
         legend(&mut chart, SeriesLabelPosition::UpperRight, "front")?;
         root.present().map_err(draw_err("front"))?;
     }
     Ok(svg)
+}
+
+/// The points of a front whose every objective other than `a` and `b` is
+/// the front's best in it, and the others (none when there are only two).
+fn split_by_hidden(
+    front: &[crate::search::FrontPoint],
+    (a, b): (usize, usize),
+) -> (Vec<&crate::search::FrontPoint>, Vec<&crate::search::FrontPoint>) {
+    let drawable = |p: &&crate::search::FrontPoint| {
+        p.objectives.len() > a.max(b)
+            && [p.objectives[a], p.objectives[b]].iter().all(|v| v.is_finite() && *v > f64::MIN)
+    };
+    let k = front.iter().map(|p| p.objectives.len()).max().unwrap_or(0);
+    let best: Vec<f64> =
+        (0..k).map(|j| front.iter().filter_map(|p| p.objectives.get(j).copied()).fold(f64::MIN, f64::max)).collect();
+    front
+        .iter()
+        .filter(drawable)
+        .partition(|p| (0..k).filter(|&j| j != a && j != b).all(|j| p.objectives.get(j).is_some_and(|&v| v >= best[j])))
 }
 
 /// A design drawn as its packing: disks at their relaxed positions with
