@@ -15,6 +15,7 @@ fn run_config(dt: f64, steps: usize, scheme: Scheme) -> RunConfig {
         waveform: grainlogic::physics::dynamics::Waveform::single(7.0),
         driven: vec![0, 1],
         output: 2,
+        more_outputs: Vec::new(),
         direction: Direction::X,
         initial_velocity: None,
         drive: None,

@@ -407,3 +407,46 @@ fn the_signals_are_read_without_the_trajectory_chunks() {
     let err = Recording::read(&broken).unwrap_err().to_string();
     assert!(err.contains("broken.mcap") && err.to_lowercase().contains("chunk"), "{err}");
 }
+
+#[test]
+fn a_recording_of_several_outputs_analyses_to_each_outputs_gains() {
+    let d = Scratch::new("rec-outputs");
+    let mut scene = Scene::load("and-mass").unwrap().scene;
+    scene.ports.more_outputs = vec![25, 20];
+    let file = d.join("outputs.toml");
+    std::fs::write(&file, scene.to_toml()).unwrap();
+    let path = d.join("outputs.mcap");
+    let live = record(file.to_str().unwrap(), None, &path, 1);
+    assert_eq!(live.frequencies.len(), 3, "one reading per output");
+    for every in [1, 4] {
+        let path = if every == 1 { path.clone() } else { d.join("decimated.mcap") };
+        if every > 1 {
+            record(file.to_str().unwrap(), None, &path, every);
+        }
+        for rec in [Recording::read(&path).unwrap(), Recording::read_signals(&path).unwrap()] {
+            assert_eq!(rec.packing.as_ref().unwrap().more_outputs, vec![25, 20]);
+            assert_eq!(rec.more_outputs["11"].len(), 2);
+            let a = analyse(&rec, AnalyseOptions::default()).unwrap();
+            assert_eq!(a.frequencies.iter().map(|f| f.output).collect::<Vec<_>>(), [Some(27), Some(25), Some(20)]);
+            for (got, want) in a.frequencies.iter().zip(&live.frequencies) {
+                for (c, g) in want.gains.iter() {
+                    let v = got.gains[c];
+                    if every == 1 {
+                        assert!((v - g).abs() <= 1e-12 * g.abs(), "output {:?} {c:?}: {v} vs live {g}", got.output);
+                    } else {
+                        // Every fourth step: the paper estimator's peaks are
+                        // sampled coarser, still the same to a few parts in 1e3.
+                        assert!((v - g).abs() <= 1e-2 * g.abs(), "every {every}: {:?} {c:?}: {v} vs {g}", got.output);
+                    }
+                }
+            }
+            // Re-scored at another output by gain(case, omega, output).
+            let e = FitnessExpr::parse("gain(11, 7, 20) / gain(10, 7, 25)").unwrap();
+            let want = live.frequencies[2].gains[Case::C11] / live.frequencies[1].gains[Case::C10];
+            let tol = if every == 1 { 1e-11 } else { 2e-2 };
+            assert!((e.eval(&rec).unwrap() / want - 1.0).abs() <= tol, "every {every}");
+            let err = FitnessExpr::parse("gain(11, 7, 21)").unwrap().eval(&rec).unwrap_err().to_string();
+            assert!(err.contains("output 21") && err.contains("[27, 25, 20]"), "{err}");
+        }
+    }
+}

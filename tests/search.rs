@@ -585,3 +585,68 @@ fn size_genes_set_each_disk_and_relax_each_packing_and_one_size_is_the_plain_sce
     }
     assert!((150..450).contains(&flipped), "{flipped} of 6000 size bits flipped at rate 0.05");
 }
+
+#[test]
+fn a_scene_with_several_outputs_reads_each_as_a_scene_with_that_output_would() {
+    use grainlogic::evaluate::{Evaluator, Options};
+    use grainlogic::scene::{Case, Ports};
+    use grainlogic::LoadedScene;
+    let loaded = |scene: Scene| LoadedScene { source: scene.to_toml(), scene, preset: None, origin: "test".into() };
+    let one = |base: &Scene, output: usize| {
+        let mut s = base.clone();
+        (s.ports.output, s.ports.more_outputs) = (output, Vec::new());
+        s.fitness.objectives.clear();
+        Evaluator::new(loaded(s))
+    };
+    // Written as a list, read back as the same ports.
+    let mut paper = Scene::load("and-mass").unwrap().scene;
+    paper.ports.more_outputs = vec![25, 20];
+    assert!(paper.to_toml().contains("output = [27, 25, 20]"), "{}", paper.to_toml());
+    let back: Ports = Scene::from_toml(&paper.to_toml(), "test").unwrap().ports;
+    assert_eq!(back, paper.ports);
+    assert_eq!(back.outputs(), [27, 25, 20]);
+    // The paper numerics: each output's gains bit for bit, the built-in
+    // fitness of the first.
+    let bits = "111111111101000100101111100100";
+    let ev = Evaluator::new(loaded(paper.clone()));
+    let g = ev.genome(bits).unwrap();
+    let all = ev.evaluate(&g, Options::default()).unwrap();
+    for (k, output) in [27, 25, 20].into_iter().enumerate() {
+        let single = one(&paper, output).evaluate(&g, Options::default()).unwrap();
+        assert_eq!(all.frequencies[k].output, Some(output));
+        assert_eq!(all.frequencies[k].gains, single.gains, "output {output}");
+        if k == 0 {
+            assert_eq!(all.gains, single.gains);
+            assert_eq!(all.fitness.value.to_bits(), single.fitness.value.to_bits());
+        }
+    }
+    // In steady state at two frequencies: each output's gains to the
+    // estimator's tolerance, and a gate objective read at the output it names.
+    let mut steady = Scene::load("and-xor-mass-steady").unwrap().scene;
+    steady.ports.more_outputs = vec![25];
+    steady.fitness.objectives = vec!["and@7".into(), "xor@10.5:25".into(), "gain(11, 7, 25)".into()];
+    steady.validate().unwrap();
+    let design = "110000101100101111010101111111";
+    let ev = Evaluator::new(loaded(steady.clone()));
+    let g = ev.genome(design).unwrap();
+    let both = ev.evaluate(&g, Options::default()).unwrap();
+    assert_eq!(both.frequencies.len(), 4, "two outputs at two frequencies");
+    let at = |e: &grainlogic::Evaluation, omega: f64, output: Option<usize>| {
+        e.frequencies.iter().find(|a| a.omega == omega && (output.is_none() || a.output == output)).unwrap().gains
+    };
+    let s25 = one(&steady, 25).evaluate(&g, Options::default()).unwrap();
+    let s27 = one(&steady, 27).evaluate(&g, Options::default()).unwrap();
+    for (output, single) in [(27, &s27), (25, &s25)] {
+        for omega in [7.0, 10.5] {
+            let (a, b) = (at(&both, omega, Some(output)), at(single, omega, None));
+            for (c, v) in b.iter() {
+                assert!((a[c] - v).abs() <= 2e-6 * v.abs(), "output {output} at {omega} {c:?}: {} vs {v}", a[c]);
+            }
+        }
+    }
+    let xor = |g: &grainlogic::evaluate::Gains| (g[Case::C10] + g[Case::C01]) / (2.0 * g[Case::C11]);
+    assert!((both.objectives[1] / xor(&at(&s25, 10.5, None)) - 1.0).abs() < 1e-5, "{:?}", both.objectives);
+    assert!((both.objectives[2] / at(&s25, 7.0, None)[Case::C11] - 1.0).abs() < 2e-6);
+    let and = |g: &grainlogic::evaluate::Gains| 2.0 * g[Case::C11] / (g[Case::C10] + g[Case::C01]);
+    assert!((both.objectives[0] / and(&at(&s27, 7.0, None)) - 1.0).abs() < 1e-5);
+}

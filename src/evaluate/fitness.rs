@@ -1,7 +1,7 @@
 //! Built-in fitness functions. Higher is better.
 
 use crate::error::Error;
-use crate::evaluate::gains::{at_frequency, AtFrequency, Gains};
+use crate::evaluate::gains::{at_output, AtFrequency, Gains};
 use crate::physics::modes::BandGap;
 use crate::scene::objective::{Objective, ObjectiveForm};
 use crate::scene::{Case, CaseSet, FitnessKind, Named};
@@ -117,8 +117,9 @@ impl Objective {
         let bad = |m: String| Error::Numerical { context: format!("the objective {:?}", self.text()), message: m };
         let tree = match &self.form {
             ObjectiveForm::Kind(k) => return value(*k, &first, gap),
-            ObjectiveForm::Gate { omega, table } => {
-                let g = at_frequency(spectrum, *omega).ok_or_else(|| bad(not_a_drive_frequency(*omega, spectrum)))?;
+            ObjectiveForm::Gate { omega, table, output } => {
+                let g = at_output(spectrum, *omega, *output)
+                    .ok_or_else(|| bad(not_a_reading(*omega, *output, spectrum)))?;
                 let v = gate_ness(table, g)?;
                 return if v.is_finite() { Ok(v) } else { Err(bad(format!("gives {v}, not a finite number"))) };
             }
@@ -133,9 +134,9 @@ impl Objective {
             "gain".into(),
             Function::new(move |arg: &Value<evalexpr::DefaultNumericTypes>| {
                 let inputs = spectrum.first().map_or(2, |a| a.gains.inputs());
-                let (case, w) = gain_arguments(arg, inputs)?;
-                let g = at_frequency(&spectrum, w)
-                    .ok_or_else(|| evalexpr::EvalexprError::CustomMessage(not_a_drive_frequency(w, &spectrum)))?;
+                let (case, w, output) = gain_arguments(arg, inputs)?;
+                let g = at_output(&spectrum, w, output)
+                    .ok_or_else(|| evalexpr::EvalexprError::CustomMessage(not_a_reading(w, output, &spectrum)))?;
                 let v = Case::from_label(&case).and_then(|c| g.get(c)).ok_or_else(|| {
                     let mut cases: Vec<Case> = g.iter().map(|(c, _)| c).collect();
                     cases.sort();
@@ -165,7 +166,8 @@ pub const GAIN_CALL_ERROR: &str = "gain: cannot read";
 
 /// Why `omega` cannot be read: it is none of the drive's frequencies.
 pub fn not_a_drive_frequency(omega: f64, spectrum: &[AtFrequency]) -> String {
-    let list: Vec<String> = spectrum.iter().map(|a| crate::io::number(a.omega)).collect();
+    let mut list: Vec<String> = spectrum.iter().map(|a| crate::io::number(a.omega)).collect();
+    list.dedup();
     format!(
         "{GAIN_CALL_ERROR} omega = {}: not a frequency of the drive (its frequencies: {})",
         crate::io::number(omega),
@@ -173,15 +175,32 @@ pub fn not_a_drive_frequency(omega: f64, spectrum: &[AtFrequency]) -> String {
     )
 }
 
-/// The arguments of `gain(case, omega)`: the case as "11" (or a number
-/// such as 11, 10 or 1, its leading zeros added up to the `inputs` digits
-/// of the cases read) and the frequency.
+/// Why the gains at `omega` of `output` cannot be read: the frequency is
+/// not the drive's, or the particle is not an output.
+pub fn not_a_reading(omega: f64, output: Option<usize>, spectrum: &[AtFrequency]) -> String {
+    match output {
+        Some(o) if !spectrum.iter().any(|a| a.output.is_none_or(|p| p == o)) => {
+            let mut list: Vec<String> = spectrum.iter().filter_map(|a| a.output).map(|p| p.to_string()).collect();
+            list.dedup();
+            format!("{GAIN_CALL_ERROR} output {o}: not an output particle (the outputs: {})", list.join(", "))
+        }
+        _ => not_a_drive_frequency(omega, spectrum),
+    }
+}
+
+/// The arguments of `gain(case, omega[, output])`: the case as "11" (or a
+/// number such as 11, 10 or 1, its leading zeros added up to the `inputs`
+/// digits of the cases read), the frequency and the output particle, if
+/// given.
 pub fn gain_arguments(
     arg: &evalexpr::Value<evalexpr::DefaultNumericTypes>,
     inputs: usize,
-) -> Result<(String, f64), evalexpr::EvalexprError> {
+) -> Result<(String, f64, Option<usize>), evalexpr::EvalexprError> {
     use evalexpr::Value;
-    let t = arg.as_fixed_len_tuple(2)?;
+    let t = match arg.as_fixed_len_tuple(3) {
+        Ok(t) => t,
+        Err(_) => arg.as_fixed_len_tuple(2)?,
+    };
     let case = match &t[0] {
         Value::String(s) => s.clone(),
         Value::Int(i) => format!("{i:0width$}", width = inputs.max(1)),
@@ -191,7 +210,16 @@ pub fn gain_arguments(
             )))
         }
     };
-    Ok((case, t[1].as_number()?))
+    let output = match t.get(2) {
+        None => None,
+        Some(Value::Int(i)) if *i >= 0 => Some(*i as usize),
+        Some(other) => {
+            return Err(evalexpr::EvalexprError::CustomMessage(format!(
+                "{GAIN_CALL_ERROR} output {other}: the output must be a particle's index, as 27"
+            )))
+        }
+    };
+    Ok((case, t[1].as_number()?, output))
 }
 
 #[cfg(test)]
@@ -221,7 +249,7 @@ mod tests {
             assert_eq!(xor.to_bits(), xor_ness(g11, g10, g01).to_bits());
             // The named gates over the paper's cases are those tables.
             for (name, v) in [("and", and), ("xor", xor)] {
-                let spectrum = [AtFrequency { omega: 7.0, gains: g }];
+                let spectrum = [AtFrequency { omega: 7.0, output: None, gains: g }];
                 let o = Objective::parse(&format!("{name}@7"), CaseSet::PAIR).unwrap();
                 assert_eq!(o.value(&spectrum, None, None).unwrap().to_bits(), v.to_bits(), "{name}");
             }
@@ -238,6 +266,7 @@ mod tests {
     fn a_gate_objective_reads_the_gains_at_its_own_frequency() {
         let at = |omega, g11, g10, g01| AtFrequency {
             omega,
+            output: None,
             gains: [(Case::C11, g11), (Case::C10, g10), (Case::C01, g01)].into_iter().collect(),
         };
         let spectrum = [at(7.0, 4.0, 1.0, 1.0), at(10.5, 1.0, 3.0, 5.0)];
@@ -260,7 +289,7 @@ mod tests {
         let biased = CaseSet { inputs: 2, bias: true };
         assert_eq!(biased.labels(), "11, 10, 01, 00");
         let g: Gains = [(Case::C11, 0.5), (Case::C10, 2.0), (Case::C01, 3.0), (Case::C00, 4.0)].into_iter().collect();
-        let spectrum = [AtFrequency { omega: 7.0, gains: g }];
+        let spectrum = [AtFrequency { omega: 7.0, output: None, gains: g }];
         let value = |t: &str| Objective::parse(t, biased).unwrap().value(&spectrum, None, None).unwrap();
         // NAND: the mean of G10, G01, G00 over G11.
         assert_eq!(value("nand@7"), 9.0 / (3.0 * 0.5));
@@ -279,7 +308,7 @@ mod tests {
         let three = CaseSet { inputs: 3, bias: false };
         assert_eq!(three.labels(), "111, 110, 101, 100, 011, 010, 001");
         let g: Gains = three.all().into_iter().map(|c| (c, 1.0 + c.ones() as f64)).collect();
-        let spectrum = [AtFrequency { omega: 7.0, gains: g }];
+        let spectrum = [AtFrequency { omega: 7.0, output: None, gains: g }];
         let value = |t: &str| Objective::parse(t, three).unwrap().value(&spectrum, None, None).unwrap();
         // AND: G111 = 4 over the mean of the six others (3 of 3, 3 of 2).
         assert_eq!(value("and@7"), 6.0 * 4.0 / 15.0);

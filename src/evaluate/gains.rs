@@ -99,18 +99,55 @@ impl Gains {
     }
 }
 
-/// The gains read at one frequency of the drive.
+/// The gains read at one frequency of the drive (and, in a scene with
+/// several outputs, at one of them).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct AtFrequency {
     /// The component's angular frequency.
     pub omega: f64,
+    /// The output particle read, in a scene with several (absent with one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output: Option<usize>,
     /// Each case's output amplitude at `omega` over its driven inputs'.
     pub gains: Gains,
 }
 
-/// The gains at `omega` (to 1e-9 relative) among those of each frequency.
+/// The readings of a scene's evaluation, no gain in them yet: each
+/// output's (the first first), each at every component of the drive (the
+/// first first). The first reading is the one the built-in fitnesses and
+/// the names `G11`, `G10`, ... read.
+pub fn empty_spectrum(ports: &crate::scene::Ports, drive: &crate::scene::Drive) -> Vec<AtFrequency> {
+    let several = !ports.more_outputs.is_empty();
+    ports
+        .outputs()
+        .into_iter()
+        .flat_map(|o| {
+            drive.components().into_iter().map(move |c| AtFrequency {
+                omega: c.omega,
+                output: several.then_some(o),
+                gains: Gains::new(),
+            })
+        })
+        .collect()
+}
+
+/// The gains at `omega` (to 1e-9 relative) among those of each frequency,
+/// at the first output.
 pub fn at_frequency(spectrum: &[AtFrequency], omega: f64) -> Option<&Gains> {
     spectrum.iter().find(|a| (a.omega - omega).abs() <= 1e-9 * a.omega.abs()).map(|a| &a.gains)
+}
+
+/// The gains at `omega` of output particle `output` (any output when
+/// `None`: the first): of a scene with one output, whichever it is.
+pub fn at_output(spectrum: &[AtFrequency], omega: f64, output: Option<usize>) -> Option<&Gains> {
+    spectrum
+        .iter()
+        .filter(|a| match (output, a.output) {
+            (Some(want), Some(o)) => want == o,
+            _ => true,
+        })
+        .find(|a| (a.omega - omega).abs() <= 1e-9 * a.omega.abs())
+        .map(|a| &a.gains)
 }
 
 /// `gains[case]`, for a case known to be measured; panics otherwise, as a

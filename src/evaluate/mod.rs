@@ -274,6 +274,7 @@ impl Evaluator {
             waveform: scene.drive.waveform(),
             driven: scene.ports.driven(),
             output: scene.ports.output,
+            more_outputs: scene.ports.more_outputs.clone(),
             direction: scene.ports.direction,
             initial_velocity: None,
             drive: None,
@@ -366,6 +367,7 @@ impl Evaluator {
             if let Some(t) = traces.as_mut() {
                 for (c, lane) in cases.iter().zip(run.lanes) {
                     t.output.insert(*c, lane.output);
+                    t.more_outputs.insert(*c, lane.more_outputs);
                 }
             }
         }
@@ -402,8 +404,7 @@ impl Evaluator {
         let Simulated { mut spectrum, steady, extremes, twin, adaptive, mut traces } = sim;
         if spectrum.is_empty() {
             // Nothing simulated: no gains, at the drive's frequencies.
-            spectrum =
-                scene.drive.components().iter().map(|c| AtFrequency { omega: c.omega, gains: Gains::new() }).collect();
+            spectrum = gains::empty_spectrum(&scene.ports, &scene.drive);
         }
         let gains = spectrum[0].gains;
         let kind = scene.fitness.kind;
@@ -498,13 +499,16 @@ impl Evaluator {
     ) -> Result<(Vec<AtFrequency>, BTreeMap<String, Extremes>), Error> {
         let inputs = self.input_amplitudes(relaxed, cfg, est)?;
         let at = est.per_component(&cfg.waveform);
-        let mut spectrum: Vec<AtFrequency> =
-            at.iter().map(|e| AtFrequency { omega: e.omega, gains: Gains::new() }).collect();
+        // Each output's readings, each at every component (as
+        // `gains::empty_spectrum` orders them).
+        let mut spectrum = gains::empty_spectrum(&self.scene().ports, &self.scene().drive);
         let mut extremes = BTreeMap::new();
         for (c, lane) in cases.iter().zip(lanes) {
-            for ((a, e), inputs) in spectrum.iter_mut().zip(&at).zip(&inputs) {
-                let on = self.scene().ports.amplitudes(*c, 1.0);
-                a.gains.insert(*c, case_gain(e, &lane.output, &on, inputs)?);
+            let on = self.scene().ports.amplitudes(*c, 1.0);
+            let signals = std::iter::once(&lane.output).chain(&lane.more_outputs);
+            let readings = signals.flat_map(|o| at.iter().zip(&inputs).map(move |(e, i)| (o, e, i)));
+            for (a, (output, e, inputs)) in spectrum.iter_mut().zip(readings) {
+                a.gains.insert(*c, case_gain(e, output, &on, inputs)?);
             }
             extremes.insert(
                 c.label().to_string(),

@@ -167,6 +167,9 @@ pub struct Evaluation {
 pub struct Traces {
     /// Output coordinate per step, by case.
     pub output: BTreeMap<Case, Vec<f64>>,
+    /// The further outputs' coordinates per step, by case (not kept in
+    /// steady state).
+    pub more_outputs: BTreeMap<Case, Vec<Vec<f64>>>,
     /// Modes, when computed.
     pub modes: Option<Modes>,
 }
@@ -176,9 +179,18 @@ impl Evaluation {
     /// or for a single sinusoid its one frequency's.
     pub fn spectrum(&self) -> Vec<crate::evaluate::gains::AtFrequency> {
         if self.frequencies.is_empty() {
-            vec![crate::evaluate::gains::AtFrequency { omega: self.omega, gains: self.gains }]
+            vec![crate::evaluate::gains::AtFrequency { omega: self.omega, output: None, gains: self.gains }]
         } else {
             self.frequencies.clone()
         }
+    }
+
+    /// The first output's gains at each of the drive's frequencies (all of
+    /// [`Evaluation::spectrum`] with one output): what the output signal
+    /// that traces, plots and the viewer show gives.
+    pub fn first_output_spectrum(&self) -> Vec<crate::evaluate::gains::AtFrequency> {
+        let all = self.spectrum();
+        let first = all.first().and_then(|a| a.output);
+        all.into_iter().filter(|a| a.output == first).collect()
     }
 }

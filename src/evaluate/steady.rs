@@ -17,7 +17,7 @@
 
 use crate::error::Error;
 use crate::evaluate::gains::AtFrequency;
-use crate::evaluate::{fitness, gains, Gains};
+use crate::evaluate::{fitness, gains};
 use crate::physics::modes::BandGap;
 use crate::physics::shooting::{self, Problem};
 use crate::physics::system::System;
@@ -67,8 +67,10 @@ pub struct SteadyCase {
     pub error: Option<f64>,
     /// Steps per drive period of the finest solve.
     pub steps_per_period: usize,
-    /// With a drive of several components: the error estimate of the gain
-    /// at each frequency (`error` is the first's); empty for one.
+    /// With a drive of several components or several outputs: the error
+    /// estimate of each gain, in the order of the evaluation's
+    /// `frequencies` (each output's, each at every frequency; `error` is
+    /// the first's); empty for one.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub errors: Vec<Option<f64>>,
 }
@@ -76,7 +78,7 @@ pub struct SteadyCase {
 /// What the estimator gives for the cases of one evaluation.
 pub struct Steady {
     /// The gains at each of the drive's frequencies, the first component's
-    /// first.
+    /// first, of each output ([`crate::evaluate::gains::empty_spectrum`]).
     pub spectrum: Vec<AtFrequency>,
     /// Per case label.
     pub cases: BTreeMap<String, SteadyCase>,
@@ -112,7 +114,7 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
     let waveform = scene.drive.waveform();
     let n = steps_per_period(base, dt);
     let mut out = Steady {
-        spectrum: waveform.components().iter().map(|c| AtFrequency { omega: c.0, gains: Gains::new() }).collect(),
+        spectrum: crate::evaluate::gains::empty_spectrum(&scene.ports, &scene.drive),
         cases: BTreeMap::new(),
         steps: 0,
         steps_per_period: n,
@@ -128,7 +130,7 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
         x0,
         y0,
         driven: driven.clone(),
-        output: scene.ports.output,
+        outputs: scene.ports.outputs(),
         direction: scene.ports.direction,
         omega: base,
         waveform: waveform.clone(),
@@ -173,11 +175,14 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
             driven,
             harmonics: harmonics.clone(),
             weights: waveform.components().iter().map(|c| c.1).collect(),
+            outputs: p.outputs.len(),
         };
         let at = |steps| problem(p.amps, steps);
         let Outcome { gains: g, mut info, steps, signal } = one_case(p, &at, n, &read, tolerance, w)?;
         let repeats = if info.status == "aperiodic" { 1 } else { TRACE_PERIODS.div_ceil(info.order.max(1)) };
-        out.outputs.push((case, signal.repeat(repeats)));
+        // The first output's, for the traces.
+        let first: Vec<f64> = signal.iter().step_by(read.outputs).copied().collect();
+        out.outputs.push((case, first.repeat(repeats)));
         out.steps += steps;
         for (a, v) in out.spectrum.iter_mut().zip(&g) {
             a.gains.insert(case, *v);
@@ -220,20 +225,25 @@ struct Reading {
     driven: Vec<f64>,
     harmonics: Vec<usize>,
     weights: Vec<f64>,
+    /// The number of outputs, whose samples the signals interleave.
+    outputs: usize,
 }
 
 impl Reading {
-    /// The gain at each component's frequency of an output signal holding
-    /// `periods` whole periods: its Fourier coefficient at that harmonic
-    /// over the driven inputs' amplitudes in that component.
+    /// The gain of each output at each component's frequency, output by
+    /// output, of a signal holding `periods` whole periods (the outputs'
+    /// samples interleaved, as [`shooting::Orbit::output`]): its Fourier
+    /// coefficient at that harmonic over the driven inputs' amplitudes in
+    /// that component.
     fn gains(&self, signal: &[f64], periods: usize) -> Vec<f64> {
-        self.harmonics
-            .iter()
-            .zip(&self.weights)
-            .map(|(&m, &w)| {
-                gains::gain(shooting::amplitude_at_drive(signal, m * periods), self.driven.iter().map(|a| a * w))
-            })
-            .collect()
+        let mut g = Vec::with_capacity(self.outputs * self.harmonics.len());
+        for j in 0..self.outputs {
+            let one: Vec<f64> = signal.iter().skip(j).step_by(self.outputs).copied().collect();
+            g.extend(self.harmonics.iter().zip(&self.weights).map(|(&m, &w)| {
+                gains::gain(shooting::amplitude_at_drive(&one, m * periods), self.driven.iter().map(|a| a * w))
+            }));
+        }
+        g
     }
 }
 
@@ -360,7 +370,7 @@ fn settled<'p>(
             // The finest orbit's output at the first solve's steps
             // (sample k of n is step (k + 1) finest/n of the fine one).
             let r = finest / n;
-            signal = fine.output.iter().skip(r - 1).step_by(r).copied().collect();
+            signal = fine.output.chunks(read.outputs).skip(r - 1).step_by(r).flatten().copied().collect();
             state = fine.state;
             coarse = gf;
             if !fine.converged || within {
@@ -393,7 +403,7 @@ fn long_run(p: &Problem<'_>, read: &Reading, n: usize, warm: (Vec<f64>, usize)) 
     for k in 1..=MAX_ORDER {
         let d = shooting::distance(p, &ends[last], &ends[last - k]);
         if d < REPEAT {
-            let tail = &signal[signal.len() - k * n..];
+            let tail = &signal[signal.len() - k * n * read.outputs..];
             let g = read.gains(tail, k);
             let info = SteadyCase {
                 status: if k == 1 { "periodic" } else { "subharmonic" }.into(),
@@ -410,9 +420,9 @@ fn long_run(p: &Problem<'_>, read: &Reading, n: usize, warm: (Vec<f64>, usize)) 
         }
     }
     // Aperiodic: the amplitudes of each of the last periods, per component.
-    let per: Vec<Vec<f64>> = signal.chunks(n).map(|c| read.gains(c, 1)).collect();
+    let per: Vec<Vec<f64>> = signal.chunks(n * read.outputs).map(|c| read.gains(c, 1)).collect();
     let (mut mean, mut errors) = (Vec::new(), Vec::new());
-    for j in 0..read.harmonics.len() {
+    for j in 0..read.harmonics.len() * read.outputs {
         let m = per.iter().map(|v| v[j]).sum::<f64>() / per.len() as f64;
         let (lo, hi) =
             per.iter().map(|v| v[j]).fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));

@@ -356,7 +356,7 @@ pub fn packing(d: &DesignFile, title: &str) -> Result<String, Error> {
             }
             let label = if d.inputs.contains(&i) {
                 Some(("in", RED))
-            } else if i == d.output {
+            } else if i == d.output || d.more_outputs.contains(&i) {
                 Some(("out", RGBColor(0, 150, 0)))
             } else {
                 None
@@ -442,7 +442,7 @@ fn gain_text(g: f64) -> String {
 
 /// The drive's frequencies (one, or each of its components).
 fn drive_omegas(d: &DesignFile) -> Vec<f64> {
-    d.evaluation.spectrum().iter().map(|a| a.omega).collect()
+    d.evaluation.first_output_spectrum().iter().map(|a| a.omega).collect()
 }
 
 /// The legend of the drive frequencies' lines.
@@ -483,7 +483,7 @@ pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
                 .label({
                     let at: Vec<String> = d
                         .evaluation
-                        .spectrum()
+                        .first_output_spectrum()
                         .iter()
                         .map(|a| gain_text(Case::from_label(label).and_then(|c| a.gains.get(c)).unwrap_or(0.0)))
                         .collect();

@@ -24,7 +24,7 @@ pub fn evaluation_named(e: &Evaluation, names: &[String]) -> String {
     let _ = writeln!(s, "genome    {}", e.genome);
     if !e.gains.is_empty() {
         let per = if e.steady.is_some() { "period (first solve)" } else { "case" };
-        let omegas: Vec<String> = e.spectrum().iter().map(|a| crate::io::number(a.omega)).collect();
+        let omegas: Vec<String> = e.first_output_spectrum().iter().map(|a| crate::io::number(a.omega)).collect();
         let superposed = if omegas.len() > 1 { " (superposed)" } else { "" };
         let _ = writeln!(
             s,
@@ -44,7 +44,12 @@ pub fn evaluation_named(e: &Evaluation, names: &[String]) -> String {
                     .frequencies
                     .iter()
                     .map(|a| {
-                        format!("{:.9} at omega {}", a.gains.get(c).unwrap_or(f64::NAN), crate::io::number(a.omega))
+                        let out = a.output.map(|o| format!(" of output {o}")).unwrap_or_default();
+                        format!(
+                            "{:.9} at omega {}{out}",
+                            a.gains.get(c).unwrap_or(f64::NAN),
+                            crate::io::number(a.omega)
+                        )
                     })
                     .collect();
                 let _ = writeln!(s, "gain      {} = {}", c.gain_key(), at.join(", "));

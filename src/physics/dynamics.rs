@@ -45,6 +45,8 @@ pub struct RunConfig {
     pub driven: Vec<usize>,
     /// The output particle.
     pub output: usize,
+    /// Further output particles, each read like the first (none: one output).
+    pub more_outputs: Vec<usize>,
     /// Drive and read-out direction.
     pub direction: Direction,
     /// Initial velocities (x, y) of every particle; `None` starts at rest.
@@ -125,6 +127,8 @@ pub struct RunInfo {
     pub driven: Vec<usize>,
     /// Output particle.
     pub output: usize,
+    /// Further output particles.
+    pub more_outputs: Vec<usize>,
     /// Drive direction.
     pub direction: Direction,
     /// Each lane's label (its case).
@@ -158,6 +162,9 @@ pub struct LaneResult {
     /// free disks are then at time `(n+1) dt`) and after the inputs are set
     /// to their drive at `t_n = n dt`.
     pub output: Vec<f64>,
+    /// The further outputs' coordinates ([`RunConfig::more_outputs`]), sampled
+    /// like `output`.
+    pub more_outputs: Vec<Vec<f64>>,
     /// Largest overlap `1 - r/D` of any contact seen, when (step) and between
     /// which disks.
     pub max_overlap: (f64, usize, [usize; 2]),
@@ -303,6 +310,7 @@ fn run_impl<const L: usize, V: Lane<L>>(
     let mut lanes: Vec<LaneResult> = (0..L)
         .map(|_| LaneResult {
             output: Vec::with_capacity(cfg.steps),
+            more_outputs: cfg.more_outputs.iter().map(|_| Vec::with_capacity(cfg.steps)).collect(),
             max_overlap: (0.0, 0, [0, 0]),
             min_wall_gap: (f64::INFINITY, 0, 0),
         })
@@ -317,6 +325,7 @@ fn run_impl<const L: usize, V: Lane<L>>(
             waveform: cfg.waveform.clone(),
             driven: cfg.driven.clone(),
             output: cfg.output,
+            more_outputs: cfg.more_outputs.clone(),
             direction: cfg.direction,
             labels: labels.iter().map(|s| s.to_string()).collect(),
             amplitudes: amps.to_vec(),
@@ -462,6 +471,11 @@ impl<const L: usize> Steps<'_, '_, L> {
             }
             for (lane, &o) in self.lanes.iter_mut().zip(&along[out]) {
                 lane.output.push(o);
+            }
+            for (k, &i) in cfg.more_outputs.iter().enumerate() {
+                for (lane, &o) in self.lanes.iter_mut().zip(&along[i]) {
+                    lane.more_outputs[k].push(o);
+                }
             }
             if let Some(obs) = self.observer.as_deref_mut().filter(|o| o.wants(step)) {
                 for l in 0..L {

@@ -34,8 +34,8 @@ pub struct Problem<'a> {
     pub y0: &'a [f64],
     /// The driven particles (inputs, then bias ports).
     pub driven: Vec<usize>,
-    /// Output particle.
-    pub output: usize,
+    /// The output particles (one at least).
+    pub outputs: Vec<usize>,
     /// Drive direction.
     pub direction: Direction,
     /// The angular frequency of the drive's period `T = 2 pi / omega`:
@@ -95,7 +95,8 @@ fn pack_free(free: &[usize], x: &[f64], y: &[f64], vx: &[f64], vy: &[f64]) -> Ve
 pub struct Orbit {
     /// The state at phase 0 (free disks' x, y, then vx, vy).
     pub state: Vec<f64>,
-    /// The output coordinate at each step of one period (n = 1..=N).
+    /// The outputs' coordinates at each step of one period (n = 1..=N),
+    /// interleaved: sample n of output j at `n * outputs + j`.
     pub output: Vec<f64>,
     /// The scaled residual `|P(s) - s|` (max norm, positions over the
     /// amplitude, velocities over amplitude times omega).
@@ -453,7 +454,7 @@ impl<'a> Model<'a> {
         let mut st = self.unpack(s);
         let n = st.x.len();
         let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
-        let mut out = Vec::with_capacity(self.p.steps);
+        let mut out = Vec::with_capacity(self.p.steps * self.p.outputs.len());
         // The tangent: displacements, velocities and accelerations of the
         // free rows, for m columns (row-major).
         let mut tq = Vec::new();
@@ -481,10 +482,11 @@ impl<'a> Model<'a> {
                     message: format!("a disk left the finite numbers at step {k} of a period"),
                 });
             }
-            out.push(match self.p.direction {
-                Direction::X => st.x[self.p.output],
-                Direction::Y => st.y[self.p.output],
-            });
+            let along = match self.p.direction {
+                Direction::X => &st.x,
+                Direction::Y => &st.y,
+            };
+            out.extend(self.p.outputs.iter().map(|&o| along[o]));
             if tangent {
                 for ((q, v), a) in tq.iter_mut().zip(&tv).zip(&ta) {
                     *q += v * dt + a * dt2h;
@@ -847,7 +849,8 @@ pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>
         neighbor_list: crate::scene::NeighborList::Exact,
         waveform: p.waveform.clone(),
         driven: p.driven.clone(),
-        output: p.output,
+        output: p.outputs[0],
+        more_outputs: Vec::new(),
         direction: p.direction,
         initial_velocity: None,
         drive: Some(table),
@@ -960,7 +963,7 @@ mod tests {
             x0: x,
             y0: y,
             driven: scene.ports.driven(),
-            output: scene.ports.output,
+            outputs: scene.ports.outputs(),
             direction: scene.ports.direction,
             omega: scene.drive.omega,
             waveform: crate::physics::dynamics::Waveform::single(scene.drive.omega),

@@ -26,6 +26,11 @@ pub struct AnalyseOptions {
 pub struct Signals {
     /// Output coordinate by case label.
     pub output: BTreeMap<String, Vec<f64>>,
+    /// The output particles, the first (`output`'s) first.
+    pub outputs: Vec<usize>,
+    /// The further outputs' coordinates by case label, in the order of
+    /// `outputs[1..]`.
+    pub more_outputs: BTreeMap<String, Vec<Vec<f64>>>,
     /// Each input's coordinate and amplitude by case label.
     pub inputs: BTreeMap<String, Vec<(Vec<f64>, f64)>>,
     /// Sample spacing (dt times the recording's decimation).
@@ -78,6 +83,25 @@ impl Signals {
                 )));
             }
             output.insert(label.clone(), s.clone());
+        }
+        // The further outputs: one series each, as long as the output's.
+        let mut more_outputs = BTreeMap::new();
+        for (label, out) in &output {
+            let more = rec.more_outputs.get(label).cloned().unwrap_or_default();
+            let bad = more.len() != p.more_outputs.len()
+                || more.iter().any(|s| s.len() != out.len() || s.iter().any(|v| !v.is_finite()));
+            if bad {
+                return Err(Error::Invalid(format!(
+                    "{}: case {label} carries {} further output series (of lengths {:?}, or not finite) where \
+                     /packing names {} further outputs and the output has {} samples",
+                    rec.path.display(),
+                    more.len(),
+                    more.iter().map(Vec::len).collect::<Vec<_>>(),
+                    p.more_outputs.len(),
+                    out.len()
+                )));
+            }
+            more_outputs.insert(label.clone(), more);
         }
         let mut inputs = BTreeMap::new();
         for (label, series) in &rec.inputs {
@@ -158,6 +182,8 @@ impl Signals {
         }
         Ok(Signals {
             output,
+            outputs: std::iter::once(p.output).chain(p.more_outputs.iter().copied()).map(|i| i as usize).collect(),
+            more_outputs,
             inputs,
             dt: e.dt * e.record_every.max(1) as f64,
             omega: e.omega,
@@ -184,7 +210,28 @@ impl Signals {
     /// over the sum of the driven inputs' amplitudes at the drive frequency
     /// (at `omega` itself where it is one of the drive's components).
     pub fn gain(&self, case: &str, omega: f64, estimator: Option<Estimator>) -> Result<f64, Error> {
-        let out = self.output.get(case).ok_or_else(|| Error::Invalid(format!("no case {case} in the recording")))?;
+        self.gain_at(case, omega, estimator, None)
+    }
+
+    /// [`Signals::gain`] at output particle `output` (`None`: the first).
+    pub fn gain_at(
+        &self,
+        case: &str,
+        omega: f64,
+        estimator: Option<Estimator>,
+        output: Option<usize>,
+    ) -> Result<f64, Error> {
+        let k = match output {
+            None => 0,
+            Some(o) => self.outputs.iter().position(|&p| p == o).ok_or_else(|| {
+                Error::Invalid(format!("output {o} is not an output particle of the recording ({:?})", self.outputs))
+            })?,
+        };
+        let out = match k {
+            0 => self.output.get(case),
+            k => self.more_outputs.get(case).and_then(|m| m.get(k - 1)),
+        }
+        .ok_or_else(|| Error::Invalid(format!("no case {case} in the recording")))?;
         let inputs =
             self.inputs.get(case).ok_or_else(|| Error::Invalid(format!("no drive of case {case} in the recording")))?;
         let driven_at = self.drive.iter().copied().find(|w| (w - omega).abs() <= 1e-9 * w).unwrap_or(self.omega);
@@ -218,7 +265,7 @@ fn check_packing(rec: &Recording, p: &proto::Packing) -> Result<(), Error> {
     if n == 0 {
         return Err(bad("has no disks".into()));
     }
-    for &i in p.inputs.iter().chain([&p.output]) {
+    for &i in p.inputs.iter().chain(&p.bias).chain([&p.output]).chain(&p.more_outputs) {
         if i as usize >= n {
             return Err(bad(format!("names port {i}, not one of its {n} disks")));
         }
@@ -270,13 +317,17 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
         cases.push(case);
     }
     cases.sort();
+    // Each output's gains (the first first), each at every frequency.
     let mut spectrum = Vec::new();
-    for w in omegas {
-        let mut gains = Gains::new();
-        for &case in &cases {
-            gains.insert(case, sig.gain(case.label(), w, opts.estimator)?);
+    let several = sig.outputs.len() > 1;
+    for &o in &sig.outputs {
+        for &w in &omegas {
+            let mut gains = Gains::new();
+            for &case in &cases {
+                gains.insert(case, sig.gain_at(case.label(), w, opts.estimator, Some(o))?);
+            }
+            spectrum.push(crate::evaluate::AtFrequency { omega: w, output: several.then_some(o), gains });
         }
-        spectrum.push(crate::evaluate::AtFrequency { omega: w, gains });
     }
     let gains = spectrum[0].gains;
     let gap = rec.modes.as_ref().and_then(|m| m.band_gap.as_ref()).map(band_gap);

@@ -46,6 +46,7 @@ pub fn packing_message(loaded: &LoadedScene, genome: &Genome, x: &[f64], y: &[f6
         damping_b: sys.damping().unwrap_or(0.0),
         pair_rule: scene.material.pair_rule.name(),
         bias: scene.ports.bias.iter().map(|&i| i as u32).collect(),
+        more_outputs: scene.ports.more_outputs.iter().map(|&i| i as u32).collect(),
     }
 }
 
@@ -136,6 +137,8 @@ pub fn in_memory(
         for (k, label) in info.labels.iter().enumerate() {
             let output = traces.output.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone());
             rec.outputs.insert(label.clone(), output.unwrap_or_default());
+            let more = traces.more_outputs.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone());
+            rec.more_outputs.insert(label.clone(), more.unwrap_or_default());
             let inputs = info
                 .driven
                 .iter()

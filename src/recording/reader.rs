@@ -39,6 +39,9 @@ pub struct Recording {
     /// The output particle's coordinate along the drive direction, by case
     /// label, one per frame (always read, also when `frames` is skipped).
     pub outputs: BTreeMap<String, Vec<f64>>,
+    /// The further outputs' coordinates (`Packing.more_outputs`), by case
+    /// label and output, one per drive message (always read).
+    pub more_outputs: BTreeMap<String, Vec<Vec<f64>>>,
     /// Messages read.
     pub messages: usize,
 }
@@ -577,6 +580,7 @@ impl<'p> Reading<'p> {
                         case.push_drive(
                             p.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))),
                             out,
+                            &[],
                         );
                         return Ok(());
                     }
@@ -594,8 +598,9 @@ impl<'p> Reading<'p> {
                         case.output_from_drive = true;
                         case.outputs.clear();
                     }
+                    case.more = vec![Vec::new(); d.more_outputs.len()];
                 }
-                case.push_drive(d.position.iter().copied(), d.output);
+                case.push_drive(d.position.iter().copied(), d.output, &d.more_outputs);
                 if self.keep_frames {
                     rec.drives.entry(self.labels[i].clone()).or_default().push(d.clone());
                 }
@@ -615,6 +620,9 @@ impl<'p> Reading<'p> {
             }
             if !case.outputs.is_empty() {
                 rec.outputs.insert(label.clone(), case.outputs);
+            }
+            if !case.more.is_empty() {
+                rec.more_outputs.insert(label.clone(), case.more);
             }
         }
         if let Some(p) = &rec.packing {
@@ -643,14 +651,21 @@ struct CaseSignals {
     /// Whether the drive messages carry the output (then `outputs` comes
     /// from them and the frames are not read for it).
     output_from_drive: bool,
+    /// The further outputs' coordinates, one per drive message each (as
+    /// many as the first drive message carries).
+    more: Vec<Vec<f64>>,
 }
 
 impl CaseSignals {
     /// Add one drive message: each input's position (NaN for one the
-    /// message lacks) and, if the drive messages carry it, the output.
-    fn push_drive(&mut self, mut positions: impl Iterator<Item = f64>, output: Option<f64>) {
+    /// message lacks) and, if the drive messages carry it, the output and
+    /// the further outputs (NaN for one the message lacks).
+    fn push_drive(&mut self, mut positions: impl Iterator<Item = f64>, output: Option<f64>, more: &[f64]) {
         for s in &mut self.inputs {
             s.push(positions.next().unwrap_or(f64::NAN));
+        }
+        for (k, s) in self.more.iter_mut().enumerate() {
+            s.push(more.get(k).copied().unwrap_or(f64::NAN));
         }
         if self.output_from_drive {
             self.outputs.push(output.unwrap_or(f64::NAN));
@@ -686,12 +701,14 @@ fn packed_field(b: &[u8], want: u64) -> Option<&[u8]> {
 /// with prost into one reused message: `analyse` of 20 full-rate
 /// recordings takes 0.90 times as long (median of 20 paired runs), so
 /// the analyser keeps this scan.
+/// A message with further outputs (field 7) is left to the decoder.
 fn drive_signals(b: &[u8]) -> Option<(&[u8], Option<f64>)> {
     let (mut position, mut output) = (None, None);
     for f in fields(b) {
         match f? {
             (4, 2, p) if position.is_none() => position = Some(p),
             (6, 1, v) => output = Some(f64::from_le_bytes(v.try_into().ok()?)),
+            (7, _, _) => return None,
             _ => {}
         }
     }

@@ -48,8 +48,8 @@ impl FitnessExpr {
         ctx.set_function(
             "gain".into(),
             Function::new(move |arg: &Value<evalexpr::DefaultNumericTypes>| {
-                let (case, w) = crate::evaluate::fitness::gain_arguments(arg, inputs)?;
-                s.gain(&case, w, None)
+                let (case, w, output) = crate::evaluate::fitness::gain_arguments(arg, inputs)?;
+                s.gain_at(&case, w, None, output)
                     .map(Value::Float)
                     .map_err(|e| evalexpr::EvalexprError::CustomMessage(format!("gain({case}, {w}): {e}")))
             }),

@@ -193,6 +193,8 @@ impl Sink {
                             drive.amplitude.clear();
                             drive.amplitude.extend_from_slice(&info.amplitudes[lane][..info.driven.len()]);
                             drive.output = Some(along(info.output));
+                            drive.more_outputs.clear();
+                            drive.more_outputs.extend(info.more_outputs.iter().map(|&i| along(i)));
                             let r = self.write(drive_ch, t, &drive);
                             self.drive = drive;
                             r?;

@@ -367,7 +367,7 @@ pub enum Direction {
 
 /// Input and output particles.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(from = "RawPorts", into = "RawPorts")]
 pub struct Ports {
     /// Indices of the input particles, 2 to 4 of them, each driven in the
     /// cases whose digit for it is 1. Default: [2, 4].
@@ -376,21 +376,106 @@ pub struct Ports {
     /// the case with no input driven ("00") is a case too, as a NAND gate
     /// needs. A gain divides the output by the amplitudes of every driven
     /// particle, bias included. Default: none.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub bias: Vec<usize>,
-    /// Index of the output particle. Default: 27.
+    /// Index of the output particle, the one the gains `G11`, `G10`, ...
+    /// and the built-in fitnesses read (with several outputs, the first).
+    /// Default: 27.
     pub output: usize,
+    /// The outputs after the first (at most [`MAX_OUTPUTS`] in all), each
+    /// read like the first: a gate objective names the one it reads
+    /// (`xor@10.5:25`). In a scene file all of them are written as one
+    /// list, `output = [27, 25]`.
+    pub more_outputs: Vec<usize>,
     /// Drive and read-out direction. Default: "x".
     pub direction: Direction,
 }
 
 impl Default for Ports {
     fn default() -> Self {
-        Ports { inputs: vec![2, 4], bias: Vec::new(), output: 27, direction: Direction::X }
+        Ports { inputs: vec![2, 4], bias: Vec::new(), output: 27, more_outputs: Vec::new(), direction: Direction::X }
+    }
+}
+
+/// The most output particles a scene may read.
+pub const MAX_OUTPUTS: usize = 4;
+
+/// `[ports]` as written: `output` one particle or a list of them.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct RawPorts {
+    inputs: Vec<usize>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    bias: Vec<usize>,
+    output: OneOrMany,
+    direction: Direction,
+}
+
+/// One particle, or a list of them.
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+enum OneOrMany {
+    One(usize),
+    Many(Vec<usize>),
+}
+
+impl<'de> Deserialize<'de> for OneOrMany {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<OneOrMany, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = OneOrMany;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a particle's index or a list of them")
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<OneOrMany, E> {
+                usize::try_from(v).map(OneOrMany::One).map_err(|_| E::custom(format!("{v} is not a particle")))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<OneOrMany, E> {
+                u64::try_from(v)
+                    .map_err(|_| E::invalid_value(serde::de::Unexpected::Signed(v), &self))
+                    .and_then(|v| self.visit_u64(v))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, seq: A) -> Result<OneOrMany, A::Error> {
+                Vec::<usize>::deserialize(serde::de::value::SeqAccessDeserializer::new(seq)).map(OneOrMany::Many)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl Default for RawPorts {
+    fn default() -> Self {
+        Ports::default().into()
+    }
+}
+
+impl From<RawPorts> for Ports {
+    fn from(r: RawPorts) -> Ports {
+        // An empty list is refused by the scene's check (it keeps the
+        // default output here so that the check can name the list).
+        let (output, more_outputs) = match r.output {
+            OneOrMany::One(o) => (o, Vec::new()),
+            OneOrMany::Many(list) => match list.split_first() {
+                Some((first, rest)) => (*first, rest.to_vec()),
+                None => (usize::MAX, Vec::new()),
+            },
+        };
+        Ports { inputs: r.inputs, bias: r.bias, output, more_outputs, direction: r.direction }
+    }
+}
+
+impl From<Ports> for RawPorts {
+    fn from(p: Ports) -> RawPorts {
+        let output = if p.more_outputs.is_empty() { OneOrMany::One(p.output) } else { OneOrMany::Many(p.outputs()) };
+        RawPorts { inputs: p.inputs, bias: p.bias, output, direction: p.direction }
     }
 }
 
 impl Ports {
+    /// The output particles, the first first.
+    pub fn outputs(&self) -> Vec<usize> {
+        std::iter::once(self.output).chain(self.more_outputs.iter().copied()).collect()
+    }
+
     /// The driven particles: the inputs, then the bias ports.
     pub fn driven(&self) -> Vec<usize> {
         self.inputs.iter().chain(&self.bias).copied().collect()
@@ -1415,13 +1500,24 @@ impl Scene {
                     ),
                 ));
             }
+            // Each output named, so that a call naming another is refused.
+            if let Some(out) = o.gate_output().filter(|g| !self.ports.outputs().contains(g)) {
+                return Err(InvalidValue::new(
+                    "fitness.objectives",
+                    format!(
+                        "`fitness.objectives[{k}]` = {text:?} reads output {out}, not an output particle \
+                         (`ports.output` = {:?})",
+                        self.ports.outputs()
+                    ),
+                ));
+            }
             let ones: crate::evaluate::Gains = self.ports.case_set().all().into_iter().map(|c| (c, 1.0)).collect();
-            let trial: Vec<crate::evaluate::AtFrequency> = self
-                .drive
-                .components()
-                .iter()
-                .map(|c| crate::evaluate::AtFrequency { omega: c.omega, gains: ones })
-                .collect();
+            let mut trial = crate::evaluate::gains::empty_spectrum(&self.ports, &self.drive);
+            for (a, o) in trial.iter_mut().zip(
+                self.ports.outputs().into_iter().flat_map(|o| std::iter::repeat_n(o, self.drive.components().len())),
+            ) {
+                (a.output, a.gains) = (Some(o), ones);
+            }
             let gap = crate::physics::modes::BandGap { width: 1.0, low: 1.0, high: 2.0 };
             if let Err(e) = o.value(&trial, Some(gap), Some(3)) {
                 let m = e.to_string();
@@ -1497,15 +1593,33 @@ impl Scene {
             }
             seen.push((key, i));
         }
-        if p.output >= n {
+        if p.output == usize::MAX {
             return Err(InvalidValue::new(
                 "ports.output",
-                format!("`ports.output` = {} is not a particle (0..{n})", p.output),
+                "`ports.output` = [] lists no particle: name one at least".into(),
             ));
         }
-        if let Some((key, _)) = seen.iter().find(|s| s.1 == p.output) {
-            let what = if *key == "inputs" { "an input" } else { "a bias port" };
-            return Err(InvalidValue::new("ports.output", format!("`ports.output` = {} is also {what}", p.output)));
+        let outputs = p.outputs();
+        if outputs.len() > MAX_OUTPUTS {
+            return Err(InvalidValue::new(
+                "ports.output",
+                format!("`ports.output` lists {} particles; at most {MAX_OUTPUTS} are supported", outputs.len()),
+            ));
+        }
+        for (k, &o) in outputs.iter().enumerate() {
+            let name = if outputs.len() == 1 { "`ports.output`".to_string() } else { format!("`ports.output[{k}]`") };
+            if o >= n {
+                return Err(InvalidValue::new("ports.output", format!("{name} = {o} is not a particle (0..{n})")));
+            }
+            if let Some((key, _)) = seen.iter().find(|s| s.1 == o) {
+                let what = match *key {
+                    "inputs" => "an input",
+                    "bias" => "a bias port",
+                    _ => "an earlier output",
+                };
+                return Err(InvalidValue::new("ports.output", format!("{name} = {o} is also {what}")));
+            }
+            seen.push(("output", o));
         }
         if let Some(s) = self.genome.sizes {
             if !s.iter().all(|v| (0.5..=1.5).contains(v)) {
@@ -1516,6 +1630,17 @@ impl Scene {
             }
         }
         if !self.genome.ports.is_fixed() {
+            if !p.more_outputs.is_empty() {
+                return Err(InvalidValue::new(
+                    "genome.ports",
+                    format!(
+                        "`genome.ports` = {:?} places one output, but `ports.output` lists {}: \
+                         fix the ports or read one output",
+                        self.genome.ports,
+                        p.more_outputs.len() + 1
+                    ),
+                ));
+            }
             let (ins, outs) = self.port_sites();
             let n_in = p.inputs.len();
             if ins.len() < n_in || !(outs.len() > n_in || outs.iter().any(|o| !ins.contains(o))) {

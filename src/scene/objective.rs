@@ -45,13 +45,15 @@ pub fn parse_expression(text: &str, more: &[(&str, &str)]) -> Result<evalexpr::N
 }
 
 /// The function an objective's expression may call besides the
-/// built-in ones: the gain of a case at one of the drive's frequencies.
-pub const GAIN_FUNCTION: (&str, &str) = ("gain", "gain(case, omega)");
+/// built-in ones: the gain of a case at one of the drive's frequencies
+/// (and, with several outputs, at the output particle given third).
+pub const GAIN_FUNCTION: (&str, &str) = ("gain", "gain(case, omega[, output])");
 
 /// One objective of a multi-objective search (maximised): a built-in
 /// fitness, a gate at one of the drive's frequencies (`and@7`, `xor@10.5`,
-/// `010@7`), or an expression over [`EXPRESSION_NAMES`] and
-/// `gain(case, omega)` (the language of `rescore`).
+/// `010@7`; at an output other than the first, `xor@10.5:25`), or an
+/// expression over [`EXPRESSION_NAMES`] and `gain(case, omega[, output])`
+/// (the language of `rescore`).
 #[derive(Debug, Clone)]
 pub struct Objective {
     text: String,
@@ -66,8 +68,9 @@ pub(crate) enum ObjectiveForm {
     /// An expression, checked.
     Expression(evalexpr::Node),
     /// A gate at one frequency: the output wanted (`true` loud) in each
-    /// of the ports' cases.
-    Gate { omega: f64, table: Vec<(Case, bool)> },
+    /// of the ports' cases, at the output particle named (`None`: the
+    /// first output).
+    Gate { omega: f64, table: Vec<(Case, bool)>, output: Option<usize> },
 }
 
 /// A gate's output (true: loud) for `ones` driven inputs of `n`.
@@ -126,13 +129,24 @@ impl Objective {
         let form =
             match (FitnessKind::from_name(t), t.split_once('@')) {
                 (Some(k), _) => ObjectiveForm::Kind(k),
-                (None, Some((gate, omega))) if !gate.contains(['(', '"']) => {
+                (None, Some((gate, at))) if !gate.contains(['(', '"']) => {
                     let table = gate_table(gate.trim(), set)?;
+                    // `GATE@OMEGA`, or `GATE@OMEGA:OUTPUT` at another output.
+                    let (omega, output) = match at.split_once(':') {
+                        Some((w, o)) => {
+                            let o = o
+                                .trim()
+                                .parse::<usize>()
+                                .map_err(|_| format!("the gate's output {:?} is not a particle's index", o.trim()))?;
+                            (w, Some(o))
+                        }
+                        None => (at, None),
+                    };
                     let omega: f64 =
                         omega.trim().parse().ok().filter(|w: &f64| w.is_finite() && *w > 0.0).ok_or_else(|| {
                             format!("the gate's frequency {:?} is not a positive number", omega.trim())
                         })?;
-                    ObjectiveForm::Gate { omega, table }
+                    ObjectiveForm::Gate { omega, table, output }
                 }
                 _ => ObjectiveForm::Expression(parse_expression(text, &[GAIN_FUNCTION])?),
             };
@@ -143,6 +157,14 @@ impl Objective {
     pub fn gate_omega(&self) -> Option<f64> {
         match self.form {
             ObjectiveForm::Gate { omega, .. } => Some(omega),
+            _ => None,
+        }
+    }
+
+    /// The output particle a gate objective names (`and@7:25`), if any.
+    pub fn gate_output(&self) -> Option<usize> {
+        match self.form {
+            ObjectiveForm::Gate { output, .. } => output,
             _ => None,
         }
     }

@@ -1218,6 +1218,9 @@ pub struct DesignFile {
     pub bias: Vec<usize>,
     /// Output particle.
     pub output: usize,
+    /// Further output particles.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub more_outputs: Vec<usize>,
     /// Output coordinate per step, by case label.
     pub output_signal: BTreeMap<String, Vec<f64>>,
     /// Contrast of the material ("mass" or "stiffness").
@@ -1241,6 +1244,7 @@ pub fn write_best_design(ev: &Evaluator, genome: &str, path: &Path) -> Result<De
         inputs: scene.ports.inputs.clone(),
         bias: scene.ports.bias.clone(),
         output: scene.ports.output,
+        more_outputs: scene.ports.more_outputs.clone(),
         output_signal: traces.output.into_iter().map(|(c, v)| (c.label().to_string(), v)).collect(),
         contrast: scene.material.contrast.name(),
     };

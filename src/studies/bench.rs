@@ -550,6 +550,7 @@ pub fn resized(scene: &Scene, rows: usize, columns: usize) -> Scene {
     s.ports.inputs = scene.ports.inputs.iter().map(|&p| place(p)).collect();
     s.ports.bias = scene.ports.bias.iter().map(|&p| place(p)).collect();
     s.ports.output = place(scene.ports.output);
+    s.ports.more_outputs = scene.ports.more_outputs.iter().map(|&p| place(p)).collect();
     s.genome.zeros = scene.genome.zeros.map(|z| (z * rows * columns + r0 * c0 / 2) / (r0 * c0));
     s.genome.example = None;
     s.name = format!("{}-{rows}x{columns}", scene.name);

@@ -173,6 +173,9 @@ pub struct EvaluationView {
     pub bias: Vec<usize>,
     /// Output particle.
     pub output: usize,
+    /// Further output particles (marked as outputs; the signals show the
+    /// first's).
+    pub more_outputs: Vec<usize>,
     /// Box.
     pub lx: f64,
     /// Box height.
@@ -249,9 +252,9 @@ impl EvaluationView {
         per_frequency(&self.drive, self.omega)
     }
 
-    /// The input particles, the bias particles, then the output.
+    /// The input particles, the bias particles, then the outputs.
     pub fn ports(&self) -> Vec<usize> {
-        self.driven().into_iter().chain([self.output]).collect()
+        self.driven().into_iter().chain([self.output]).chain(self.more_outputs.iter().copied()).collect()
     }
 
     /// The driven particles: the inputs, then the bias particles.
@@ -294,6 +297,7 @@ impl EvaluationView {
             inputs: scene.ports.inputs.to_vec(),
             bias: scene.ports.bias.to_vec(),
             output: scene.ports.output,
+            more_outputs: scene.ports.more_outputs.clone(),
             lx: sys.boundary.lx,
             ly: sys.boundary.ly,
             mass: sys.mass.clone(),
@@ -374,7 +378,7 @@ impl EvaluationView {
         };
         // Samples of the time series that are drawn: every `stride`-th.
         let stride = (drawn / every) as usize;
-        let drive_omegas: Vec<f64> = analysed.spectrum().iter().map(|a| a.omega).collect();
+        let drive_omegas: Vec<f64> = analysed.first_output_spectrum().iter().map(|a| a.omega).collect();
         let mut cases = BTreeMap::new();
         for (label, series) in std::mem::take(&mut rec.outputs) {
             let output: Vec<f64> = series.iter().map(|v| v - rest(out)).collect();
@@ -398,7 +402,7 @@ impl EvaluationView {
             }
             let gain = Case::from_label(&label).and_then(|c| analysed.gains.get(c)).unwrap_or(0.0);
             let gains = analysed
-                .spectrum()
+                .first_output_spectrum()
                 .iter()
                 .map(|a| Case::from_label(&label).and_then(|c| a.gains.get(c)).unwrap_or(0.0))
                 .collect();
@@ -426,6 +430,7 @@ impl EvaluationView {
             inputs,
             bias,
             output: out,
+            more_outputs: p.more_outputs.iter().map(|&i| i as usize).collect(),
             lx: p.lx,
             ly: p.ly,
             omega: e.omega,

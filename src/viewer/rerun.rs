@@ -48,7 +48,7 @@ fn port_marks(v: &EvaluationView) -> Vec<(usize, f32, Rgba, String)> {
         .enumerate()
         .map(|(k, i)| {
             let r = 0.4 * v.radius.get(i).copied().unwrap_or(0.05) as f32;
-            if i == v.output {
+            if i == v.output || v.more_outputs.contains(&i) {
                 (i, r, OUTPUT, format!("out {i}"))
             } else if v.bias.contains(&i) {
                 (i, r, BIAS, format!("bias ({i})"))

@@ -12,7 +12,7 @@ pub struct Args {
     /// Recordings, or folders searched for *.mcap.
     #[arg(required = true)]
     paths: Vec<PathBuf>,
-    /// Expression over G11, G10, G01, band_gap, gap_low, gap_high and gain(case, omega).
+    /// Expression over G11, G10, G01, band_gap, gap_low, gap_high and gain(case, omega[, output]).
     #[arg(long)]
     fitness: String,
     /// Show the best K.
