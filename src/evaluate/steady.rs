@@ -456,11 +456,20 @@ pub fn fitness_value(
     pessimistic(|s| fitness::value(kind, &s[0].gains, gap), spectrum, cases)
 }
 
+/// The most uncertain gains whose every corner [`pessimistic`] tries
+/// (2^12 evaluations of the objective).
+const MAX_CORNER_GAINS: usize = 12;
+
 /// The lowest value of `f` over the error bars of the aperiodic cases'
-/// gains at each frequency (every corner of them: each such gain moved to
-/// either end), or `f` of the gains themselves when every case is
-/// periodic: the rule by which a steady evaluation's fitness and
-/// objectives are read.
+/// gains at each frequency and output (every corner of them: each such
+/// gain moved to either end), or `f` of the gains themselves when every
+/// case is periodic: the rule by which a steady evaluation's fitness and
+/// objectives are read. With more than [`MAX_CORNER_GAINS`] uncertain
+/// gains (many cases, frequencies or outputs), only those that move `f`
+/// on their own are varied; if they are still too many, each is put at
+/// the end of its bar that lowers `f` on its own (the exact lowest corner
+/// for a gate, which rises with each gain it wants loud and falls with
+/// each it wants quiet).
 pub fn pessimistic(
     f: impl Fn(&[AtFrequency]) -> Result<f64, Error>,
     spectrum: &[AtFrequency],
@@ -475,15 +484,60 @@ pub fn pessimistic(
             uncertain.push((j, c, e.unwrap_or(0.0)));
         }
     }
-    let mut worst = f(spectrum)?;
-    if !uncertain.is_empty() {
-        // Every corner of the error bars: bit k set moves gain k up (at
-        // most 2^(3 x components) corners).
+    let base = f(spectrum)?;
+    let mut worst = base;
+    // A gain at either end of its bar.
+    let end = |(j, c, e): (usize, Case, f64), up: bool| {
+        let v = spectrum[j].gains.get(c).unwrap_or(0.0);
+        if up {
+            v + e
+        } else {
+            (v - e).max(0.0)
+        }
+    };
+    let mut lower_alone = Vec::new();
+    if uncertain.len() > MAX_CORNER_GAINS {
+        // Each gain alone at each end: which end lowers `f`, if either moves it.
+        let mut moved = spectrum.to_vec();
+        let mut relevant = Vec::new();
+        for &u in &uncertain {
+            let (j, c, _) = u;
+            let at = |up: bool, moved: &mut Vec<AtFrequency>| {
+                moved[j].gains.insert(c, end(u, up));
+                let v = f(moved).ok();
+                moved[j].gains.insert(c, spectrum[j].gains.get(c).unwrap_or(0.0));
+                v
+            };
+            let (hi, lo) = (at(true, &mut moved), at(false, &mut moved));
+            for v in [hi, lo].into_iter().flatten() {
+                worst = worst.min(v);
+            }
+            if hi != Some(base) || lo != Some(base) {
+                relevant.push(u);
+                lower_alone.push(match (hi, lo) {
+                    (Some(h), Some(l)) => h < l,
+                    (Some(_), None) => true,
+                    _ => false,
+                });
+            }
+        }
+        uncertain = relevant;
+    }
+    if uncertain.len() > MAX_CORNER_GAINS {
+        // The corner of each gain's own lower end.
+        let mut moved = spectrum.to_vec();
+        for (&u, &up) in uncertain.iter().zip(&lower_alone) {
+            moved[u.0].gains.insert(u.1, end(u, up));
+        }
+        if let Ok(v) = f(&moved) {
+            worst = worst.min(v);
+        }
+    } else if !uncertain.is_empty() {
+        // Every corner of the error bars: bit k set moves gain k up.
         let mut moved = spectrum.to_vec();
         for mask in 0u64..(1 << uncertain.len()) {
-            for (k, &(j, c, e)) in uncertain.iter().enumerate() {
-                let v = spectrum[j].gains.get(c).unwrap_or(0.0);
-                moved[j].gains.insert(c, if mask & (1 << k) != 0 { v + e } else { (v - e).max(0.0) });
+            for (k, &u) in uncertain.iter().enumerate() {
+                moved[u.0].gains.insert(u.1, end(u, mask & (1 << k) != 0));
             }
             if let Ok(v) = f(&moved) {
                 worst = worst.min(v);
@@ -491,4 +545,66 @@ pub fn pessimistic(
         }
     }
     Ok(worst)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::evaluate::gains::Gains;
+    use crate::scene::objective::Objective;
+    use crate::scene::CaseSet;
+
+    /// Three inputs, four readings (two frequencies at two outputs), every
+    /// case aperiodic: 28 uncertain gains, too many for every corner.
+    #[test]
+    fn the_pessimistic_value_of_many_uncertain_gains_is_the_gates_lowest_corner() {
+        let set = CaseSet { inputs: 3, bias: false };
+        let cases = set.all();
+        let gain = |k: usize, r: usize| 0.01 * (1.0 + k as f64) * (1.0 + 0.5 * r as f64);
+        let error = |k: usize, r: usize| 0.1 * gain(k, r) * (1.0 + 0.1 * k as f64);
+        let spectrum: Vec<AtFrequency> = [(7.0, 27), (10.5, 27), (7.0, 25), (10.5, 25)]
+            .iter()
+            .enumerate()
+            .map(|(r, &(omega, o))| AtFrequency {
+                omega,
+                output: Some(o),
+                gains: cases.iter().enumerate().map(|(k, &c)| (c, gain(k, r))).collect(),
+            })
+            .collect();
+        let info: BTreeMap<String, SteadyCase> = cases
+            .iter()
+            .enumerate()
+            .map(|(k, c)| {
+                let errors: Vec<Option<f64>> = (0..4).map(|r| Some(error(k, r))).collect();
+                let case = SteadyCase {
+                    status: "aperiodic".into(),
+                    order: 0,
+                    residual: 1.0,
+                    periods: 1,
+                    newton: 0,
+                    spectral_radius: None,
+                    error: errors[0],
+                    steps_per_period: 8,
+                    errors,
+                };
+                (c.label().to_string(), case)
+            })
+            .collect();
+        // AND of three at omega 10.5 at output 25 (reading 3): the case 111
+        // loud, the other six quiet; the lowest corner puts the loud gain
+        // at the bottom of its bar and the quiet ones at the top.
+        let and = Objective::parse("and@10.5:25", set).unwrap();
+        let got = pessimistic(|s| and.value(s, None, None), &spectrum, &info).unwrap();
+        let loud = gain(0, 3) - error(0, 3);
+        let quiet: f64 = (1..7).map(|k| gain(k, 3) + error(k, 3)).sum();
+        let want = 6.0 * loud / quiet;
+        assert!((got - want).abs() <= 1e-12 * want, "{got} vs {want}");
+        // Without error bars it is the gate's value itself.
+        let sure: BTreeMap<String, SteadyCase> =
+            info.iter().map(|(k, v)| (k.clone(), SteadyCase { status: "periodic".into(), ..v.clone() })).collect();
+        let plain = pessimistic(|s| and.value(s, None, None), &spectrum, &sure).unwrap();
+        let g3: &Gains = &spectrum[3].gains;
+        let want = 6.0 * g3[cases[0]] / (1..7).map(|k| g3[cases[k]]).sum::<f64>();
+        assert!((plain - want).abs() <= 1e-12 * want);
+    }
 }
