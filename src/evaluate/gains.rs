@@ -131,14 +131,8 @@ pub fn empty_spectrum(ports: &crate::scene::Ports, drive: &crate::scene::Drive) 
         .collect()
 }
 
-/// The gains at `omega` (to 1e-9 relative) among those of each frequency,
-/// at the first output.
-pub fn at_frequency(spectrum: &[AtFrequency], omega: f64) -> Option<&Gains> {
-    spectrum.iter().find(|a| (a.omega - omega).abs() <= 1e-9 * a.omega.abs()).map(|a| &a.gains)
-}
-
-/// The gains at `omega` of output particle `output` (any output when
-/// `None`: the first): of a scene with one output, whichever it is.
+/// The gains at `omega` (to 1e-9 relative) of output particle `output`
+/// (`None`: the first output; of a scene with one output, whichever it is).
 pub fn at_output(spectrum: &[AtFrequency], omega: f64, output: Option<usize>) -> Option<&Gains> {
     spectrum
         .iter()

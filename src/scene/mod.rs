@@ -367,7 +367,7 @@ pub enum Direction {
 
 /// Input and output particles.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(from = "RawPorts", into = "RawPorts")]
+#[serde(try_from = "RawPorts", into = "RawPorts")]
 pub struct Ports {
     /// Indices of the input particles, 2 to 4 of them, each driven in the
     /// cases whose digit for it is 1. Default: [2, 4].
@@ -448,18 +448,17 @@ impl Default for RawPorts {
     }
 }
 
-impl From<RawPorts> for Ports {
-    fn from(r: RawPorts) -> Ports {
-        // An empty list is refused by the scene's check (it keeps the
-        // default output here so that the check can name the list).
+impl TryFrom<RawPorts> for Ports {
+    type Error = String;
+    fn try_from(r: RawPorts) -> Result<Ports, String> {
         let (output, more_outputs) = match r.output {
             OneOrMany::One(o) => (o, Vec::new()),
             OneOrMany::Many(list) => match list.split_first() {
                 Some((first, rest)) => (*first, rest.to_vec()),
-                None => (usize::MAX, Vec::new()),
+                None => return Err("`ports.output` = [] lists no particle: name one at least".into()),
             },
         };
-        Ports { inputs: r.inputs, bias: r.bias, output, more_outputs, direction: r.direction }
+        Ok(Ports { inputs: r.inputs, bias: r.bias, output, more_outputs, direction: r.direction })
     }
 }
 
@@ -1592,12 +1591,6 @@ impl Scene {
                 ));
             }
             seen.push((key, i));
-        }
-        if p.output == usize::MAX {
-            return Err(InvalidValue::new(
-                "ports.output",
-                "`ports.output` = [] lists no particle: name one at least".into(),
-            ));
         }
         let outputs = p.outputs();
         if outputs.len() > MAX_OUTPUTS {
