@@ -429,3 +429,53 @@ fn the_adaptive_mode_steps_by_the_highest_mode_and_stops_when_the_gains_settle()
         assert!(rel < 1e-3, "{k:?}: adaptive {v} against {} from a run twice as long ({rel:.1e})", b.gains[k]);
     }
 }
+
+#[test]
+fn band_solver_frequencies_equal_the_dense_solver_on_relaxed_packings() {
+    // A 20 x 20 lattice of one size, and a 10 x 12 one of two sizes (its
+    // contacts irregular, numbered by reverse Cuthill-McKee): the band
+    // solver's frequencies against nalgebra's dense eigenvalues of the
+    // same mass-weighted Hessian.
+    let mut rng = 12345u64;
+    let mut bit = move || {
+        rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        if (rng >> 33) & 1 == 1 {
+            '1'
+        } else {
+            '0'
+        }
+    };
+    for (rows, cols, sizes) in [(20, 20, None), (10, 12, Some([1.0, 1.12]))] {
+        let mut s = Scene::load("and-mass").unwrap().scene;
+        s.lattice.rows = rows;
+        s.lattice.columns = cols;
+        s.ports.output = rows * cols - 3;
+        s.genome.sizes = sizes;
+        let n = rows * cols;
+        let mut text: String = (0..n).map(|_| bit()).collect();
+        if sizes.is_some() {
+            text = format!("{text}/{}", (0..n).map(|_| bit()).collect::<String>());
+        }
+        let g = Genome::parse(&text, &s).unwrap();
+        let ev = Evaluator::new(loaded(s.clone()));
+        let e = ev.evaluate(&g, Options { modes: true, ..Options::default() }).unwrap();
+        let got = e.eigenfrequencies.clone().unwrap();
+        let sys = System::new(&s, &g);
+        let mut k = sys.hessian(&e.relaxed.x, &e.relaxed.y, s.mode_effects());
+        for a in 0..2 * n {
+            for b in 0..2 * n {
+                k[(a, b)] /= (sys.mass[a / 2] * sys.mass[b / 2]).sqrt();
+            }
+        }
+        let mut want: Vec<f64> = k.symmetric_eigenvalues().iter().map(|l| l.abs().sqrt()).collect();
+        want.sort_by(f64::total_cmp);
+        want.retain(|&f| f > grainlogic::physics::modes::ZERO_MODE);
+        assert_eq!(got.len(), want.len(), "{rows} x {cols}: number of modes");
+        let top = want[want.len() - 1];
+        let err = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(err < 1e-12 * top, "{rows} x {cols}: frequencies differ by {err:.2e} (largest {top})");
+        let gap = e.band_gap.unwrap();
+        let dense = grainlogic::physics::modes::band_gap(&want).unwrap();
+        assert!((gap.width - dense.width).abs() < 1e-12 * top && (gap.low - dense.low).abs() < 1e-12 * top);
+    }
+}

@@ -9,8 +9,10 @@
 //! vector arithmetic (`simd.rs`), with the contact search's cell list
 //! (`cells.rs`), run the same definitions fast for the integrator
 //! ([`dynamics`]) and the relaxers ([`relax`]); [`modes`] solves the
-//! Hessian's eigenproblem.
+//! Hessian's eigenproblem, by the band solver of [`band`] for its
+//! frequencies.
 
+pub mod band;
 pub(crate) mod cells;
 pub mod dynamics;
 pub mod effects;

@@ -1,6 +1,7 @@
 //! Vibrational modes of a relaxed packing and its band gap.
 
 use crate::error::Error;
+use crate::physics::band::{self, SymBand};
 use crate::physics::system::{HessianBlocks, System};
 use crate::scene::EffectSet;
 use serde::{Deserialize, Serialize};
@@ -46,30 +47,56 @@ pub fn modes(sys: &System, x: &[f64], y: &[f64], which: EffectSet, keep_shapes: 
             ),
         });
     }
-    let k = weighted_hessian(sys, x, y, which);
-    let n2 = 2 * sys.n;
-    // Without shapes only the eigenvalues are computed: the same
-    // arithmetic, without accumulating the rotations: at 400 disks 161 ms
-    // instead of 455 (`bench scaling --modes`), the same frequencies bit for
-    // bit.
-    let (values, vectors) = if keep_shapes {
-        let eig = nalgebra::SymmetricEigen::new(k);
-        (eig.eigenvalues, Some(eig.eigenvectors))
-    } else {
-        (k.symmetric_eigenvalues(), None)
-    };
-    let mut order: Vec<(f64, usize)> = values.iter().enumerate().map(|(i, &l)| (l.abs().sqrt(), i)).collect();
-    order.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let kept: Vec<(f64, usize)> = order.into_iter().filter(|&(f, _)| f > ZERO_MODE).collect();
-    let frequencies: Vec<f64> = kept.iter().map(|&(f, _)| f).collect();
-    let shapes = vectors.map(|v| {
-        let mut m = nalgebra::DMatrix::<f64>::zeros(n2, kept.len());
-        for (c, &(_, i)) in kept.iter().enumerate() {
-            m.set_column(c, &v.column(i));
+    let values = band_eigenvalues(&weighted_blocks(sys, x, y, which), sys.n)?;
+    let mut all: Vec<f64> = values.iter().map(|l| l.abs().sqrt()).collect();
+    all.sort_by(f64::total_cmp);
+    let first = all.partition_point(|&f| f <= ZERO_MODE);
+    let frequencies = all.split_off(first);
+    // The frequencies always come from the band solver, so they are the
+    // same bits with or without shapes; the shapes, when kept, from
+    // nalgebra's dense solver, paired with them rank by rank.
+    let shapes = keep_shapes.then(|| {
+        let eig = nalgebra::SymmetricEigen::new(weighted_hessian(sys, x, y, which));
+        let mut order: Vec<(f64, usize)> =
+            eig.eigenvalues.iter().enumerate().map(|(i, &l)| (l.abs().sqrt(), i)).collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut m = nalgebra::DMatrix::<f64>::zeros(2 * sys.n, frequencies.len());
+        for (c, &(_, i)) in order[first..].iter().enumerate() {
+            m.set_column(c, &eig.eigenvectors.column(i));
         }
         m
     });
     Ok(Modes { band_gap: band_gap(&frequencies), frequencies, shapes })
+}
+
+/// The eigenvalues of the matrix `h` holds (`n` disks), ascending, by the
+/// band solver ([`band`]): the disks numbered in the order (theirs or
+/// reverse Cuthill-McKee's) that gives the narrower band.
+pub fn band_eigenvalues(h: &HessianBlocks, n: usize) -> Result<Vec<f64>, Error> {
+    let edges: Vec<(usize, usize)> = h.pairs.iter().map(|&(i, j, _)| (i, j)).collect();
+    let identity: Vec<usize> = (0..n).collect();
+    let mut pos = vec![0; n];
+    for (k, &v) in band::reverse_cuthill_mckee(n, &edges).iter().enumerate() {
+        pos[v] = k;
+    }
+    let pos = if band::spread(&pos, &edges) < band::spread(&identity, &edges) { pos } else { identity };
+    let dofs = 2 * n;
+    let width = (2 * band::spread(&pos, &edges) + 1).min(dofs.saturating_sub(1)).max(1);
+    let mut a = SymBand::zeros(dofs, width);
+    for (i, d) in h.diagonal.iter().enumerate() {
+        let k = 2 * pos[i];
+        a.add(k, k, d[0][0]);
+        a.add(k + 1, k, d[1][0]);
+        a.add(k + 1, k + 1, d[1][1]);
+    }
+    for &(i, j, blk) in &h.pairs {
+        for (r, row) in blk.iter().enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                a.add(2 * pos[i] + r, 2 * pos[j] + c, -v);
+            }
+        }
+    }
+    a.eigenvalues()
 }
 
 /// The widest gap between consecutive sorted frequencies (the first if tied).
