@@ -343,3 +343,34 @@ fn a_steady_evaluations_trace_is_its_orbit_over_whole_periods() {
     // Its period is the evaluation's: the step times the samples.
     assert!((e.dt * n as f64 - 2.0 * std::f64::consts::PI / scene.drive.omega).abs() < 1e-12);
 }
+
+#[test]
+fn a_periodic_case_says_whether_its_refinement_met_the_tolerance() {
+    // In the linear limit the step's error is a clean series in h^2 and
+    // h^4: a few halvings meet the preset's 1e-6. No five halvings reach
+    // 1e-15, below the rounding of a period's arithmetic. Without a
+    // tolerance nothing is refined, and nothing is said.
+    let genome = "101011010110100000010100001111";
+    let mut scene = Scene::load("and-mass-steady").unwrap().scene;
+    scene.drive.amplitude = AMPLITUDE;
+    for (tolerance, want) in [(Some(1e-6), Some(true)), (Some(1e-15), Some(false)), (None, None)] {
+        let mut s = scene.clone();
+        s.integration.tolerance = tolerance;
+        let e = evaluate(s, genome);
+        // The first solve's steps per period (`dt` is its period over them).
+        let base = (2.0 * std::f64::consts::PI / scene.drive.omega / e.dt).round() as usize;
+        for (label, c) in e.steady.as_ref().unwrap() {
+            assert_eq!(c.status, "periodic", "{label}: {c:?}");
+            assert_eq!(c.within_tolerance, want, "{label} at {tolerance:?}: {c:?}");
+            let gain = e.gains.get(Case::from_label(label).unwrap()).unwrap();
+            match tolerance {
+                Some(t) if want == Some(true) => assert!(c.error.unwrap() <= t * gain.abs(), "{label}: {c:?}"),
+                Some(t) => {
+                    assert!(c.error.unwrap() > t * gain.abs(), "{label}: {c:?}");
+                    assert_eq!(c.steps_per_period, 32 * base, "{label}: stopped at the cap of halvings");
+                }
+                None => assert_eq!(c.steps_per_period, base, "{label}: not refined"),
+            }
+        }
+    }
+}

@@ -73,6 +73,12 @@ pub struct SteadyCase {
     /// the first's); empty for one.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub errors: Vec<Option<f64>>,
+    /// For a periodic case refined to `integration.tolerance`: whether the
+    /// refinement ended with every gain's error estimate within it (false
+    /// when it stopped at its cap of halvings, or when the finest orbit did
+    /// not converge; `error` then says how far off it is). Absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub within_tolerance: Option<bool>,
 }
 
 /// What the estimator gives for the cases of one evaluation.
@@ -333,6 +339,7 @@ fn settled<'p>(
     let mut finest = n;
     let mut residual = orbit.residual;
     let mut signal = orbit.output.clone();
+    let mut within_tolerance = None;
     if let Some(tol) = tolerance {
         // Richardson: the scheme is second order, so a gain at step h is
         // g + c h^2 + ...; halve h until the estimate of the error of each
@@ -373,6 +380,7 @@ fn settled<'p>(
             signal = fine.output.chunks(read.outputs).skip(r - 1).step_by(r).flatten().copied().collect();
             state = fine.state;
             coarse = gf;
+            within_tolerance = Some(within && fine.converged);
             if !fine.converged || within {
                 break;
             }
@@ -388,6 +396,7 @@ fn settled<'p>(
         error: errors[0],
         steps_per_period: finest,
         errors,
+        within_tolerance,
     };
     Ok(Outcome { gains: g, info, steps, signal })
 }
@@ -415,6 +424,7 @@ fn long_run(p: &Problem<'_>, read: &Reading, n: usize, warm: (Vec<f64>, usize)) 
                 error: None,
                 steps_per_period: n,
                 errors: vec![None; g.len()],
+                within_tolerance: None,
             };
             return Ok((Outcome { gains: g, info, steps: total * n, signal: tail.to_vec() }, ends[last].clone()));
         }
@@ -439,6 +449,7 @@ fn long_run(p: &Problem<'_>, read: &Reading, n: usize, warm: (Vec<f64>, usize)) 
         error: errors[0],
         steps_per_period: n,
         errors,
+        within_tolerance: None,
     };
     Ok((Outcome { gains: mean, info, steps: total * n, signal }, ends[last].clone()))
 }
@@ -586,6 +597,7 @@ mod tests {
                     error: errors[0],
                     steps_per_period: 8,
                     errors,
+                    within_tolerance: None,
                 };
                 (c.label().to_string(), case)
             })

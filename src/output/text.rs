@@ -57,7 +57,10 @@ pub fn evaluation_named(e: &Evaluation, names: &[String]) -> String {
         }
         for (label, c) in e.steady.iter().flatten() {
             let rho = c.spectral_radius.map(|r| format!(", spectral radius {r:.4}")).unwrap_or_default();
-            let err = c.error.map(|v| format!(", error {v:.1e}")).unwrap_or_default();
+            let mut err = c.error.map(|v| format!(", error {v:.1e}")).unwrap_or_default();
+            if c.within_tolerance == Some(false) {
+                err.push_str(" beyond integration.tolerance");
+            }
             let _ = writeln!(
                 s,
                 "steady    {label}: {}{} ({} Newton, {} periods of {} steps, residual {:.1e}{rho}{err})",
@@ -425,6 +428,13 @@ pub fn steady_bench(rows: &[crate::studies::bench::SteadyBench]) -> String {
         );
         let _ = writeln!(s, "  Newton per case    {}", q(&r.newton, &int));
         let _ = writeln!(s, "  spectral radius    {}", q(&r.spectral_radius, &|v| format!("{v:.4}")));
+        if r.within_tolerance + r.beyond_tolerance > 0 {
+            let beyond = match r.beyond_relative_error {
+                Some(e) => format!("; {} not (median relative error estimate {e:.1e})", r.beyond_tolerance),
+                None => String::new(),
+            };
+            let _ = writeln!(s, "  refined to tol.    {} periodic cases{beyond}", r.within_tolerance);
+        }
         let _ = writeln!(
             s,
             "  ms per evaluation  {}; all-periodic designs {}; paper {}",

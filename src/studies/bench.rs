@@ -383,6 +383,14 @@ pub struct SteadyBench {
     pub newton: crate::search::Stats,
     /// Spectral radius of the periodic cases' monodromies.
     pub spectral_radius: crate::search::Stats,
+    /// Periodic cases whose refinement met the scene's tolerance
+    /// ([`SteadyCase::within_tolerance`](crate::evaluate::steady::SteadyCase::within_tolerance)).
+    pub within_tolerance: usize,
+    /// Periodic cases whose refinement did not.
+    pub beyond_tolerance: usize,
+    /// The median of those cases' error estimates over their gains (the
+    /// first output's at the first frequency).
+    pub beyond_relative_error: Option<f64>,
     /// Seconds per evaluation, each timed on its own thread.
     pub seconds: crate::search::Stats,
     /// Seconds per evaluation of the genomes whose cases are all periodic.
@@ -438,6 +446,7 @@ fn steady_one(name: &str, count: usize, seed: u64) -> Result<SteadyBench, Error>
     let mut cases = std::collections::BTreeMap::new();
     let (mut periods, mut periods_periodic, mut newton, mut rho) = (vec![], vec![], vec![], vec![]);
     let (mut secs, mut secs_periodic, mut failures, mut all_periodic) = (vec![], vec![], 0, 0);
+    let (mut within, mut beyond) = (0, Vec::new());
     for (r, s) in runs {
         let Ok(e) = r else {
             failures += 1;
@@ -450,7 +459,17 @@ fn steady_one(name: &str, count: usize, seed: u64) -> Result<SteadyBench, Error>
             all_periodic += 1;
             secs_periodic.push(s);
         }
-        for c in st.values() {
+        for (label, c) in &st {
+            match c.within_tolerance {
+                Some(true) => within += 1,
+                Some(false) => {
+                    let gain = crate::scene::Case::from_label(label).and_then(|k| e.gains.get(k));
+                    if let (Some(g), Some(err)) = (gain, c.error) {
+                        beyond.push(err / g.abs());
+                    }
+                }
+                None => {}
+            }
             *cases.entry(c.status.clone()).or_insert(0) += 1;
             periods.push(c.periods as f64);
             newton.push(c.newton as f64);
@@ -471,6 +490,9 @@ fn steady_one(name: &str, count: usize, seed: u64) -> Result<SteadyBench, Error>
         periods_periodic: Stats::of(&periods_periodic),
         newton: Stats::of(&newton),
         spectral_radius: Stats::of(&rho),
+        within_tolerance: within,
+        beyond_tolerance: beyond.len(),
+        beyond_relative_error: (!beyond.is_empty()).then(|| Stats::of(&beyond).median),
         ratio: sa.mean / pa.mean,
         ratio_all_periodic: sp.mean / pa.mean,
         seconds: sa,
@@ -506,8 +528,8 @@ pub struct ScalingRow {
     pub us_per_step: f64,
     /// Nanoseconds per step and disk.
     pub ns_per_step_per_disk: f64,
-    /// Milliseconds of one solve of the modes (dense symmetric
-    /// eigensolver), when asked for.
+    /// Milliseconds of one solve of the modes' frequencies (the band
+    /// solver, `physics::band`), when asked for.
     pub modes_ms: Option<f64>,
     /// Peak resident memory while the lattice was evaluated (MiB), where
     /// the platform reports it.
