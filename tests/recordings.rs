@@ -332,6 +332,25 @@ fn a_recording_with_a_bias_disk_or_three_inputs_analyses_to_every_cases_gain() {
             assert!((a.gains[c] - g).abs() <= 1e-12 * g.abs(), "{name} {c:?}: {} vs live {g}", a.gains[c]);
         }
         assert_eq!(a.fitness.value.to_bits(), live.fitness.value.to_bits(), "{name}");
+        // rescore's CSV has a column per recorded case, in canonical order.
+        let top = if name == "bias" { "G00" } else { "G111" };
+        let out = Command::new(env!("CARGO_BIN_EXE_grainlogic"))
+            .args(["rescore", "--fitness", top, "--format", "csv"])
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8(out.stdout).unwrap();
+        let lines: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
+        // Canonical order: the keys' sorted order reversed (G11, G10, G01, G00).
+        let mut want: Vec<(Case, f64)> = live.gains.iter().collect();
+        want.reverse();
+        let keys: Vec<&str> = want.iter().map(|(c, _)| c.gain_key()).collect();
+        assert_eq!(lines[0][3..3 + cases], keys[..], "{name}: {text}");
+        for (k, &(_, g)) in want.iter().enumerate() {
+            let v: f64 = lines[1][3 + k].parse().unwrap();
+            assert!((v - g).abs() <= 1e-12 * g.abs(), "{name} {}: {v} vs {g}", keys[k]);
+        }
     }
 }
 

@@ -149,20 +149,35 @@ pub fn evaluation_named(e: &Evaluation, names: &[String]) -> String {
     s
 }
 
-/// `rescore --format csv`: a header line, then one line per ranked recording.
+/// `rescore --format csv`: a header line, then one line per ranked
+/// recording. The gain columns are the cases the recordings hold, in
+/// canonical order (G11, G10, G01 for the paper's ports; G00 too with a
+/// bias port; G111 .. G000 with three inputs); a recording without a case
+/// leaves its field empty.
 pub fn rescore_csv(rows: &[Scored]) -> String {
-    let mut s = String::from("rank,value,recorded_fitness,G11,G10,G01,genome,scene,file\n");
+    let mut inputs: Vec<usize> = rows.iter().map(|r| r.gains.inputs()).filter(|&n| n > 0).collect();
+    inputs.sort_unstable();
+    inputs.dedup();
+    let mut cases: Vec<Case> = inputs
+        .iter()
+        .flat_map(|&n| (0..1usize << n).rev().filter_map(move |b| Case::of(n, b)))
+        .filter(|&c| rows.iter().any(|r| r.gains.get(c).is_some()))
+        .collect();
+    if cases.is_empty() {
+        cases = Case::ALL.to_vec();
+    }
+    let keys: Vec<&str> = cases.iter().map(|c| c.gain_key()).collect();
+    let mut s = format!("rank,value,recorded_fitness,{},genome,scene,file\n", keys.join(","));
     for r in rows {
-        let g = |c: Case| r.gains.get(c).map(|v| v.to_string()).unwrap_or_default();
+        let gains: Vec<String> =
+            cases.iter().map(|&c| r.gains.get(c).map(|v| v.to_string()).unwrap_or_default()).collect();
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{}",
             r.rank,
             r.value,
             r.recorded_fitness,
-            g(Case::C11),
-            g(Case::C10),
-            g(Case::C01),
+            gains.join(","),
             r.genome,
             csv_field(&r.scene),
             csv_field(&r.file)
