@@ -347,9 +347,11 @@ fn nsga2_is_identical_on_one_and_two_threads_resumes_exactly_and_logs_its_fronts
     let base = Scratch::absent("nsga2-scene");
     let scene = pareto_scene(&base);
     let (a, b, c) = (Scratch::absent("nsga2-t1"), Scratch::absent("nsga2-t2"), Scratch::absent("nsga2-stopped"));
+    let mut printed = String::new();
     for (dir, threads) in [(&a, "1"), (&b, "2")] {
         let st = Command::new(bin()).args(nsga2_args(&scene, dir)).env("RAYON_NUM_THREADS", threads).output().unwrap();
         assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+        printed = String::from_utf8_lossy(&st.stdout).into_owned();
     }
     let mut stopped = nsga2_args(&scene, &c);
     stopped.extend(["--stop-after".to_string(), "4".to_string()]);
@@ -382,6 +384,10 @@ fn nsga2_is_identical_on_one_and_two_threads_resumes_exactly_and_logs_its_fronts
     assert_eq!(summary["algorithm"], "nsga2");
     assert_eq!(summary["objectives"], serde_json::json!(["and-ness", "G11"]));
     assert!(!summary["replicates"][0]["front"].as_array().unwrap().is_empty());
+    // The best design is printed with its objectives, as the summary holds them.
+    let o: Vec<f64> = summary["best"]["objectives"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let line = format!("  objectives: and-ness = {:.6}, G11 = {:.6}", o[0], o[1]);
+    assert!(printed.lines().any(|l| l == line), "{line:?} not in\n{printed}");
     // A checkpoint of one algorithm is not resumed by the other.
     let mut afpo = evolve_args(&c);
     afpo[2] = scene.clone();

@@ -228,7 +228,8 @@ pub fn random_search(summary: &RandomSummary, out: &Path) -> String {
 }
 
 /// An evolution's outcome: each replicate's best, the best design with its
-/// gains, and where its files are.
+/// objectives (in a multi-objective search) and gains, and where its files
+/// are.
 pub fn evolution(summary: &EvolveSummary, out: &Path) -> String {
     let mut t = String::new();
     for r in &summary.replicates {
@@ -252,6 +253,11 @@ pub fn evolution(summary: &EvolveSummary, out: &Path) -> String {
     let b = &summary.best;
     let _ = writeln!(t, "best design {}", b.genome);
     let _ = writeln!(t, "  {} = {:.6}", summary.fitness, b.fitness);
+    if b.objectives.len() == summary.objectives.len() && !b.objectives.is_empty() {
+        let v: Vec<String> =
+            summary.objectives.iter().zip(&b.objectives).map(|(n, v)| format!("{n} = {v:.6}")).collect();
+        let _ = writeln!(t, "  objectives: {}", v.join(", "));
+    }
     for (c, g) in b.gains.iter() {
         let _ = writeln!(t, "  {} = {g:.6}", c.gain_key());
     }
