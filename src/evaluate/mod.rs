@@ -322,6 +322,7 @@ impl Evaluator {
                 // The steady response over whole periods at the first
                 // solve's step (`dt`).
                 t.output.extend(st.outputs);
+                t.more_outputs.extend(st.more_outputs);
             }
         } else if !cases.is_empty() {
             let mut last = None;

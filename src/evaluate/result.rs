@@ -167,8 +167,7 @@ pub struct Evaluation {
 pub struct Traces {
     /// Output coordinate per step, by case.
     pub output: BTreeMap<Case, Vec<f64>>,
-    /// The further outputs' coordinates per step, by case (not kept in
-    /// steady state).
+    /// The further outputs' coordinates per step, by case.
     pub more_outputs: BTreeMap<Case, Vec<Vec<f64>>>,
     /// Modes, when computed.
     pub modes: Option<Modes>,
@@ -189,8 +188,20 @@ impl Evaluation {
     /// [`Evaluation::spectrum`] with one output): what the output signal
     /// that traces, plots and the viewer show gives.
     pub fn first_output_spectrum(&self) -> Vec<crate::evaluate::gains::AtFrequency> {
+        self.output_spectrum(0)
+    }
+
+    /// The readings of output `k` (0: the first) at each frequency; empty
+    /// if the scene has no such output.
+    pub fn output_spectrum(&self, k: usize) -> Vec<crate::evaluate::gains::AtFrequency> {
         let all = self.spectrum();
-        let first = all.first().and_then(|a| a.output);
-        all.into_iter().filter(|a| a.output == first).collect()
+        let mut outputs: Vec<Option<usize>> = Vec::new();
+        for a in &all {
+            if !outputs.contains(&a.output) {
+                outputs.push(a.output);
+            }
+        }
+        let Some(&want) = outputs.get(k) else { return Vec::new() };
+        all.into_iter().filter(|a| a.output == want).collect()
     }
 }

@@ -99,6 +99,9 @@ pub struct Steady {
     /// over [`TRACE_PERIODS`] periods, a subharmonic one over as many of
     /// its own, an aperiodic case's last [`SPREAD_PERIODS`].
     pub outputs: Vec<(Case, Vec<f64>)>,
+    /// The same for the further outputs, in the order of
+    /// `ports.more_outputs` (empty with one output).
+    pub more_outputs: Vec<(Case, Vec<Vec<f64>>)>,
 }
 
 /// Drive periods of a periodic response kept as its trace.
@@ -126,6 +129,7 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
         steps_per_period: n,
         dt: 2.0 * std::f64::consts::PI / base / n as f64,
         outputs: Vec::new(),
+        more_outputs: Vec::new(),
     };
     let tolerance = scene.integration.tolerance;
     let amps: Vec<crate::physics::dynamics::Amplitudes> =
@@ -186,9 +190,15 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
         let at = |steps| problem(p.amps, steps);
         let Outcome { gains: g, mut info, steps, signal } = one_case(p, &at, n, &read, tolerance, w)?;
         let repeats = if info.status == "aperiodic" { 1 } else { TRACE_PERIODS.div_ceil(info.order.max(1)) };
-        // The first output's, for the traces.
-        let first: Vec<f64> = signal.iter().step_by(read.outputs).copied().collect();
-        out.outputs.push((case, first.repeat(repeats)));
+        // Each output's, for the traces (the samples interleave them).
+        let output = |j: usize| -> Vec<f64> {
+            let one: Vec<f64> = signal.iter().skip(j).step_by(read.outputs).copied().collect();
+            one.repeat(repeats)
+        };
+        out.outputs.push((case, output(0)));
+        if read.outputs > 1 {
+            out.more_outputs.push((case, (1..read.outputs).map(output).collect()));
+        }
         out.steps += steps;
         for (a, v) in out.spectrum.iter_mut().zip(&g) {
             a.gains.insert(case, *v);

@@ -451,9 +451,24 @@ fn drive_label(drive: &[f64]) -> String {
     format!("drive omega = {}", list.join(", "))
 }
 
-/// The output's response for each input case: its displacement in time
-/// (top) and its magnitude spectrum with the drive frequency marked (bottom).
-pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
+/// Output `k`'s response (0: the first output; then `more_outputs` in
+/// order) for each input case: its displacement in time (top) and its
+/// magnitude spectrum with the drive frequency marked (bottom).
+pub fn response(d: &DesignFile, title: &str, k: usize) -> Result<String, Error> {
+    let disk = if k == 0 { Some(d.output) } else { d.more_outputs.get(k - 1).copied() };
+    let signals: Option<std::collections::BTreeMap<&String, &Vec<f64>>> = match k {
+        0 => Some(d.output_signal.iter().collect()),
+        _ => d.more_output_signals.iter().map(|(c, v)| v.get(k - 1).map(|s| (c, s))).collect(),
+    };
+    let (Some(disk), Some(signals)) = (disk, signals.filter(|s| !s.is_empty())) else {
+        return Err(Error::Invalid(format!("the design file holds no signal of its output {k} (counting from 0)")));
+    };
+    let y_desc = if d.more_outputs.is_empty() {
+        "output x displacement".to_string()
+    } else {
+        format!("output (disk {disk}) x displacement")
+    };
+    let spectrum = d.evaluation.output_spectrum(k);
     let mut svg = String::new();
     {
         let root = Svg::with_string(&mut svg, (900, 800)).into_drawing_area();
@@ -461,10 +476,10 @@ pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
         let root = root.titled(title, ("sans-serif", 22)).map_err(draw_err("response"))?;
         let (top, bottom) = root.split_vertically(380);
         let dt = d.evaluation.dt;
-        let base = d.evaluation.relaxed.x[d.output];
+        let base = d.evaluation.relaxed.x.get(disk).copied().unwrap_or(0.0);
         let palette = PALETTE;
         let series: Vec<(&String, Vec<f64>)> =
-            d.output_signal.iter().map(|(k, v)| (k, v.iter().map(|x| x - base).collect::<Vec<f64>>())).collect();
+            signals.iter().map(|(k, v)| (*k, v.iter().map(|x| x - base).collect::<Vec<f64>>())).collect();
         let steps = series.iter().map(|(_, v)| v.len()).max().unwrap_or(1);
         let (lo, hi) = range(series.iter().flat_map(|(_, v)| v.iter().copied()));
         let mut chart = ChartBuilder::on(&top)
@@ -473,7 +488,7 @@ pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
             .y_label_area_size(70)
             .build_cartesian_2d(0.0..steps as f64 * dt, lo..hi)
             .map_err(draw_err("response"))?;
-        chart.configure_mesh().x_desc("time").y_desc("output x displacement").draw().map_err(draw_err("response"))?;
+        chart.configure_mesh().x_desc("time").y_desc(y_desc).draw().map_err(draw_err("response"))?;
         for (k, (label, v)) in series.iter().enumerate() {
             let c = palette[k % palette.len()];
             let stride = (v.len() / 2000).max(1);
@@ -481,9 +496,7 @@ pub fn response(d: &DesignFile, title: &str) -> Result<String, Error> {
                 .draw_series(LineSeries::new(v.iter().enumerate().step_by(stride).map(|(n, x)| (n as f64 * dt, *x)), c))
                 .map_err(draw_err("response"))?
                 .label({
-                    let at: Vec<String> = d
-                        .evaluation
-                        .first_output_spectrum()
+                    let at: Vec<String> = spectrum
                         .iter()
                         .map(|a| gain_text(Case::from_label(label).and_then(|c| a.gains.get(c)).unwrap_or(0.0)))
                         .collect();

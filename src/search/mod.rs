@@ -1223,6 +1223,11 @@ pub struct DesignFile {
     pub more_outputs: Vec<usize>,
     /// Output coordinate per step, by case label.
     pub output_signal: BTreeMap<String, Vec<f64>>,
+    /// The further outputs' coordinates per step, by case label, in the
+    /// order of `more_outputs` (absent with one output, and in files
+    /// written before several outputs were drawn).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub more_output_signals: BTreeMap<String, Vec<Vec<f64>>>,
     /// Contrast of the material ("mass" or "stiffness").
     pub contrast: String,
 }
@@ -1246,6 +1251,7 @@ pub fn write_best_design(ev: &Evaluator, genome: &str, path: &Path) -> Result<De
         output: scene.ports.output,
         more_outputs: scene.ports.more_outputs.clone(),
         output_signal: traces.output.into_iter().map(|(c, v)| (c.label().to_string(), v)).collect(),
+        more_output_signals: traces.more_outputs.into_iter().map(|(c, v)| (c.label().to_string(), v)).collect(),
         contrast: scene.material.contrast.name(),
     };
     io::write_json(path, &d)?;

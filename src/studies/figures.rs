@@ -118,10 +118,7 @@ fn evolution_figures(dir: &Path, s: &EvolveSummary) -> Result<Vec<PathBuf>, Erro
         plot::save(&rdir, "packing", &plot::packing(&d, &format!("{name}: {}", short_genome(&d.evaluation.genome)))?)?;
         plot::save(&rdir, "spectrum", &plot::spectrum(&d, &format!("{name}: vibrational spectrum"))?)?;
         written.extend(["packing.svg", "packing.png", "spectrum.svg", "spectrum.png"].map(|f| rdir.join(f)));
-        if !d.output_signal.is_empty() {
-            plot::save(&rdir, "response", &plot::response(&d, &format!("{name}: output response"))?)?;
-            written.extend(["response.svg", "response.png"].map(|f| rdir.join(f)));
-        }
+        written.extend(responses(&d, &rdir, &name)?);
     }
     Ok(written)
 }
@@ -164,9 +161,30 @@ pub fn design(ev: &crate::Evaluator, genome: &str, dir: &Path) -> Result<Vec<Pat
     plot::save(dir, "spectrum", &plot::spectrum(&d, &format!("{name}: vibrational spectrum"))?)?;
     let mut written = vec![dir.join("design.json")];
     written.extend(["packing.svg", "packing.png", "spectrum.svg", "spectrum.png"].map(|f| dir.join(f)));
-    if !d.output_signal.is_empty() {
-        plot::save(dir, "response", &plot::response(&d, &format!("{name}: output response"))?)?;
-        written.extend(["response.svg", "response.png"].map(|f| dir.join(f)));
+    written.extend(responses(&d, dir, &name)?);
+    Ok(written)
+}
+
+/// A design's response figures in `dir`: `response` for its first output,
+/// `response-DISK` for each further one; none without signals.
+fn responses(d: &DesignFile, dir: &Path, name: &str) -> Result<Vec<PathBuf>, Error> {
+    let mut written = Vec::new();
+    if d.output_signal.is_empty() {
+        return Ok(written);
+    }
+    for k in 0..=d.more_outputs.len() {
+        if k > 0 && d.more_output_signals.is_empty() {
+            break;
+        }
+        let (file, title) = match k {
+            0 => ("response".to_string(), format!("{name}: output response")),
+            _ => {
+                let disk = d.more_outputs[k - 1];
+                (format!("response-{disk}"), format!("{name}: response of output {disk}"))
+            }
+        };
+        plot::save(dir, &file, &plot::response(d, &title, k)?)?;
+        written.extend(["svg", "png"].map(|e| dir.join(format!("{file}.{e}"))));
     }
     Ok(written)
 }
