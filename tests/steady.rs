@@ -374,3 +374,41 @@ fn a_periodic_case_says_whether_its_refinement_met_the_tolerance() {
         }
     }
 }
+
+#[test]
+fn a_two_output_design_keeps_and_draws_every_outputs_trace() {
+    // The half adder: its traces hold each output's orbit, each reading its
+    // own gain, and `--plot` draws a response figure per output.
+    let genome = "101010100000000011101111011000";
+    let loaded_scene = Scene::load("half-adder-mass-steady").unwrap();
+    let scene = loaded_scene.scene.clone();
+    assert_eq!(scene.ports.outputs(), vec![27, 25]);
+    let ev = Evaluator::new(loaded_scene);
+    let dir = std::env::temp_dir().join(format!("grainlogic-two-output-plot-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let written = grainlogic::studies::figures::design(&ev, genome, &dir).unwrap();
+    for f in ["response.svg", "response.png", "response-25.svg", "response-25.png"] {
+        assert!(written.contains(&dir.join(f)) && dir.join(f).exists(), "{f} in {written:?}");
+    }
+    let d: grainlogic::search::DesignFile =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("design.json")).unwrap()).unwrap();
+    let periods = grainlogic::evaluate::steady::TRACE_PERIODS;
+    let at_25 = d.evaluation.output_spectrum(1);
+    assert_eq!(at_25.len(), 1);
+    assert_eq!(at_25[0].output, Some(25));
+    for (label, first) in &d.output_signal {
+        let case = Case::from_label(label).unwrap();
+        let more = &d.more_output_signals[label];
+        assert_eq!(more.len(), 1, "{label}");
+        assert_eq!(more[0].len(), first.len(), "{label}");
+        let driven = scene.ports.amplitudes(case, scene.drive.amplitude).iter().sum::<f64>();
+        for (signal, want) in
+            [(first, d.evaluation.gains.get(case).unwrap()), (&more[0], at_25[0].gains.get(case).unwrap())]
+        {
+            let read = grainlogic::physics::shooting::amplitude_at_drive(signal, periods) / driven;
+            assert!(((read - want) / want).abs() < 1e-4, "{label}: trace reads {read}, gain {want}");
+        }
+    }
+    assert!(grainlogic::output::plot::response(&d, "x", 2).is_err(), "no third output");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1172,7 +1172,7 @@ impl Default for Search {
 }
 
 /// The presets embedded in the binary: (name, TOML).
-pub const PRESETS: [(&str, &str); 13] = [
+pub const PRESETS: [(&str, &str); 14] = [
     ("and-mass", include_str!("presets/and-mass.toml")),
     ("and-stiffness", include_str!("presets/and-stiffness.toml")),
     ("xor-mass", include_str!("presets/xor-mass.toml")),
@@ -1186,6 +1186,7 @@ pub const PRESETS: [(&str, &str); 13] = [
     ("and-xor-mass-steady", include_str!("presets/and-xor-mass-steady.toml")),
     ("nand-nand-mass-steady", include_str!("presets/nand-nand-mass-steady.toml")),
     ("and-mass-steady-10x12", include_str!("presets/and-mass-steady-10x12.toml")),
+    ("half-adder-mass-steady", include_str!("presets/half-adder-mass-steady.toml")),
 ];
 
 /// The largest scene file read (a scene is a few kilobytes).
