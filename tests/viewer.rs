@@ -30,6 +30,19 @@ fn grainlogic(args: &[&str]) -> std::process::Output {
     out
 }
 
+/// `rerun rrd compare --unordered`: the live run logs its frames while it
+/// simulates, the replay after reading them, so the same data in another
+/// order.
+fn same_data(rerun: &str, live: &std::path::Path, replay: &std::path::Path) {
+    let out = Command::new(rerun).args(["rrd", "compare", "--unordered"]).arg(live).arg(replay).output().unwrap();
+    assert!(
+        out.status.success(),
+        "live and replay differ: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// Rows of `entity`'s chunks holding `component`, from `rerun rrd print --verbose`.
 fn rows(text: &str, entity: &str, component: &str) -> usize {
     let column = format!("{entity}@{component}");
@@ -175,13 +188,7 @@ fn saved_rrd_files_verify_and_replays_match_live_runs() {
     assert_eq!(rows(&text, "/case/10/signals", "Scalars:scalars"), 10_000);
     // The live run logs its frames while it simulates, the replay after
     // reading them: the same data, in another order.
-    let out = Command::new(&rerun).args(["rrd", "compare", "--unordered"]).arg(&live).arg(&replay).output().unwrap();
-    assert!(
-        out.status.success(),
-        "live and replay differ: {}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    same_data(&rerun, &live, &replay);
 }
 
 #[test]
@@ -243,4 +250,27 @@ fn bad_magnifications_fail_clearly() {
             assert!(!std::path::Path::new("x.rrd").exists());
         }
     }
+}
+
+#[test]
+fn every_output_is_a_series_of_the_signals_live_and_replayed() {
+    let Some(rerun) = rerun_cli() else { return };
+    let d = Scratch::new("viewer-two-outputs");
+    let scene = d.join("two.toml");
+    let s = grainlogic::Scene::load("and-mass").unwrap().scene;
+    let text = s.to_toml().replace("output = 27", "output = [27, 25]");
+    assert!(text.contains("output = [27, 25]"));
+    std::fs::write(&scene, text).unwrap();
+    let (live, mcap, replay) = (d.join("live.rrd"), d.join("run.mcap"), d.join("replay.rrd"));
+    let save = |p: &PathBuf| format!("save:{}", p.display());
+    let sc = scene.to_str().unwrap();
+    grainlogic(&["evaluate", "--scene", sc, "--rerun", &save(&live)]);
+    grainlogic(&["evaluate", "--scene", sc, "--record", mcap.to_str().unwrap()]);
+    grainlogic(&["replay", mcap.to_str().unwrap(), "--rerun", &save(&replay)]);
+    for f in [&live, &replay] {
+        let out = Command::new(&rerun).args(["rrd", "print", "-vvv"]).arg(f).output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("[input A (2), input B (4), output (27), output (25)]"), "{}: series names", f.display());
+    }
+    same_data(&rerun, &live, &replay);
 }

@@ -19,6 +19,8 @@ pub const INPUT: [Rgba; 2] = [[220, 30, 30, 255], [230, 140, 30, 255]];
 pub const BIAS: Rgba = [150, 60, 200, 255];
 /// Colour of the output's mark and plot.
 pub const OUTPUT: Rgba = [0, 170, 0, 255];
+/// Colours of the further outputs' plots (greens apart from the first's).
+pub const MORE_OUTPUTS: [Rgba; 3] = [[0, 110, 90, 255], [120, 190, 40, 255], [0, 90, 30, 255]];
 /// Colour of axes drawn in 2D views.
 pub const INK: Rgba = [200, 200, 200, 255];
 /// Colour of text drawn in 2D views (on the viewer's light label boxes).

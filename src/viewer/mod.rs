@@ -113,12 +113,15 @@ pub struct Block {
     pub drive: Vec<Vec<f64>>,
     /// The output's displacement along the drive, per frame.
     pub output: Vec<f64>,
+    /// The further outputs' displacements, per frame (in the order of
+    /// `ports.more_outputs`).
+    pub more_outputs: Vec<Vec<f64>>,
 }
 
 impl Block {
     fn clear(&mut self) {
         self.frames.clear();
-        for d in &mut self.drive {
+        for d in self.drive.iter_mut().chain(&mut self.more_outputs) {
             d.clear();
         }
         self.output.clear();
@@ -138,6 +141,8 @@ pub struct CaseView {
     pub drive: Vec<Vec<f64>>,
     /// The output's displacement along the drive, per drawn sample.
     pub output: Vec<f64>,
+    /// The further outputs' displacements, per drawn sample.
+    pub more_outputs: Vec<Vec<f64>>,
     /// Magnitude spectrum of the output's second half, from every sample: (omega, |X|).
     pub spectrum: (Vec<f64>, Vec<f64>),
     /// The gain of this case.
@@ -224,6 +229,7 @@ impl CaseView {
                     frames: f.range(a, b),
                     drive: self.drive.iter().map(|d| d[a..b].to_vec()).collect(),
                     output: self.output[a..b].to_vec(),
+                    more_outputs: self.more_outputs.iter().map(|d| d[a..b].to_vec()).collect(),
                 }
             })
             .collect()
@@ -406,10 +412,27 @@ impl EvaluationView {
                 .iter()
                 .map(|a| Case::from_label(&label).and_then(|c| a.gains.get(c)).unwrap_or(0.0))
                 .collect();
+            let more_outputs: Vec<Vec<f64>> = p
+                .more_outputs
+                .iter()
+                .zip(rec.more_outputs.get(&label).map(Vec::as_slice).unwrap_or_default())
+                .map(|(&o, s)| thin(&s.iter().map(|v| v - rest(o as usize)).collect::<Vec<f64>>()))
+                .collect();
             let (drive, output) = (drive.iter().map(|d| thin(d)).collect(), thin(&output));
             cases.insert(
                 label,
-                CaseView { steps, times, frames, spectrum, drive, output, gain, gains, ..Default::default() },
+                CaseView {
+                    steps,
+                    times,
+                    frames,
+                    spectrum,
+                    drive,
+                    output,
+                    more_outputs,
+                    gain,
+                    gains,
+                    ..Default::default()
+                },
             );
         }
         let bits = scene.genome.split(':').next().unwrap_or_default().bytes().map(|b| b - b'0').collect();
@@ -561,6 +584,7 @@ impl crate::physics::dynamics::Observer for LiveLogger<'_> {
         let block = Block {
             frames: Track::new(n),
             drive: vec![Vec::with_capacity(BLOCK_FRAMES); info.driven.len()],
+            more_outputs: vec![Vec::with_capacity(BLOCK_FRAMES); info.more_outputs.len()],
             ..Block::default()
         };
         self.blocks = vec![block; info.labels.len()];
@@ -588,6 +612,9 @@ impl crate::physics::dynamics::Observer for LiveLogger<'_> {
             d.push(along[i] - rest[i]);
         }
         b.output.push(along[info.output] - rest[info.output]);
+        for (d, &o) in b.more_outputs.iter_mut().zip(&info.more_outputs) {
+            d.push(along[o] - rest[o]);
+        }
         if b.frames.len() == BLOCK_FRAMES {
             self.flush(lane);
         }

@@ -5,7 +5,7 @@
 //! its own coordinates (y up) under an entity whose transform flips y, so
 //! that row 0 is at the bottom and hovering reads the true coordinates.
 
-use super::draw::{self, Plot, Rgba, Sketch, BIAS, HEAVY, INK, INPUT, LIGHT, OUTPUT};
+use super::draw::{self, Plot, Rgba, Sketch, BIAS, HEAVY, INK, INPUT, LIGHT, MORE_OUTPUTS, OUTPUT};
 use super::layout::{self, Kind, Panel};
 use super::*;
 use rerun::blueprint as bp;
@@ -331,9 +331,14 @@ impl Viewer {
                 .map(|(k, i)| format!("input {} ({i})", (b'A' + k as u8) as char))
                 .chain(v.bias.iter().map(|i| format!("bias ({i})")))
                 .chain([format!("output ({})", v.output)])
+                .chain(v.more_outputs.iter().map(|o| format!("output ({o})")))
                 .collect();
-            let series_colours: Vec<Rgba> =
-                (0..v.inputs.len()).map(|k| INPUT[k % 2]).chain(v.bias.iter().map(|_| BIAS)).chain([OUTPUT]).collect();
+            let series_colours: Vec<Rgba> = (0..v.inputs.len())
+                .map(|k| INPUT[k % 2])
+                .chain(v.bias.iter().map(|_| BIAS))
+                .chain([OUTPUT])
+                .chain(v.more_outputs.iter().enumerate().map(|(k, _)| MORE_OUTPUTS[k % MORE_OUTPUTS.len()]))
+                .collect();
             self.static_(
                 format!("{base}/signals"),
                 &rerun::SeriesLines::new().with_names(names).with_colors(series_colours),
@@ -365,10 +370,13 @@ impl Viewer {
             .columns(std::iter::repeat_n(ports.len(), f.len()))
             .map_err(rr_err)?;
         self.rec.send_columns(format!("{base}/packing/ports"), [time(), step()], cols).map_err(rr_err)?;
-        // The inputs' drives and the output, as the series of one plot.
-        let k = b.drive.len() + 1;
-        let values: Vec<f64> =
-            (0..f.len()).flat_map(|j| b.drive.iter().map(move |d| d[j]).chain([b.output[j]])).collect();
+        // The inputs' drives and the outputs, as the series of one plot.
+        let k = b.drive.len() + 1 + b.more_outputs.len();
+        let values: Vec<f64> = (0..f.len())
+            .flat_map(|j| {
+                b.drive.iter().map(move |d| d[j]).chain([b.output[j]]).chain(b.more_outputs.iter().map(move |d| d[j]))
+            })
+            .collect();
         let cols = rerun::Scalars::new(values).columns(std::iter::repeat_n(k, f.len())).map_err(rr_err)?;
         self.rec.send_columns(format!("{base}/signals"), [time(), step()], cols).map_err(rr_err)
     }
