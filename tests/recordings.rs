@@ -332,6 +332,14 @@ fn a_recording_with_a_bias_disk_or_three_inputs_analyses_to_every_cases_gain() {
             assert!((a.gains[c] - g).abs() <= 1e-12 * g.abs(), "{name} {c:?}: {} vs live {g}", a.gains[c]);
         }
         assert_eq!(a.fitness.value.to_bits(), live.fitness.value.to_bits(), "{name}");
+        // The scene's objectives, recomputed from the recorded signals.
+        assert_eq!(a.objectives.len(), live.objectives.len(), "{name}: {:?}", a.objective_error);
+        for (x, y) in a.objectives.iter().zip(&live.objectives) {
+            assert!((x - y).abs() <= 1e-12 * y.abs(), "{name}: objective {x} vs live {y}");
+        }
+        if name == "bias" {
+            assert_eq!(a.objectives.len(), 2, "nand@7 and G00");
+        }
         // rescore's CSV has a column per recorded case, in canonical order.
         let top = if name == "bias" { "G00" } else { "G111" };
         let out = Command::new(env!("CARGO_BIN_EXE_grainlogic"))

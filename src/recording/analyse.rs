@@ -288,6 +288,26 @@ fn check_packing(rec: &Recording, p: &proto::Packing) -> Result<(), Error> {
     Ok(())
 }
 
+/// The recorded scene's `fitness.objectives`, as it writes them and parsed
+/// (none if it lists none, or if its scene no longer reads).
+fn recorded_objectives(rec: &Recording) -> Vec<(String, crate::scene::objective::Objective)> {
+    let Some(scene) = rec.scene.as_ref() else { return Vec::new() };
+    let Ok(s) = crate::scene::Scene::from_toml(&scene.toml, &rec.path.display().to_string()) else {
+        return Vec::new();
+    };
+    let set = s.ports.case_set();
+    s.fitness
+        .objectives
+        .iter()
+        .filter_map(|t| crate::scene::objective::Objective::parse(t, set).ok().map(|o| (t.clone(), o)))
+        .collect()
+}
+
+/// The names of the objectives [`analyse`] computes, in order.
+pub fn objective_names(rec: &Recording) -> Vec<String> {
+    recorded_objectives(rec).into_iter().map(|(t, _)| t).collect()
+}
+
 /// Recompute an evaluation from a recording: the same JSON keys as
 /// `evaluate`, with `work` all zero (nothing was simulated).
 pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Error> {
@@ -336,6 +356,18 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
     })?;
     let value = fitness::value(kind, &gains, gap)
         .map_err(|err| Error::Invalid(format!("{}: {} of the recording: {err}", rec.path.display(), kind.name())))?;
+    // The recorded scene's objectives, from the recomputed gains.
+    let (mut objectives, mut objective_error) = (Vec::new(), None);
+    for (_, o) in recorded_objectives(rec) {
+        match o.value(&spectrum, gap, None) {
+            Ok(v) => objectives.push(v),
+            Err(err) => {
+                objectives.clear();
+                objective_error = Some(err.to_string());
+                break;
+            }
+        }
+    }
     let live: Option<Evaluation> = serde_json::from_str(&e.result_json).ok();
     let p = rec.packing.as_ref().expect("checked by Signals::of");
     Ok(Evaluation {
@@ -347,8 +379,8 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
         gains,
         frequencies: if spectrum.len() > 1 { spectrum } else { Vec::new() },
         fitness: FitnessValue { name: e.fitness_name.clone(), value },
-        objectives: Vec::new(),
-        objective_error: None,
+        objectives,
+        objective_error,
         band_gap: gap,
         eigenfrequencies: rec.modes.as_ref().map(|m| m.frequencies.clone()),
         relaxed: Positions { x: p.x.clone(), y: p.y.clone() },

@@ -34,7 +34,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
         match a.format {
             Format::Text => {
                 println!("== {}", f.display());
-                print!("{}", text::evaluation(&e));
+                print!("{}", text::evaluation_named(&e, &analyse::objective_names(&rec)));
             }
             Format::Json => out.push(e),
         }
