@@ -190,11 +190,8 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
         let at = |steps| problem(p.amps, steps);
         let Outcome { gains: g, mut info, steps, signal } = one_case(p, &at, n, &read, tolerance, w)?;
         let repeats = if info.status == "aperiodic" { 1 } else { TRACE_PERIODS.div_ceil(info.order.max(1)) };
-        // Each output's, for the traces (the samples interleave them).
-        let output = |j: usize| -> Vec<f64> {
-            let one: Vec<f64> = signal.iter().skip(j).step_by(read.outputs).copied().collect();
-            one.repeat(repeats)
-        };
+        // Each output's, for the traces.
+        let output = |j: usize| output_of(&signal, read.outputs, j).repeat(repeats);
         out.outputs.push((case, output(0)));
         if read.outputs > 1 {
             out.more_outputs.push((case, (1..read.outputs).map(output).collect()));
@@ -254,13 +251,19 @@ impl Reading {
     fn gains(&self, signal: &[f64], periods: usize) -> Vec<f64> {
         let mut g = Vec::with_capacity(self.outputs * self.harmonics.len());
         for j in 0..self.outputs {
-            let one: Vec<f64> = signal.iter().skip(j).step_by(self.outputs).copied().collect();
+            let one = output_of(signal, self.outputs, j);
             g.extend(self.harmonics.iter().zip(&self.weights).map(|(&m, &w)| {
                 gains::gain(shooting::amplitude_at_drive(&one, m * periods), self.driven.iter().map(|a| a * w))
             }));
         }
         g
     }
+}
+
+/// Output `j`'s samples of a signal interleaving `outputs` outputs (as
+/// [`shooting::Orbit::output`]).
+fn output_of(signal: &[f64], outputs: usize, j: usize) -> Vec<f64> {
+    signal.iter().skip(j).step_by(outputs).copied().collect()
 }
 
 /// A case after Newton and the warm-ups: its orbit checked for stability

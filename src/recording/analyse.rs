@@ -295,12 +295,7 @@ fn recorded_objectives(rec: &Recording) -> Vec<(String, crate::scene::objective:
     let Ok(s) = crate::scene::Scene::from_toml(&scene.toml, &rec.path.display().to_string()) else {
         return Vec::new();
     };
-    let set = s.ports.case_set();
-    s.fitness
-        .objectives
-        .iter()
-        .filter_map(|t| crate::scene::objective::Objective::parse(t, set).ok().map(|o| (t.clone(), o)))
-        .collect()
+    s.fitness.named_objectives(s.ports.case_set())
 }
 
 /// The names of the objectives [`analyse`] computes, in order.

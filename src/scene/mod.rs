@@ -1093,7 +1093,16 @@ impl Fitness {
 
     /// The objectives the scene lists (none when it lists none).
     pub fn listed_objectives(&self, set: CaseSet) -> Vec<objective::Objective> {
-        self.objectives.iter().filter_map(|t| objective::Objective::parse(t, set).ok()).collect()
+        self.named_objectives(set).into_iter().map(|(_, o)| o).collect()
+    }
+
+    /// [`Fitness::listed_objectives`], each with its text as the scene
+    /// writes it.
+    pub fn named_objectives(&self, set: CaseSet) -> Vec<(String, objective::Objective)> {
+        self.objectives
+            .iter()
+            .filter_map(|t| objective::Objective::parse(t, set).ok().map(|o| (t.clone(), o)))
+            .collect()
     }
 
     /// Whether the fitness or an objective reads the modes.
