@@ -121,6 +121,10 @@ const POOR_CONTRACTION: f64 = 0.5;
 /// Poor passes after which Newton gives up.
 const POOR_PASSES: usize = 2;
 
+/// A refinement's chord steps go on while each leaves at most this
+/// fraction of the residual.
+const CHORD_CONTRACTION: f64 = 0.7;
+
 /// Residual (scaled) below which the orbit is taken as found.
 pub const RESIDUAL_TOLERANCE: f64 = 1e-10;
 
@@ -734,6 +738,11 @@ pub fn solve(p: &Problem<'_>, start: Option<Vec<f64>>, chord: Option<Chord>) -> 
     let mut norm = model.scaled_norm(&f);
     let mut last_mono = None;
     let mut jac = chord.filter(|c| c.dim == dim);
+    // With a chord from a coarser step (a refinement, started near its
+    // orbit) the chord steps go on while they contract at all well: a
+    // fresh monodromy at a fine step costs as many periods as the state
+    // has entries.
+    let enough = if jac.is_some() { CHORD_CONTRACTION } else { 0.25 };
     let mut fresh = false;
     let mut poor = 0;
     while norm >= tol && newton < MAX_NEWTON {
@@ -785,7 +794,7 @@ pub fn solve(p: &Problem<'_>, start: Option<Vec<f64>>, chord: Option<Chord>) -> 
                 break;
             }
             j.update(&ds, &df);
-            if contraction > 0.25 || lambda < 1.0 {
+            if contraction > enough || lambda < 1.0 {
                 break;
             }
         }
