@@ -61,13 +61,23 @@ fn linear_gains_at(scene: &Scene, genome: &str, w: f64) -> Vec<(Case, f64)> {
         .collect()
 }
 
-/// The small drive of the linear-response check.
-const AMPLITUDE: f64 = 1e-5;
+/// The small drive of the linear-response checks (they also run at half
+/// and twice it). At 1e-5 an output of some 1e-6 would be read through the
+/// rounding of positions of order 1: gains no better than 1e-8 relative
+/// there, whatever the numerics.
+const AMPLITUDE: f64 = 1e-4;
 
-/// The response departs from the linear one as the square of the drive
-/// (the packing's geometric nonlinearity: at A = 1e-5 by 3e-8 relative in
-/// xor-stiffness, at 2e-5 by four times that), so the linear limit is read
-/// from the steady gains at A and 2A, `(4 g(A) - g(2A)) / 3`, and that must
+/// The linear limit of gains at drives a, 2a and 4a. The response departs
+/// from the linear one in even powers of the drive (the packing's geometric
+/// nonlinearity: at 1e-4 by 3e-6 relative in xor-stiffness, four times that
+/// at twice the drive; with three inputs driven, the fourth-power term is
+/// some 6e-8 at 1e-4): Richardson's extrapolation in the drive removes
+/// both, `(64 g(a) - 20 g(2a) + g(4a)) / 45`.
+fn linear_limit(g1: f64, g2: f64, g4: f64) -> f64 {
+    (64.0 * g1 - 20.0 * g2 + g4) / 45.0
+}
+
+/// At small drives the steady gains' linear limit ([`linear_limit`]) must
 /// equal the frequency-domain solution to 1e-8.
 #[test]
 fn at_a_small_drive_the_steady_gains_are_the_linear_response() {
@@ -82,16 +92,16 @@ fn at_a_small_drive_the_steady_gains_are_the_linear_response() {
             s.drive.amplitude = a;
             evaluate(s, genome)
         };
-        let (small, double) = (at(AMPLITUDE), at(2.0 * AMPLITUDE));
+        let runs = [at(0.5 * AMPLITUDE), at(AMPLITUDE), at(2.0 * AMPLITUDE)];
         for (case, want) in linear_gains(&scene, genome) {
-            for e in [&small, &double] {
+            for e in &runs {
                 let info = &e.steady.as_ref().unwrap()[case.label()];
                 assert_eq!(info.status, "periodic", "{preset} {case:?}: {info:?}");
             }
-            let (g1, g2) = (small.gains.get(case).unwrap(), double.gains.get(case).unwrap());
+            let [g1, g2, g4] = [0, 1, 2].map(|k| runs[k].gains.get(case).unwrap());
             let plain = ((g1 - want) / want).abs();
-            assert!(plain < 1e-6, "{preset} {case:?}: steady {g1} against linear {want} ({plain:e})");
-            let limit = (4.0 * g1 - g2) / 3.0;
+            assert!(plain < 1e-5, "{preset} {case:?}: steady {g1} against linear {want} ({plain:e})");
+            let limit = linear_limit(g1, g2, g4);
             let rel = ((limit - want) / want).abs();
             assert!(rel < 1e-8, "{preset} {case:?}: limit {limit} against linear {want} ({rel:e}); at A {g1}, 2A {g2}");
         }
@@ -122,18 +132,18 @@ fn with_a_bias_port_or_three_inputs_the_steady_gains_are_the_linear_response() {
             s.drive.amplitude = a;
             evaluate(s, genome)
         };
-        let (small, double) = (at(AMPLITUDE), at(2.0 * AMPLITUDE));
+        let runs = [at(0.5 * AMPLITUDE), at(AMPLITUDE), at(2.0 * AMPLITUDE)];
         let linear = linear_gains(&scene, genome);
         assert_eq!(linear.len(), cases);
         for (case, want) in linear {
-            let info = &small.steady.as_ref().unwrap()[case.label()];
+            let info = &runs[0].steady.as_ref().unwrap()[case.label()];
             assert_eq!(info.status, "periodic", "{name} {case:?}: {info:?}");
-            let (g1, g2) = (small.gains.get(case).unwrap(), double.gains.get(case).unwrap());
-            let limit = (4.0 * g1 - g2) / 3.0;
+            let [g1, g2, g4] = [0, 1, 2].map(|k| runs[k].gains.get(case).unwrap());
+            let limit = linear_limit(g1, g2, g4);
             let rel = ((limit - want) / want).abs();
             assert!(rel < 1e-8, "{name} {case:?}: limit {limit} against linear {want} ({rel:e})");
         }
-        assert_eq!(small.gains.len(), cases, "{name}: every case's gain is reported");
+        assert_eq!(runs[0].gains.len(), cases, "{name}: every case's gain is reported");
     }
 }
 
@@ -154,11 +164,7 @@ fn at_a_small_drive_each_frequency_of_a_superposed_drive_gives_its_own_linear_re
         s.drive.more = vec![grainlogic::scene::Component { omega: second, amplitude: 0.5 * a }];
         evaluate(s, genome)
     };
-    // A drive ten times the single-frequency check's: the gains at 10.5
-    // (in this packing's band gap) are some 1e-4, and an output of
-    // 1e-4 times 1e-5 would be read through the rounding of positions of
-    // order 1.
-    let (small, double) = (at(10.0 * AMPLITUDE), at(20.0 * AMPLITUDE));
+    let (small, double) = (at(AMPLITUDE), at(2.0 * AMPLITUDE));
     assert_eq!(small.frequencies.len(), 2);
     for (j, w) in [scene.drive.omega, second].into_iter().enumerate() {
         assert_eq!(small.frequencies[j].omega, w);

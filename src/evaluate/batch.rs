@@ -95,6 +95,7 @@ impl Evaluator {
                     y0: &s.relaxed.y,
                     amps: self.scene().ports.amplitudes(s.cases[c], amplitude),
                     label: s.cases[c].label(),
+                    v0: None,
                 }
             };
             // A short last run fills its idle lanes with its first packing

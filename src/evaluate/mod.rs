@@ -663,7 +663,7 @@ pub fn run_cases(
             // driven), which costs no neighbour-list rebuilds.
             let mut wrapped = observer.map(|o| SkipLane { inner: o, skip: 3 });
             let obs = wrapped.as_mut().map(|w| w as &mut dyn Observer);
-            let spec = |c: Case| dynamics::LaneSpec { sys, x0, y0, amps: amp(c), label: label(c) };
+            let spec = |c: Case| dynamics::LaneSpec { sys, x0, y0, amps: amp(c), label: label(c), v0: None };
             dynamics::run_lanes([spec(*a), spec(*b), spec(*c), spec(*a).at_rest()], cfg, obs)?
         }
         [a, b, c, d] => dynamics::run::<4>(

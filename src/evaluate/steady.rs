@@ -2,7 +2,8 @@
 //! case's periodic orbit by shooting (`physics::shooting`), classified,
 //! its gain read by the exact Fourier coefficient at the drive frequency,
 //! and, where the scene sets `integration.tolerance`, the step's error
-//! removed by Richardson extrapolation.
+//! removed by Richardson extrapolation (the cases' refinements a level at a
+//! time, their periods run as lanes).
 //!
 //! A case is `periodic` when Newton's residual fell below
 //! [`shooting::RESIDUAL_TOLERANCE`] and the orbit is stable (its monodromy's
@@ -179,16 +180,36 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
             w.solved = o;
         }
     }
-    for ((&case, w), p) in cases.iter().zip(work).zip(&problems) {
-        let driven: Vec<f64> = p.amps.iter().copied().filter(|a| *a > 0.0).collect();
-        let read = Reading {
-            driven,
+    let reads: Vec<Reading> = problems
+        .iter()
+        .map(|p| Reading {
+            driven: p.amps.iter().copied().filter(|a| *a > 0.0).collect(),
             harmonics: harmonics.clone(),
             weights: waveform.components().iter().map(|c| c.1).collect(),
             outputs: p.outputs.len(),
+        })
+        .collect();
+    let mut pending = Vec::with_capacity(cases.len());
+    for ((w, p), read) in work.into_iter().zip(&problems).zip(&reads) {
+        pending.push(one_case(p, n, read, tolerance, w)?);
+    }
+    // The stable orbits refine together, each with its case's drive and
+    // reading.
+    let mut refining = Vec::new();
+    let (mut amps_of, mut reads_of) = (Vec::new(), Vec::new());
+    for ((c, p), read) in pending.iter_mut().zip(&problems).zip(&reads) {
+        if let Pending::Refining(r) = c {
+            refining.push(r);
+            amps_of.push(p.amps);
+            reads_of.push(read);
+        }
+    }
+    refine(&mut refining, &|k, steps| problem(amps_of[k], steps), &reads_of)?;
+    for ((&case, c), read) in cases.iter().zip(pending).zip(&reads) {
+        let Outcome { gains: g, mut info, steps, signal } = match c {
+            Pending::Done(o) => o,
+            Pending::Refining(r) => r.finish(),
         };
-        let at = |steps| problem(p.amps, steps);
-        let Outcome { gains: g, mut info, steps, signal } = one_case(p, &at, n, &read, tolerance, w)?;
         let repeats = if info.status == "aperiodic" { 1 } else { TRACE_PERIODS.div_ceil(info.order.max(1)) };
         // Each output's, for the traces.
         let output = |j: usize| output_of(&signal, read.outputs, j).repeat(repeats);
@@ -229,8 +250,6 @@ struct Outcome {
     signal: Vec<f64>,
 }
 
-type ProblemAt<'p> = dyn Fn(usize) -> Problem<'p> + 'p;
-
 /// How a case's gains are read from its output: the driven inputs'
 /// amplitudes, and each drive component's harmonic of the period and
 /// weight (its amplitude over the first's).
@@ -267,21 +286,23 @@ fn output_of(signal: &[f64], outputs: usize, j: usize) -> Vec<f64> {
 }
 
 /// A case after Newton and the warm-ups: its orbit checked for stability
-/// and refined, or its long run examined. The gains are per component.
-fn one_case<'p>(
-    p: &Problem<'p>,
-    at: &ProblemAt<'p>,
-    n: usize,
-    read: &Reading,
-    tolerance: Option<f64>,
-    work: Work,
-) -> Result<Outcome, Error> {
+/// (and then refined with the other cases, [`Refining`]), or its long run
+/// examined. The gains are per component.
+fn one_case(p: &Problem<'_>, n: usize, read: &Reading, tolerance: Option<f64>, work: Work) -> Result<Pending, Error> {
     let Work { solved, mut periods, newton, warm } = work;
     let mut unstable = None;
     if solved.orbit.converged {
         let (mono, rho) = stability(p, &solved, &mut periods)?;
         if rho < 1.0 {
-            return settled(at, n, solved.orbit, mono, rho, (periods, newton), tolerance, read);
+            return Ok(Pending::Refining(Refining::new(
+                n,
+                solved.orbit,
+                &mono,
+                rho,
+                (periods, newton),
+                tolerance,
+                read,
+            )));
         }
         // An unstable orbit is not the response: run long from rest.
         unstable = Some(rho);
@@ -300,7 +321,15 @@ fn one_case<'p>(
             let mut periods = info.periods;
             let (mono, rho) = stability(p, &o, &mut periods)?;
             if rho < 1.0 {
-                return settled(at, n, o.orbit, mono, rho, (periods, info.newton), tolerance, read);
+                return Ok(Pending::Refining(Refining::new(
+                    n,
+                    o.orbit,
+                    &mono,
+                    rho,
+                    (periods, info.newton),
+                    tolerance,
+                    read,
+                )));
             }
         }
     }
@@ -308,7 +337,13 @@ fn one_case<'p>(
         // Why it did not settle there: that orbit's radius.
         info.spectral_radius = unstable;
     }
-    Ok(Outcome { gains: g, info, steps: steps + periods * n, signal })
+    Ok(Pending::Done(Outcome { gains: g, info, steps: steps + periods * n, signal }))
+}
+
+/// A case's outcome, or its stable orbit still to be refined.
+enum Pending {
+    Done(Outcome),
+    Refining(Refining),
 }
 
 /// The monodromy at a converged orbit and its spectral radius: the last
@@ -331,87 +366,155 @@ fn stability(
     Ok((m, rho))
 }
 
-/// A stable periodic orbit at `n` steps a period: its gains, refined by
-/// Richardson extrapolation to `tolerance` where one is set. `work` is the
-/// (periods, Newton iterations) spent so far.
-#[allow(clippy::too_many_arguments)]
-fn settled<'p>(
-    at: &ProblemAt<'p>,
+/// A stable periodic orbit at `n` steps a period, its gains refined by
+/// Richardson extrapolation to the scene's tolerance where one is set: the
+/// scheme is second order, so a gain at step h is g + c h^2 + ...; h is
+/// halved (up to [`MAX_REFINE`] times) until the estimate of the error of
+/// each extrapolated value is below the tolerance. The cases refine
+/// together, a level at a time ([`refine`]).
+struct Refining {
+    /// The first solve's steps per period, and the finest's so far.
     n: usize,
-    orbit: shooting::Orbit,
-    mono: nalgebra::DMatrix<f64>,
+    finest: usize,
+    /// The gains: the orbit's, then the latest extrapolated ones, with
+    /// their error estimates.
+    g: Vec<f64>,
+    errors: Vec<Option<f64>>,
+    /// The finest level's own gains, orbit state and chord.
+    coarse: Vec<f64>,
+    state: Vec<f64>,
+    chord: Option<shooting::Chord>,
+    extrapolated: Option<Vec<f64>>,
     rho: f64,
-    work: (usize, usize),
-    tolerance: Option<f64>,
-    read: &Reading,
-) -> Result<Outcome, Error> {
-    let (mut periods, mut newton) = work;
-    let mut g = read.gains(&orbit.output, 1);
-    let mut errors = vec![None; g.len()];
-    let mut steps = periods * n;
-    let mut finest = n;
-    let mut residual = orbit.residual;
-    let mut signal = orbit.output.clone();
-    let mut within_tolerance = None;
-    if let Some(tol) = tolerance {
-        // Richardson: the scheme is second order, so a gain at step h is
-        // g + c h^2 + ...; halve h until the estimate of the error of each
-        // extrapolated value is below tol.
-        let (mut coarse, mut state) = (g.clone(), orbit.state);
-        // The coarse monodromy (with Broyden's updates from each level's
-        // steps) serves as the fine solves' chord.
-        let mut chord = Some(shooting::Chord::from_monodromy(&mono));
-        let mut extrapolated: Option<Vec<f64>> = None;
-        for _ in 0..MAX_REFINE {
-            finest *= 2;
-            let q = at(finest);
-            let solved = shooting::solve(&q, Some(state), chord.take())?;
-            let fine = solved.orbit;
-            chord = solved.chord;
-            periods += fine.periods;
-            newton += fine.newton;
-            steps += fine.periods * finest;
-            residual = fine.residual;
-            let gf = read.gains(&fine.output, 1);
-            let mut within = true;
-            for j in 0..gf.len() {
-                g[j] = gf[j] + (gf[j] - coarse[j]) / 3.0;
-                // The extrapolated value's error: its change from the
-                // previous extrapolation (the first time, the fine value's
-                // own error, which bounds it).
-                let e = match &extrapolated {
-                    Some(prev) => (g[j] - prev[j]).abs(),
-                    None => (gf[j] - coarse[j]).abs() / 3.0,
-                };
-                errors[j] = Some(e);
-                within &= e <= tol * g[j].abs();
-            }
-            extrapolated = Some(g.clone());
-            // The finest orbit's output at the first solve's steps
-            // (sample k of n is step (k + 1) finest/n of the fine one).
-            let r = finest / n;
-            signal = fine.output.chunks(read.outputs).skip(r - 1).step_by(r).flatten().copied().collect();
-            state = fine.state;
-            coarse = gf;
-            within_tolerance = Some(within && fine.converged);
-            if !fine.converged || within {
-                break;
-            }
+    periods: usize,
+    newton: usize,
+    steps: usize,
+    residual: f64,
+    /// The finest orbit's output at the first solve's steps.
+    signal: Vec<f64>,
+    within_tolerance: Option<bool>,
+    /// The tolerance, while the refinement goes on.
+    open: Option<f64>,
+}
+
+impl Refining {
+    /// `work` is the (periods, Newton iterations) spent so far.
+    fn new(
+        n: usize,
+        orbit: shooting::Orbit,
+        mono: &nalgebra::DMatrix<f64>,
+        rho: f64,
+        work: (usize, usize),
+        tolerance: Option<f64>,
+        read: &Reading,
+    ) -> Refining {
+        let (periods, newton) = work;
+        let g = read.gains(&orbit.output, 1);
+        Refining {
+            n,
+            finest: n,
+            errors: vec![None; g.len()],
+            coarse: g.clone(),
+            g,
+            state: orbit.state,
+            // The coarse monodromy (with Broyden's updates from each
+            // level's steps) serves as the fine solves' chord.
+            chord: tolerance.map(|_| shooting::Chord::from_monodromy(mono)),
+            extrapolated: None,
+            rho,
+            periods,
+            newton,
+            steps: periods * n,
+            residual: orbit.residual,
+            signal: orbit.output,
+            within_tolerance: None,
+            open: tolerance,
         }
     }
-    let info = SteadyCase {
-        status: "periodic".into(),
-        order: 1,
-        residual,
-        periods,
-        newton,
-        spectral_radius: Some(rho),
-        error: errors[0],
-        steps_per_period: finest,
-        errors,
-        within_tolerance,
-    };
-    Ok(Outcome { gains: g, info, steps, signal })
+
+    /// Take the next level's orbit (at `2 finest` steps a period).
+    fn take(&mut self, solved: shooting::Solved, read: &Reading) {
+        let Some(tol) = self.open else { return };
+        self.finest *= 2;
+        let fine = solved.orbit;
+        self.chord = solved.chord;
+        self.periods += fine.periods;
+        self.newton += fine.newton;
+        self.steps += fine.periods * self.finest;
+        self.residual = fine.residual;
+        let gf = read.gains(&fine.output, 1);
+        let mut within = true;
+        for j in 0..gf.len() {
+            self.g[j] = gf[j] + (gf[j] - self.coarse[j]) / 3.0;
+            // The extrapolated value's error: its change from the previous
+            // extrapolation (the first time, the fine value's own error,
+            // which bounds it).
+            let e = match &self.extrapolated {
+                Some(prev) => (self.g[j] - prev[j]).abs(),
+                None => (gf[j] - self.coarse[j]).abs() / 3.0,
+            };
+            self.errors[j] = Some(e);
+            within &= e <= tol * self.g[j].abs();
+        }
+        self.extrapolated = Some(self.g.clone());
+        // The finest orbit's output at the first solve's steps (sample k
+        // of n is step (k + 1) finest/n of the fine one).
+        let r = self.finest / self.n;
+        self.signal = fine.output.chunks(read.outputs).skip(r - 1).step_by(r).flatten().copied().collect();
+        self.state = fine.state;
+        self.coarse = gf;
+        self.within_tolerance = Some(within && fine.converged);
+        if !fine.converged || within || self.finest >= self.n << MAX_REFINE {
+            self.open = None;
+        }
+    }
+
+    fn finish(self) -> Outcome {
+        let info = SteadyCase {
+            status: "periodic".into(),
+            order: 1,
+            residual: self.residual,
+            periods: self.periods,
+            newton: self.newton,
+            spectral_radius: Some(self.rho),
+            error: self.errors[0],
+            steps_per_period: self.finest,
+            errors: self.errors,
+            within_tolerance: self.within_tolerance,
+        };
+        Outcome { gains: self.g, info, steps: self.steps, signal: self.signal }
+    }
+}
+
+/// Refine the stable orbits, a level at a time: the cases still short of
+/// the tolerance solve their orbits at the next step together, their
+/// chord steps' periods run as lanes of the dynamics
+/// ([`shooting::solve_chords_in_lanes`]); a case without a chord solves
+/// alone. `at(k, steps)` is case k's problem at that many steps a period.
+fn refine<'p>(
+    cases: &mut [&mut Refining],
+    at: &dyn Fn(usize, usize) -> Problem<'p>,
+    read: &[&Reading],
+) -> Result<(), Error> {
+    loop {
+        let open: Vec<usize> = (0..cases.len()).filter(|&k| cases[k].open.is_some()).collect();
+        if open.is_empty() {
+            return Ok(());
+        }
+        let (chorded, alone): (Vec<usize>, Vec<usize>) = open.into_iter().partition(|&k| cases[k].chord.is_some());
+        let qs: Vec<Problem<'p>> = chorded.iter().map(|&k| at(k, 2 * cases[k].finest)).collect();
+        let starts = chorded.iter().map(|&k| cases[k].state.clone()).collect();
+        let chords = chorded.iter().map(|&k| cases[k].chord.take().expect("chorded")).collect();
+        let solved = shooting::solve_chords_in_lanes(&qs, starts, chords)?;
+        for (&k, s) in chorded.iter().zip(solved) {
+            cases[k].take(s, read[k]);
+        }
+        for k in alone {
+            let q = at(k, 2 * cases[k].finest);
+            let s = shooting::solve(&q, Some(cases[k].state.clone()), None)?;
+            cases[k].take(s, read[k]);
+        }
+    }
 }
 
 /// A case that shooting did not settle: a long run from rest, examined.

@@ -198,6 +198,11 @@ pub struct LaneSpec<'a> {
     pub amps: Amplitudes,
     /// The lane's label (its case), for messages and observers.
     pub label: &'a str,
+    /// The lane's own starting velocities (x, y) of every particle, in
+    /// place of `RunConfig::initial_velocity`; with the second-order scheme
+    /// its first acceleration then has the damping of those velocities, as
+    /// at every later step (a lane taking up a state the period map left).
+    pub v0: Option<(&'a [f64], &'a [f64])>,
 }
 
 impl LaneSpec<'_> {
@@ -206,7 +211,7 @@ impl LaneSpec<'_> {
     /// never rebuilds its neighbour list, and as every lane's arithmetic is
     /// its own it leaves the other lanes' results unchanged.
     pub fn at_rest(self) -> Self {
-        LaneSpec { amps: [0.0; MAX_DRIVEN], label: "00", ..self }
+        LaneSpec { amps: [0.0; MAX_DRIVEN], label: "00", v0: None, ..self }
     }
 }
 
@@ -223,7 +228,7 @@ pub fn run<const L: usize>(
     observer: Option<&mut dyn Observer>,
 ) -> Result<RunResult, Error> {
     let lanes: [LaneSpec<'_>; L] =
-        std::array::from_fn(|l| LaneSpec { sys, x0, y0, amps: padded(amps[l].as_ref()), label: labels[l] });
+        std::array::from_fn(|l| LaneSpec { sys, x0, y0, amps: padded(amps[l].as_ref()), label: labels[l], v0: None });
     run_lanes(lanes, cfg, observer)
 }
 
@@ -284,10 +289,15 @@ fn run_impl<const L: usize, V: Lane<L>>(
     let mut y: Lanes<L> = (0..n).map(|i| specs.map(|s| s.y0[i])).collect();
     let mut motion: Vec<Motion<L>> = (0..n)
         .map(|i| {
-            let (vx, vy) = match &cfg.initial_velocity {
+            let (mut vx, mut vy) = match &cfg.initial_velocity {
                 Some((u, w)) => ([u[i]; L], [w[i]; L]),
                 None => ([0.0; L], [0.0; L]),
             };
+            for (l, spec) in specs.iter().enumerate() {
+                if let Some((u, w)) = spec.v0 {
+                    (vx[l], vy[l]) = (u[i], w[i]);
+                }
+            }
             Motion { vx, vy, ax: [0.0; L], ay: [0.0; L] }
         })
         .collect();
@@ -298,10 +308,19 @@ fn run_impl<const L: usize, V: Lane<L>>(
     // The first drift uses the forces of the starting configuration (zero, to the relaxation's tolerance, for a
     // relaxed packing, whose published integration starts from a = 0).
     conservative_forces::<L>(sys, &consts, &mut nb, &x, &y, &mut fx, &mut fy);
+    let lane_damping = match (cfg.scheme, sys.damping()) {
+        (Scheme::SecondOrder, Some(b)) => Some(b),
+        _ => None,
+    };
     for ((m, c), (f, g)) in motion.iter_mut().zip(&consts.particles).zip(fx.iter().zip(&fy)) {
         for l in 0..L {
             m.ax[l] = f[l] * c.inv_mass[l];
             m.ay[l] = g[l] * c.inv_mass[l];
+            if let (Some(b), Some(_)) = (lane_damping, specs[l].v0) {
+                // As the trapezoidal kick leaves it: `F/m - B v/m`.
+                m.ax[l] = effects::damping_force(-b, m.vx[l]).mul_add(c.inv_mass[l], m.ax[l]);
+                m.ay[l] = effects::damping_force(-b, m.vy[l]).mul_add(c.inv_mass[l], m.ay[l]);
+            }
         }
     }
     // The step loop adds the contacts into zeroed force arrays.

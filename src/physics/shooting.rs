@@ -20,6 +20,7 @@
 //! on each entry, so the same bits.)
 
 use crate::error::Error;
+use crate::physics::dynamics::{run_lanes, LaneSpec, RunConfig};
 use crate::physics::effects;
 use crate::physics::system::System;
 use crate::scene::{Direction, Effect};
@@ -869,14 +870,39 @@ pub fn rest_state(p: &Problem<'_>) -> Vec<f64> {
 /// multiply-adds (the same on every machine). That run costs about what
 /// one case's periods cost here alone.
 pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>, Error> {
-    use crate::physics::dynamics::{run_lanes, LaneSpec, RunConfig};
     let Some(p) = problems.first() else { return Ok(Vec::new()) };
+    let cfg = lane_config(p, periods, false);
+    let free = p.free();
+    let mut states = Vec::with_capacity(problems.len());
+    for group in problems.chunks(4) {
+        let labels: Vec<String> =
+            group.iter().map(|q| format!("warm-up of the case {:?}", &q.amps[..q.driven.len()])).collect();
+        let specs: [LaneSpec<'_>; 4] = std::array::from_fn(|l| match group.get(l) {
+            Some(q) => LaneSpec { sys: q.sys, x0: q.x0, y0: q.y0, amps: q.amps, label: &labels[l], v0: None },
+            None => at_rest(p),
+        });
+        let run = run_lanes(specs, &cfg, None)?;
+        for [x, y, vx, vy] in run.final_states.iter().take(group.len()) {
+            states.push(pack_free(&free, x, y, vx, vy));
+        }
+    }
+    Ok(states)
+}
+
+/// A period from a state: the state at its end, and the outputs at each
+/// step (interleaved as [`Orbit::output`]).
+pub type PeriodRun = (Vec<f64>, Vec<f64>);
+
+/// The driven dynamics' configuration that follows the period map of `p`
+/// for `periods` periods: its scheme and step, and the drive table of one
+/// period repeated (sample k of the dynamics sets the inputs after the
+/// drift to (k + 1) dt: the period map's phase k + 1); with `outputs`,
+/// every output of the problem read.
+fn lane_config(p: &Problem<'_>, periods: usize, outputs: bool) -> RunConfig {
     let (n, dt) = (p.steps, p.dt());
-    // Sample k of the dynamics sets the inputs after the drift to
-    // (k + 1) dt: the period map's phase k + 1.
     let phase = p.phases();
     let table: std::sync::Arc<[f64]> = (0..periods * n).map(|k| phase[k % n + 1]).collect();
-    let cfg = RunConfig {
+    RunConfig {
         dt,
         steps: periods * n,
         scheme: crate::scene::Scheme::SecondOrder,
@@ -884,28 +910,174 @@ pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>
         waveform: p.waveform.clone(),
         driven: p.driven.clone(),
         output: p.outputs[0],
-        more_outputs: Vec::new(),
+        more_outputs: if outputs { p.outputs[1..].to_vec() } else { Vec::new() },
         direction: p.direction,
         initial_velocity: None,
         drive: Some(table),
-    };
+    }
+}
+
+/// A lane that fills a run of lanes: `p`'s packing at rest, undriven.
+fn at_rest<'b>(p: &Problem<'b>) -> LaneSpec<'b> {
+    LaneSpec { sys: p.sys, x0: p.x0, y0: p.y0, amps: p.amps, label: "00", v0: None }.at_rest()
+}
+
+/// One period of the period map of each problem from its state, the
+/// problems (cases of one packing at the same steps per period) run
+/// together as lanes of the driven dynamics, four at a time: the state at
+/// each period's end and its outputs at each step (interleaved as
+/// [`Orbit::output`]). Each lane follows [`Model::period`] up to the
+/// rounding of the dynamics' fused multiply-adds (the same on every
+/// machine), at about the cost of one problem's period alone.
+pub fn periods_in_lanes(problems: &[&Problem<'_>], states: &[&[f64]]) -> Result<Vec<PeriodRun>, Error> {
+    let Some(p) = problems.first() else { return Ok(Vec::new()) };
+    let cfg = lane_config(p, 1, true);
     let free = p.free();
-    let mut states = Vec::with_capacity(problems.len());
-    for group in problems.chunks(4) {
-        let labels: Vec<String> =
-            group.iter().map(|q| format!("warm-up of the case {:?}", &q.amps[..q.driven.len()])).collect();
-        fn lane<'b>(q: &Problem<'b>, label: &'b str) -> LaneSpec<'b> {
-            LaneSpec { sys: q.sys, x0: q.x0, y0: q.y0, amps: q.amps, label }
-        }
-        let first = lane(&group[0], &labels[0]);
-        let specs: [LaneSpec<'_>; 4] =
-            std::array::from_fn(|l| group.get(l).map(|q| lane(q, &labels[l])).unwrap_or_else(|| first.at_rest()));
+    let nf = free.len();
+    let mut ends = Vec::with_capacity(problems.len());
+    for (group, starts) in problems.chunks(4).zip(states.chunks(4)) {
+        // Each lane's starting positions and velocities: the relaxed
+        // packing with the free disks where its state has them (the
+        // driven disks at their drive's phase 0, their rest).
+        let full: Vec<[Vec<f64>; 4]> = group
+            .iter()
+            .zip(starts)
+            .map(|(q, s)| {
+                let (mut x, mut y) = (q.x0.to_vec(), q.y0.to_vec());
+                let (mut vx, mut vy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+                for (f, &i) in free.iter().enumerate() {
+                    (x[i], y[i]) = (s[2 * f], s[2 * f + 1]);
+                    (vx[i], vy[i]) = (s[2 * nf + 2 * f], s[2 * nf + 2 * f + 1]);
+                }
+                [x, y, vx, vy]
+            })
+            .collect();
+        let specs: [LaneSpec<'_>; 4] = std::array::from_fn(|l| match (group.get(l), full.get(l)) {
+            (Some(q), Some([x, y, vx, vy])) => {
+                let v0 = Some((vx.as_slice(), vy.as_slice()));
+                LaneSpec { sys: q.sys, x0: x, y0: y, amps: q.amps, label: "refinement", v0 }
+            }
+            _ => at_rest(p),
+        });
         let run = run_lanes(specs, &cfg, None)?;
-        for [x, y, vx, vy] in run.final_states.iter().take(group.len()) {
-            states.push(pack_free(&free, x, y, vx, vy));
+        for (lane, [x, y, vx, vy]) in run.lanes.iter().zip(&run.final_states).take(group.len()) {
+            let k = p.outputs.len();
+            let mut out = vec![0.0; lane.output.len() * k];
+            for (n, v) in lane.output.iter().enumerate() {
+                out[n * k] = *v;
+            }
+            for (j, more) in lane.more_outputs.iter().enumerate() {
+                for (n, v) in more.iter().enumerate() {
+                    out[n * k + j + 1] = *v;
+                }
+            }
+            ends.push((pack_free(&free, x, y, vx, vy), out));
         }
     }
-    Ok(states)
+    Ok(ends)
+}
+
+/// The orbits of several problems (cases of one packing at one level of
+/// refinement, the same steps per period) by chord steps from their starts
+/// with their chords, as [`solve`] takes them, every round's periods
+/// integrated together as lanes ([`periods_in_lanes`]). A case whose chord
+/// stops contracting by [`CHORD_CONTRACTION`], or whose line search fails,
+/// goes on alone in [`solve`] from where it got to (which then integrates
+/// a fresh Jacobian, as it would have).
+pub fn solve_chords_in_lanes(
+    problems: &[Problem<'_>],
+    starts: Vec<Vec<f64>>,
+    chords: Vec<Chord>,
+) -> Result<Vec<Solved>, Error> {
+    struct Case {
+        s: Vec<f64>,
+        f: Vec<f64>,
+        out: Vec<f64>,
+        norm: f64,
+        chord: Chord,
+        periods: usize,
+        /// The current direction and step length of its line search, and
+        /// the trials made along it.
+        search: Option<(Vec<f64>, f64, usize)>,
+        /// Done: converged, or handed on to `solve`.
+        done: bool,
+        alone: bool,
+    }
+    let tols: Vec<f64> = problems.iter().map(|p| Model::new(p).tolerance()).collect();
+    let refs: Vec<&Problem<'_>> = problems.iter().collect();
+    let first = periods_in_lanes(&refs, &starts.iter().map(|s| s.as_slice()).collect::<Vec<_>>())?;
+    let mut cases: Vec<Case> = starts
+        .into_iter()
+        .zip(chords)
+        .zip(first)
+        .zip(problems)
+        .map(|(((s, chord), (end, out)), p)| {
+            let f: Vec<f64> = end.iter().zip(&s).map(|(e, s)| e - s).collect();
+            let norm = distance(p, &f, &vec![0.0; f.len()]);
+            Case { s, f, out, norm, chord, periods: 1, search: None, done: false, alone: false }
+        })
+        .collect();
+    for (c, &tol) in cases.iter_mut().zip(&tols) {
+        c.done = c.norm < tol;
+    }
+    // Each round, every open case's next trial.
+    while cases.iter().any(|c| !c.done) {
+        let open: Vec<usize> = (0..cases.len()).filter(|&k| !cases[k].done).collect();
+        let mut trials = Vec::with_capacity(open.len());
+        for &k in &open {
+            let c = &mut cases[k];
+            let (delta, lambda, _) = c.search.get_or_insert_with(|| (c.chord.step(&c.f), 1.0, 0));
+            trials.push(c.s.iter().zip(delta.iter()).map(|(s, d)| s + *lambda * d).collect::<Vec<f64>>());
+        }
+        let qs: Vec<&Problem<'_>> = open.iter().map(|&k| &problems[k]).collect();
+        let ends = periods_in_lanes(&qs, &trials.iter().map(|t| t.as_slice()).collect::<Vec<_>>())?;
+        for ((&k, trial), (end, out)) in open.iter().zip(trials).zip(ends) {
+            let (c, tol) = (&mut cases[k], tols[k]);
+            c.periods += 1;
+            let ft: Vec<f64> = end.iter().zip(&trial).map(|(e, s)| e - s).collect();
+            let nt = distance(&problems[k], &ft, &vec![0.0; ft.len()]);
+            let (_, lambda, tries) = c.search.as_mut().expect("set");
+            if nt < (1.0 - 1e-4 * *lambda) * c.norm {
+                let full = *lambda == 1.0;
+                let contraction = nt / c.norm;
+                let ds: Vec<f64> = trial.iter().zip(&c.s).map(|(a, b)| a - b).collect();
+                let df: Vec<f64> = ft.iter().zip(&c.f).map(|(a, b)| a - b).collect();
+                (c.s, c.out, c.f, c.norm) = (trial, out, ft, nt);
+                c.search = None;
+                if c.norm < tol {
+                    c.done = true;
+                    continue;
+                }
+                c.chord.update(&ds, &df);
+                if contraction > CHORD_CONTRACTION || !full {
+                    (c.done, c.alone) = (true, true);
+                }
+            } else {
+                *lambda *= 0.5;
+                *tries += 1;
+                if *tries == 8 {
+                    (c.done, c.alone) = (true, true);
+                }
+            }
+        }
+    }
+    cases
+        .into_iter()
+        .zip(problems)
+        .map(|(c, p)| {
+            if c.alone {
+                let mut o = solve(p, Some(c.s), None)?;
+                o.orbit.periods += c.periods;
+                return Ok(o);
+            }
+            let converged = c.norm < Model::new(p).tolerance();
+            Ok(Solved {
+                orbit: Orbit { state: c.s, output: c.out, residual: c.norm, newton: 0, periods: c.periods, converged },
+                monodromy: None,
+                chord: Some(c.chord),
+            })
+        })
+        .collect()
 }
 
 /// The monodromy at an orbit's state (one more tangent period).
@@ -1081,6 +1253,38 @@ mod tests {
         // And it is a monodromy: not the identity, finite.
         assert!(mono.iter().all(|v| v.is_finite()));
         assert!((mono.clone() - DMatrix::identity(mono.nrows(), mono.ncols())).norm() > 0.1);
+    }
+
+    #[test]
+    fn a_period_in_lanes_is_the_period_map_from_any_state() {
+        let (sys, x, y, scene) = relaxed("and-mass-steady", "111111111101000100101111100100");
+        // Five cases (two runs of lanes, the second padded), each from a
+        // moving state: its linear response pushed off by a few periods.
+        let cases = [[0.01, 0.0], [0.0, 0.01], [0.01, 0.01], [0.005, 0.01], [0.01, 0.002]];
+        let problems: Vec<Problem<'_>> = cases.iter().map(|&a| problem(&sys, &x, &y, &scene, a, 136)).collect();
+        let starts: Vec<Vec<f64>> = problems
+            .iter()
+            .map(|p| {
+                let s = linear_response(p).unwrap();
+                long_run(p, &s, 3, 0).unwrap().0.pop().unwrap()
+            })
+            .collect();
+        let refs: Vec<&Problem<'_>> = problems.iter().collect();
+        let lanes = periods_in_lanes(&refs, &starts.iter().map(|s| s.as_slice()).collect::<Vec<_>>()).unwrap();
+        assert_eq!(lanes.len(), cases.len());
+        for ((p, s), (end, out)) in problems.iter().zip(&starts).zip(&lanes) {
+            let (want_end, want_out, _) = Model::new(p).period(s, false).unwrap();
+            // The state moved by a good part of the amplitude over the
+            // period; the lanes' fused multiply-adds round differently.
+            assert!(distance(p, s, &want_end) > 1e-3, "{:?}", p.amps);
+            let d = distance(p, end, &want_end);
+            assert!(d < 1e-11, "{:?}: lanes' end {d:e} from the map's", p.amps);
+            assert_eq!(out.len(), want_out.len());
+            let amp = p.amps.iter().cloned().fold(0.0, f64::max);
+            for (a, b) in out.iter().zip(&want_out) {
+                assert!((a - b).abs() < 1e-11 * amp, "{:?}: output {a} against {b}", p.amps);
+            }
+        }
     }
 
     #[test]
