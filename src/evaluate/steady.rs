@@ -503,7 +503,7 @@ fn refine<'p>(
         }
         let (chorded, alone): (Vec<usize>, Vec<usize>) = open.into_iter().partition(|&k| cases[k].chord.is_some());
         let qs: Vec<Problem<'p>> = chorded.iter().map(|&k| at(k, 2 * cases[k].finest)).collect();
-        let starts = chorded.iter().map(|&k| cases[k].state.clone()).collect();
+        let starts = chorded.iter().map(|&k| std::mem::take(&mut cases[k].state)).collect();
         let chords = chorded.iter().map(|&k| cases[k].chord.take().expect("chorded")).collect();
         let solved = shooting::solve_chords_in_lanes(&qs, starts, chords)?;
         for (&k, s) in chorded.iter().zip(solved) {
@@ -511,7 +511,7 @@ fn refine<'p>(
         }
         for k in alone {
             let q = at(k, 2 * cases[k].finest);
-            let s = shooting::solve(&q, Some(cases[k].state.clone()), None)?;
+            let s = shooting::solve(&q, Some(std::mem::take(&mut cases[k].state)), None)?;
             cases[k].take(s, read[k]);
         }
     }

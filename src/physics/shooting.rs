@@ -72,6 +72,23 @@ impl Problem<'_> {
         (0..=self.steps).map(|k| self.waveform.at(dt, k)).collect()
     }
 
+    /// The scaled residual under which the orbit is taken as found:
+    /// [`RESIDUAL_TOLERANCE`], or at a very small drive the rounding floor
+    /// of a period's arithmetic (1e-14 in positions, absolute).
+    fn tolerance(&self) -> f64 {
+        let a = self.amps.iter().cloned().fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+        RESIDUAL_TOLERANCE.max(1e-14 / a)
+    }
+
+    /// The residual `P(s) - s` of a period from `s` that ended at `end`,
+    /// and its scaled norm (positions over the amplitude, velocities over
+    /// amplitude times omega).
+    fn residual(&self, end: &[f64], s: &[f64]) -> (Vec<f64>, f64) {
+        let f: Vec<f64> = end.iter().zip(s).map(|(e, s)| e - s).collect();
+        let norm = distance(self, &f, &vec![0.0; f.len()]);
+        (f, norm)
+    }
+
     /// The highest angular frequency in the drive: velocities are scaled
     /// by the amplitude times it.
     pub fn omega_max(&self) -> f64 {
@@ -91,6 +108,20 @@ fn pack_free(free: &[usize], x: &[f64], y: &[f64], vx: &[f64], vy: &[f64]) -> Ve
         s[2 * nf + 2 * f + 1] = vy[i];
     }
     s
+}
+
+/// Every particle's positions and velocities (x, y, vx, vy) from a
+/// shooting state: the packing `x0, y0` at rest with the free disks where
+/// the state has them.
+fn unpack_free(free: &[usize], s: &[f64], x0: &[f64], y0: &[f64]) -> [Vec<f64>; 4] {
+    let nf = free.len();
+    let (mut x, mut y) = (x0.to_vec(), y0.to_vec());
+    let (mut vx, mut vy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    for (f, &i) in free.iter().enumerate() {
+        (x[i], y[i]) = (s[2 * f], s[2 * f + 1]);
+        (vx[i], vy[i]) = (s[2 * nf + 2 * f], s[2 * nf + 2 * f + 1]);
+    }
+    [x, y, vx, vy]
 }
 
 /// How a case's steady state was found.
@@ -127,6 +158,16 @@ const POOR_PASSES: usize = 2;
 /// A refinement's chord steps go on while each leaves at most this
 /// fraction of the residual.
 const CHORD_CONTRACTION: f64 = 0.7;
+
+/// Trials of a line search, each half the last step.
+const LINE_SEARCH_TRIALS: usize = 8;
+
+/// Whether a trial step of length `lambda` (of the Newton step) that left
+/// the scaled residual `trial` from `norm` is taken: Armijo's sufficient
+/// decrease.
+fn descends(trial: f64, norm: f64, lambda: f64) -> bool {
+    trial < (1.0 - 1e-4 * lambda) * norm
+}
 
 /// Residual (scaled) below which the orbit is taken as found.
 pub const RESIDUAL_TOLERANCE: f64 = 1e-10;
@@ -338,16 +379,8 @@ impl<'a> Model<'a> {
 
     /// The full state at phase 0 from a shooting state.
     fn unpack(&mut self, s: &[f64]) -> State {
-        let nf = self.free.len();
-        let (mut x, mut y) = (self.p.x0.to_vec(), self.p.y0.to_vec());
+        let [mut x, mut y, vx, vy] = unpack_free(&self.free, s, self.p.x0, self.p.y0);
         let n = x.len();
-        let (mut vx, mut vy) = (vec![0.0; n], vec![0.0; n]);
-        for (f, &i) in self.free.iter().enumerate() {
-            x[i] = s[2 * f];
-            y[i] = s[2 * f + 1];
-            vx[i] = s[2 * nf + 2 * f];
-            vy[i] = s[2 * nf + 2 * f + 1];
-        }
         self.drive(&mut x, &mut y, 0);
         self.refresh(&x, &y);
         let (mut ax, mut ay) = (vec![0.0; n], vec![0.0; n]);
@@ -559,20 +592,6 @@ impl<'a> Model<'a> {
             }
         }
     }
-
-    /// The scaled residual under which the orbit is taken as found:
-    /// [`RESIDUAL_TOLERANCE`], or at a very small drive the rounding floor
-    /// of a period's arithmetic (1e-14 in positions, absolute).
-    fn tolerance(&self) -> f64 {
-        let a = self.p.amps.iter().cloned().fold(0.0, f64::max).max(f64::MIN_POSITIVE);
-        RESIDUAL_TOLERANCE.max(1e-14 / a)
-    }
-
-    /// Scale of a state's entries: positions by the amplitude, velocities
-    /// by amplitude times omega.
-    fn scaled_norm(&self, r: &[f64]) -> f64 {
-        distance(self.p, r, &vec![0.0; r.len()])
-    }
 }
 
 /// The linear response at the relaxed packing, as a shooting state at
@@ -755,13 +774,12 @@ pub fn solve(p: &Problem<'_>, start: Option<Vec<f64>>, chord: Option<Chord>) -> 
         None => linear_response(p)?,
     };
     let dim = s.len();
-    let tol = model.tolerance();
+    let tol = p.tolerance();
     let mut periods = 0;
     let mut newton = 0;
     let (end, mut out, _) = model.period(&s, false)?;
     periods += 1;
-    let mut f: Vec<f64> = end.iter().zip(&s).map(|(e, s)| e - s).collect();
-    let mut norm = model.scaled_norm(&f);
+    let (mut f, mut norm) = p.residual(&end, &s);
     let mut last_mono = None;
     let mut jac = chord.filter(|c| c.dim == dim);
     // With a chord from a coarser step (a refinement, started near its
@@ -793,13 +811,12 @@ pub fn solve(p: &Problem<'_>, start: Option<Vec<f64>>, chord: Option<Chord>) -> 
             // Backtracking line search on the scaled residual.
             let mut lambda = 1.0;
             let mut accepted = None;
-            for _ in 0..8 {
+            for _ in 0..LINE_SEARCH_TRIALS {
                 let trial: Vec<f64> = s.iter().zip(&delta).map(|(s, d)| s + lambda * d).collect();
                 let (e, o, _) = model.period(&trial, false)?;
                 periods += 1;
-                let ft: Vec<f64> = e.iter().zip(&trial).map(|(e, s)| e - s).collect();
-                let nt = model.scaled_norm(&ft);
-                if nt < (1.0 - 1e-4 * lambda) * norm {
+                let (ft, nt) = p.residual(&e, &trial);
+                if descends(nt, norm, lambda) {
                     accepted = Some((trial, o, ft, nt));
                     break;
                 }
@@ -933,25 +950,13 @@ pub fn periods_in_lanes(problems: &[&Problem<'_>], states: &[&[f64]]) -> Result<
     let Some(p) = problems.first() else { return Ok(Vec::new()) };
     let cfg = lane_config(p, 1, true);
     let free = p.free();
-    let nf = free.len();
     let mut ends = Vec::with_capacity(problems.len());
     for (group, starts) in problems.chunks(4).zip(states.chunks(4)) {
         // Each lane's starting positions and velocities: the relaxed
         // packing with the free disks where its state has them (the
         // driven disks at their drive's phase 0, their rest).
-        let full: Vec<[Vec<f64>; 4]> = group
-            .iter()
-            .zip(starts)
-            .map(|(q, s)| {
-                let (mut x, mut y) = (q.x0.to_vec(), q.y0.to_vec());
-                let (mut vx, mut vy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-                for (f, &i) in free.iter().enumerate() {
-                    (x[i], y[i]) = (s[2 * f], s[2 * f + 1]);
-                    (vx[i], vy[i]) = (s[2 * nf + 2 * f], s[2 * nf + 2 * f + 1]);
-                }
-                [x, y, vx, vy]
-            })
-            .collect();
+        let full: Vec<[Vec<f64>; 4]> =
+            group.iter().zip(starts).map(|(q, s)| unpack_free(&free, s, q.x0, q.y0)).collect();
         let specs: [LaneSpec<'_>; 4] = std::array::from_fn(|l| match (group.get(l), full.get(l)) {
             (Some(q), Some([x, y, vx, vy])) => {
                 let v0 = Some((vx.as_slice(), vy.as_slice()));
@@ -1003,7 +1008,6 @@ pub fn solve_chords_in_lanes(
         done: bool,
         alone: bool,
     }
-    let tols: Vec<f64> = problems.iter().map(|p| Model::new(p).tolerance()).collect();
     let refs: Vec<&Problem<'_>> = problems.iter().collect();
     let first = periods_in_lanes(&refs, &starts.iter().map(|s| s.as_slice()).collect::<Vec<_>>())?;
     let mut cases: Vec<Case> = starts
@@ -1012,14 +1016,11 @@ pub fn solve_chords_in_lanes(
         .zip(first)
         .zip(problems)
         .map(|(((s, chord), (end, out)), p)| {
-            let f: Vec<f64> = end.iter().zip(&s).map(|(e, s)| e - s).collect();
-            let norm = distance(p, &f, &vec![0.0; f.len()]);
-            Case { s, f, out, norm, chord, periods: 1, search: None, done: false, alone: false }
+            let (f, norm) = p.residual(&end, &s);
+            let done = norm < p.tolerance();
+            Case { s, f, out, norm, chord, periods: 1, search: None, done, alone: false }
         })
         .collect();
-    for (c, &tol) in cases.iter_mut().zip(&tols) {
-        c.done = c.norm < tol;
-    }
     // Each round, every open case's next trial.
     while cases.iter().any(|c| !c.done) {
         let open: Vec<usize> = (0..cases.len()).filter(|&k| !cases[k].done).collect();
@@ -1032,19 +1033,18 @@ pub fn solve_chords_in_lanes(
         let qs: Vec<&Problem<'_>> = open.iter().map(|&k| &problems[k]).collect();
         let ends = periods_in_lanes(&qs, &trials.iter().map(|t| t.as_slice()).collect::<Vec<_>>())?;
         for ((&k, trial), (end, out)) in open.iter().zip(trials).zip(ends) {
-            let (c, tol) = (&mut cases[k], tols[k]);
+            let (c, p) = (&mut cases[k], &problems[k]);
             c.periods += 1;
-            let ft: Vec<f64> = end.iter().zip(&trial).map(|(e, s)| e - s).collect();
-            let nt = distance(&problems[k], &ft, &vec![0.0; ft.len()]);
+            let (ft, nt) = p.residual(&end, &trial);
             let (_, lambda, tries) = c.search.as_mut().expect("set");
-            if nt < (1.0 - 1e-4 * *lambda) * c.norm {
+            if descends(nt, c.norm, *lambda) {
                 let full = *lambda == 1.0;
                 let contraction = nt / c.norm;
                 let ds: Vec<f64> = trial.iter().zip(&c.s).map(|(a, b)| a - b).collect();
                 let df: Vec<f64> = ft.iter().zip(&c.f).map(|(a, b)| a - b).collect();
                 (c.s, c.out, c.f, c.norm) = (trial, out, ft, nt);
                 c.search = None;
-                if c.norm < tol {
+                if c.norm < p.tolerance() {
                     c.done = true;
                     continue;
                 }
@@ -1055,7 +1055,7 @@ pub fn solve_chords_in_lanes(
             } else {
                 *lambda *= 0.5;
                 *tries += 1;
-                if *tries == 8 {
+                if *tries == LINE_SEARCH_TRIALS {
                     (c.done, c.alone) = (true, true);
                 }
             }
@@ -1070,7 +1070,7 @@ pub fn solve_chords_in_lanes(
                 o.orbit.periods += c.periods;
                 return Ok(o);
             }
-            let converged = c.norm < Model::new(p).tolerance();
+            let converged = c.norm < p.tolerance();
             Ok(Solved {
                 orbit: Orbit { state: c.s, output: c.out, residual: c.norm, newton: 0, periods: c.periods, converged },
                 monodromy: None,
