@@ -85,8 +85,7 @@ impl Problem<'_> {
     /// amplitude times omega).
     fn residual(&self, end: &[f64], s: &[f64]) -> (Vec<f64>, f64) {
         let f: Vec<f64> = end.iter().zip(s).map(|(e, s)| e - s).collect();
-        let norm = distance(self, &f, &vec![0.0; f.len()]);
-        (f, norm)
+        (f, distance(self, end, s))
     }
 
     /// The highest angular frequency in the drive: velocities are scaled
