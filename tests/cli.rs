@@ -132,15 +132,19 @@ fn benchmark_counts_below_their_minimum_fail_clearly() {
 #[test]
 fn analyse_reads_a_folder_as_the_recordings_in_it() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/golden");
-    let files = [format!("{dir}/golden-v1.mcap"), format!("{dir}/golden-v1-drive-output.mcap")];
+    let files = [
+        format!("{dir}/golden-v1.mcap"),
+        format!("{dir}/golden-v1-drive-output.mcap"),
+        format!("{dir}/golden-v1-steady.mcap"),
+    ];
     let folder = grainlogic(&["analyse", dir, "--format", "json"]);
-    let named = grainlogic(&["analyse", &files[0], &files[1], "--format", "json"]);
+    let named = grainlogic(&["analyse", &files[0], &files[1], &files[2], "--format", "json"]);
     let (mut a, mut b) = (json(&folder), json(&named));
     // Everything but the wall time is the same.
     for v in a.as_array_mut().unwrap().iter_mut().chain(b.as_array_mut().unwrap()) {
         v.as_object_mut().unwrap().remove("seconds");
     }
-    assert_eq!(a.as_array().unwrap().len(), 2);
+    assert_eq!(a.as_array().unwrap().len(), 3);
     assert_eq!(a, b);
     assert!(a[0]["gains"]["G11"].as_f64().unwrap() > 0.0);
     let empty = Scratch::new("cli-empty");

@@ -20,8 +20,8 @@ fn record(preset: &str, genome: Option<&str>, path: &Path, every: usize) -> grai
     let mut e = ev
         .evaluate(&g, Options { modes: true, keep_traces: true, observer: Some(&mut rec), ..Options::default() })
         .unwrap();
-    let modes = e.traces.as_ref().and_then(|t| t.modes.clone());
-    rec.finish(&ev, &e, modes.as_ref()).unwrap();
+    let traces = e.traces.clone();
+    rec.finish(&ev, &e, traces.as_ref()).unwrap();
     e.seconds = 0.0;
     e
 }
@@ -129,6 +129,19 @@ fn the_golden_recordings_read_to_their_values() {
         let s = analyse(&Recording::read_signals(&file).unwrap(), AnalyseOptions::default()).unwrap();
         assert_eq!(s.gains, a.gains, "{name}");
         assert_eq!(s.fitness.value, a.fitness.value, "{name}");
+    }
+    // golden-v1-steady: a steady evaluation (every case periodic, refined
+    // over levels), its frames every 5th step; its gains, error estimates
+    // and fitness read from its solves.
+    let file = dir.join("golden-v1-steady.mcap");
+    let want: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("golden-v1-steady.expected.json")).unwrap()).unwrap();
+    for rec in [Recording::read(&file).unwrap(), Recording::read_signals(&file).unwrap()] {
+        let a = analyse(&rec, AnalyseOptions::default()).unwrap();
+        assert_eq!(serde_json::to_value(a.gains).unwrap(), want["gains"]);
+        assert_eq!(a.fitness.value, want["fitness"]["value"].as_f64().unwrap());
+        assert_eq!(serde_json::to_value(&a.steady).unwrap(), want["steady"]);
+        assert!(rec.orbits.values().all(|o| o.len() >= 2), "refined over levels");
     }
 }
 
@@ -246,25 +259,31 @@ fn a_third_party_reader_decodes_a_fresh_recording() {
         }
     };
     let d = Scratch::new("rec-python");
-    let path = d.join("fresh.mcap");
-    let live = record("and-mass", Some("001011100001101011111001011010"), &path, 1);
-    let tool = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/decode_recording.py");
-    let out = Command::new(&python)
-        .arg(tool)
-        .arg(&path)
-        .arg("--json")
-        .output()
-        .unwrap_or_else(|e| panic!("GRAINLOGIC_PYTHON={python} does not run ({e}); .ci/run installs it"));
-    assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let g = v["G11"].as_f64().unwrap();
-    assert!(
-        (g - live.gains[Case::C11]).abs() < 1e-9 * live.gains[Case::C11],
-        "numpy G11 {g} vs {}",
-        live.gains[Case::C11]
-    );
-    assert_eq!(v["frames"], 10_000);
-    assert_eq!(v["particles"], 30);
+    // A run's recording, and a steady evaluation's (its gains read from the
+    // orbit topics, a periodic orbit's extrapolated over its levels).
+    for (preset, genome, frames) in [
+        ("and-mass", "001011100001101011111001011010", 10_000),
+        ("and-mass-steady", "101011010110100000010100001111", 0),
+    ] {
+        let path = d.join(format!("{preset}.mcap"));
+        let live = record(preset, Some(genome), &path, 1);
+        let frames = if frames == 0 { live.steps } else { frames };
+        let tool = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/decode_recording.py");
+        let out = Command::new(&python)
+            .arg(tool)
+            .arg(&path)
+            .arg("--json")
+            .output()
+            .unwrap_or_else(|e| panic!("GRAINLOGIC_PYTHON={python} does not run ({e}); .ci/run installs it"));
+        let said = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        assert!(out.status.success(), "{preset}: {said}");
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let g = v["G11"].as_f64().unwrap();
+        let want = live.gains[Case::C11];
+        assert!((g - want).abs() < 1e-9 * want, "{preset}: numpy G11 {g} vs {want}");
+        assert_eq!(v["frames"], frames, "{preset}");
+        assert_eq!(v["particles"], 30);
+    }
 }
 
 #[test]
@@ -476,4 +495,137 @@ fn a_recording_of_several_outputs_analyses_to_each_outputs_gains() {
             assert!(err.contains("output 21") && err.contains("[27, 25, 20]"), "{err}");
         }
     }
+}
+
+/// A steady evaluation's recording: each case's solves on its orbit topic
+/// (a periodic orbit's at every refinement level, at twice the steps each
+/// time; an aperiodic case's last periods), and its first solve's stretch
+/// replayed as frames and drive. The analyser, from the file alone, reads
+/// the gains, error estimates and fitness exactly as the evaluation did,
+/// and re-scoring applies the fitness's rule for aperiodic cases.
+#[test]
+fn a_steady_recording_analyses_to_the_evaluation_exactly() {
+    let d = Scratch::new("rec-steady");
+    let path = d.join("steady.mcap");
+    // The preset's example design: one periodic case, two aperiodic.
+    let live = record("and-mass-steady", None, &path, 1);
+    let info = live.steady.as_ref().unwrap();
+    let status = |s: &str| info.iter().filter(|(_, c)| c.status == s).count();
+    assert!(status("periodic") >= 1 && status("aperiodic") >= 1, "{info:?}");
+    let rec = Recording::read(&path).unwrap();
+    let n = live.steps as u64;
+    for (label, c) in info {
+        let orbit = &rec.orbits[label.as_str()];
+        let frames = &rec.frames[label.as_str()];
+        match c.status.as_str() {
+            "periodic" => {
+                assert!(orbit.len() >= 2, "{label}: refined over levels");
+                for (k, o) in orbit.iter().enumerate() {
+                    assert_eq!((o.level as usize, o.steps_per_period, o.periods), (k, n << k, 1));
+                    assert_eq!(o.output.len() as u64, n << k);
+                }
+                assert_eq!(orbit.last().unwrap().steps_per_period, c.steps_per_period as u64);
+                // The frames replay the first solve's period as lanes of
+                // the dynamics: its output, up to their rounding.
+                assert_eq!(frames.len() as u64, n);
+                let out = &rec.outputs[label.as_str()];
+                let amp = rec.amplitudes[label.as_str()].iter().cloned().fold(0.0, f64::max);
+                for (a, b) in out.iter().zip(&orbit[0].output) {
+                    assert!((a - b).abs() <= 1e-9 * amp, "{label}: replayed {a}, solved {b}");
+                }
+            }
+            "aperiodic" => {
+                let periods = grainlogic::evaluate::steady::SPREAD_PERIODS as u64;
+                assert_eq!(orbit.len(), 1);
+                assert_eq!((orbit[0].steps_per_period, u64::from(orbit[0].periods)), (n, periods));
+                assert_eq!(frames.len() as u64, periods * n);
+            }
+            s => panic!("{label}: unexpected status {s}"),
+        }
+    }
+    // From the file alone: the same gains, errors and fitness, bit for bit.
+    let signals = Recording::read_signals(&path).unwrap();
+    assert_eq!(signals.orbits, rec.orbits);
+    let a = analyse(&signals, AnalyseOptions::default()).unwrap();
+    assert_eq!(a.gains, live.gains);
+    assert_eq!(a.fitness, live.fitness);
+    assert_eq!(a.steady, live.steady);
+    assert_eq!(a.estimator, "steady");
+    assert_eq!(a.work.steps, 0, "the analyser simulates nothing");
+    // Re-scored by the fitness's own expression, the recorded fitness: the
+    // lowest corner of the aperiodic cases' error bars, below the value of
+    // their central gains.
+    let and = FitnessExpr::parse("2 * G11 / (G10 + G01)").unwrap();
+    let v = and.eval(&signals).unwrap();
+    assert!((v - live.fitness.value).abs() <= 1e-12 * live.fitness.value, "{v} vs {}", live.fitness.value);
+    let g = &live.gains;
+    assert!(v < 2.0 * g[Case::C11] / (g[Case::C10] + g[Case::C01]));
+    // The viewer's live path gathers the same recording in memory.
+    let ev = Evaluator::new(Scene::load("and-mass-steady").unwrap());
+    let (e, mem) = grainlogic::recording::in_memory(&ev, &Genome::example(ev.scene()), false, None).unwrap();
+    let m = analyse(&mem, AnalyseOptions::default()).unwrap();
+    assert_eq!((m.gains, m.steady), (e.gains, e.steady));
+    assert_eq!(mem.inputs["10"][0].len(), rec.inputs["10"][0].len());
+    for (a, b) in mem.inputs["10"][0].iter().zip(&rec.inputs["10"][0]) {
+        assert!((a - b).abs() <= 1e-12, "the drive as replayed: {a} vs {b}");
+    }
+}
+
+/// Damaged solves are named errors, never gains.
+#[test]
+fn a_steady_recording_with_missing_or_altered_solves_is_a_clear_error() {
+    let d = Scratch::new("rec-steady-bad");
+    let path = d.join("steady.mcap");
+    let live = record("and-mass-steady", None, &path, 1);
+    let good = Recording::read_signals(&path).unwrap();
+    let periodic = live.steady.as_ref().unwrap().iter().find(|(_, c)| c.status == "periodic").unwrap().0.clone();
+    let fails = |what: &str, change: &dyn Fn(&mut Recording), want: &[&str]| {
+        let mut rec = good.clone();
+        change(&mut rec);
+        let err =
+            analyse(&rec, AnalyseOptions::default()).err().unwrap_or_else(|| panic!("{what}: analysed")).to_string();
+        assert!(err.contains("steady.mcap"), "{what}: {err}");
+        for w in want {
+            assert!(err.contains(w), "{what}: {err} lacks {w}");
+        }
+    };
+    let topic = format!("/case/{periodic}/orbit");
+    fails("no solves", &|r| drop(r.orbits.remove(&periodic)), &[&topic, "incomplete"]);
+    fails("a level lost", &|r| drop(r.orbits.get_mut(&periodic).unwrap().remove(1)), &[&topic, "level"]);
+    fails(
+        "a short signal",
+        &|r| {
+            r.orbits.get_mut(&periodic).unwrap()[0].output.pop();
+        },
+        &[&topic, "samples"],
+    );
+    fails(
+        "a level's steps not doubled",
+        &|r| {
+            let o = &mut r.orbits.get_mut(&periodic).unwrap()[1];
+            o.steps_per_period += 2;
+            o.output.extend([0.0, 0.0]);
+        },
+        &[&topic, "twice the steps"],
+    );
+    fails("a NaN sample", &|r| r.orbits.get_mut(&periodic).unwrap()[0].output[3] = f64::NAN, &[&topic, "finite"]);
+    fails(
+        "an unknown status",
+        &|r| r.orbits.get_mut(&periodic).unwrap().iter_mut().for_each(|o| o.status = "chaotic".into()),
+        &[&topic, "chaotic"],
+    );
+    fails(
+        "a negative drive",
+        &|r| r.orbits.get_mut(&periodic).unwrap().iter_mut().for_each(|o| o.amplitude[0] = -1.0),
+        &[&topic, "amplitudes"],
+    );
+    fails(
+        "a drive the scene does not have",
+        &|r| {
+            let e = r.evaluation.as_mut().unwrap();
+            (e.drive_omegas, e.drive_amplitudes) = (vec![e.omega, 1.5 * e.omega], vec![e.amplitude, e.amplitude]);
+        },
+        &["/scene", "2 component(s)"],
+    );
+    fails("a huge claimed length", &|r| r.orbits.get_mut(&periodic).unwrap()[0].steps_per_period = u64::MAX, &[&topic]);
 }

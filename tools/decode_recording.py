@@ -5,7 +5,11 @@ Uses only PyPI packages: mcap, mcap-protobuf-support (which builds the
 message classes from the FileDescriptorSet stored in the file) and numpy.
 The gain is the paper estimator (docs/model.md, section 6): the magnitude spectrum of
 the second half of the samples, interpolated linearly at the drive
-frequency, output over the sum of the driven inputs.
+frequency, output over the sum of the driven inputs. A recording of the
+steady estimator is read from its solves (/case/11/orbit): each one's
+Fourier coefficient at the drive over the driven inputs' amplitudes, a
+periodic orbit's extrapolated level by level (Richardson, second order),
+an aperiodic case's averaged over its periods.
 
     python3 tools/decode_recording.py FILE.mcap [--json]
 
@@ -30,6 +34,33 @@ def paper_amplitude(s, dt, omega, window=0.5):
     return mag[k - 1] + (mag[k] - mag[k - 1]) * ((omega - w[k - 1]) / (w[k] - w[k - 1]))
 
 
+def steady_gain(orbits, omega, dt):
+    """G11 from a case's solves (schemas/grainlogic/v1/grainlogic.proto,
+    Orbit), at the drive's first frequency `omega`; `dt` is the first
+    solve's step."""
+    orbits = sorted(orbits, key=lambda m: m.level)
+    driven = sum(a for a in orbits[0].amplitude if a > 0)
+    # The drive's harmonic of the orbit's period (1 unless the drive has
+    # several components, whose common period is longer).
+    harmonic = round(omega * orbits[0].steps_per_period * dt / (2.0 * np.pi))
+
+    def gain(o, periods, signal):
+        x = np.fft.fft(np.asarray(signal, dtype=np.float64))
+        return 2.0 * abs(x[harmonic * periods]) / len(signal) / driven
+
+    first = orbits[0]
+    if first.status == "aperiodic":
+        n = first.steps_per_period
+        per = [gain(first, 1, first.output[k * n:(k + 1) * n]) for k in range(first.periods)]
+        return float(np.mean(per))
+    g = coarse = gain(first, first.periods, first.output)
+    for o in orbits[1:]:
+        fine = gain(o, 1, o.output)
+        g = fine + (fine - coarse) / 3.0
+        coarse = fine
+    return g
+
+
 def main():
     path = sys.argv[1]
     topics = {}
@@ -49,7 +80,10 @@ def main():
     for k in range(len(drives[0].particle)):
         if drives[0].amplitude[k] > 0:
             denom += paper_amplitude([d.position[k] for d in drives], dt, omega, evaluation.window)
-    g11 = paper_amplitude(output, dt, omega, evaluation.window) / denom
+    if evaluation.estimator == "steady":
+        g11 = steady_gain(topics["/case/11/orbit"], omega, evaluation.dt)
+    else:
+        g11 = paper_amplitude(output, dt, omega, evaluation.window) / denom
     recorded = evaluation.gains["G11"]
     result = {
         "G11": float(g11),

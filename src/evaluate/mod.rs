@@ -304,14 +304,15 @@ impl Evaluator {
         let mut adaptive = None;
         let mut steady_cases = None;
         if !cases.is_empty() && est.estimator == Estimator::Steady {
-            if opts.observer.is_some() || opts.twin.is_some() {
+            if opts.twin.is_some() {
                 return Err(Error::Invalid(
-                    "the steady estimator does not record runs or run twins yet: use the scene's \
-                     estimator \"lock-in\" with scheme \"second-order\" for those"
+                    "the steady estimator does not run twins yet: use the scene's estimator \"lock-in\" \
+                     with scheme \"second-order\" for those"
                         .into(),
                 ));
             }
-            let st = steady::measure(scene, sys, &relaxed.x, &relaxed.y, dt, cases)?;
+            let observer = opts.observer.take();
+            let st = steady::measure(scene, sys, &relaxed.x, &relaxed.y, dt, cases, observer)?;
             work.cases += cases.len();
             work.steps += st.steps;
             cfg.dt = st.dt;
@@ -323,6 +324,7 @@ impl Evaluator {
                 // solve's step (`dt`).
                 t.output.extend(st.outputs);
                 t.more_outputs.extend(st.more_outputs);
+                t.orbits.extend(st.orbits);
             }
         } else if !cases.is_empty() {
             let mut last = None;

@@ -171,6 +171,9 @@ pub struct Traces {
     pub more_outputs: BTreeMap<Case, Vec<Vec<f64>>>,
     /// Modes, when computed.
     pub modes: Option<Modes>,
+    /// With the steady estimator, per case the solves its gains were read
+    /// from (when the evaluation was observed, to be recorded).
+    pub orbits: BTreeMap<Case, super::steady::CaseOrbit>,
 }
 
 impl Evaluation {

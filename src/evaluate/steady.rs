@@ -19,6 +19,7 @@
 use crate::error::Error;
 use crate::evaluate::gains::AtFrequency;
 use crate::evaluate::{fitness, gains};
+use crate::physics::dynamics::Observer;
 use crate::physics::modes::BandGap;
 use crate::physics::shooting::{self, Problem};
 use crate::physics::system::System;
@@ -103,6 +104,45 @@ pub struct Steady {
     /// The same for the further outputs, in the order of
     /// `ports.more_outputs` (empty with one output).
     pub more_outputs: Vec<(Case, Vec<Vec<f64>>)>,
+    /// Per case, the signals its gains were read from (only when the
+    /// evaluation is recorded: [`measure`] given an observer).
+    pub orbits: Vec<(Case, CaseOrbit)>,
+}
+
+/// One solve of a case's steady response: the signal its gains are read
+/// from, as a recording keeps it (`/case/<c>/orbit`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Level {
+    /// Steps per drive period.
+    pub steps_per_period: usize,
+    /// Whole periods the signal holds: 1 for a periodic orbit, its order
+    /// for a subharmonic one, [`SPREAD_PERIODS`] for an aperiodic case.
+    pub periods: usize,
+    /// Whether the solve reached the residual tolerance (a long run's
+    /// repeat; false for an aperiodic case).
+    pub converged: bool,
+    /// Its residual (as [`SteadyCase::residual`]).
+    pub residual: f64,
+    /// The outputs at steps 1, 2, ... of those periods, interleaved (as
+    /// [`shooting::Orbit::output`]).
+    pub signal: Vec<f64>,
+}
+
+/// A case's steady response as a recording keeps it: its status, the
+/// driven particles' amplitudes, and the solves its gains were read from
+/// (a periodic orbit's at each refinement level, the first solve's first;
+/// one for the others).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CaseOrbit {
+    /// As [`SteadyCase::status`].
+    pub status: String,
+    /// The driven particles' amplitudes in this case (`ports.driven()` order).
+    pub amplitudes: Vec<f64>,
+    /// The solves.
+    pub levels: Vec<Level>,
+    /// The state at the start of the first level's signal, from which
+    /// [`measure`] replays it to its observer.
+    start: Vec<f64>,
 }
 
 /// Drive periods of a periodic response kept as its trace.
@@ -117,7 +157,23 @@ pub fn steps_per_period(omega: f64, dt: f64) -> usize {
 /// The steady state of every case. With a drive of several components
 /// the orbit's period is their common period `T` (the scene requires one),
 /// and each component's gain is read at its own harmonic of `T`.
-pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cases: &[Case]) -> Result<Steady, Error> {
+///
+/// With an `observer`, the signals the gains are read from are kept
+/// ([`Steady::orbits`]) and the first solve's stretch of each case is run
+/// once more for the observer to see (a period of a periodic orbit, the
+/// periods of a subharmonic one, an aperiodic case's last
+/// [`SPREAD_PERIODS`]), as lanes of the driven dynamics.
+#[allow(clippy::too_many_arguments)]
+pub fn measure(
+    scene: &Scene,
+    sys: &System,
+    x0: &[f64],
+    y0: &[f64],
+    dt: f64,
+    cases: &[Case],
+    observer: Option<&mut dyn Observer>,
+) -> Result<Steady, Error> {
+    let keep = observer.is_some();
     let (base, harmonics) = scene.drive.common_period().ok_or_else(|| {
         Error::Invalid("the drive's frequencies have no common period (see `drive.components`)".into())
     })?;
@@ -131,6 +187,7 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
         dt: 2.0 * std::f64::consts::PI / base / n as f64,
         outputs: Vec::new(),
         more_outputs: Vec::new(),
+        orbits: Vec::new(),
     };
     let tolerance = scene.integration.tolerance;
     let amps: Vec<crate::physics::dynamics::Amplitudes> =
@@ -180,18 +237,10 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
             w.solved = o;
         }
     }
-    let reads: Vec<Reading> = problems
-        .iter()
-        .map(|p| Reading {
-            driven: p.amps.iter().copied().filter(|a| *a > 0.0).collect(),
-            harmonics: harmonics.clone(),
-            weights: waveform.components().iter().map(|c| c.1).collect(),
-            outputs: p.outputs.len(),
-        })
-        .collect();
+    let reads: Vec<Reading> = problems.iter().map(|p| Reading::new(scene, &harmonics, &p.amps)).collect();
     let mut pending = Vec::with_capacity(cases.len());
     for ((w, p), read) in work.into_iter().zip(&problems).zip(&reads) {
-        pending.push(one_case(p, n, read, tolerance, w)?);
+        pending.push(one_case(p, n, read, tolerance, w, keep)?);
     }
     // The stable orbits refine together, each with its case's drive and
     // reading.
@@ -205,11 +254,15 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
         }
     }
     refine(&mut refining, &|k, steps| problem(amps_of[k], steps), &reads_of)?;
-    for ((&case, c), read) in cases.iter().zip(pending).zip(&reads) {
-        let Outcome { gains: g, mut info, steps, signal } = match c {
+    for (((&case, c), read), p) in cases.iter().zip(pending).zip(&reads).zip(&problems) {
+        let Outcome { gains: g, mut info, steps, signal, levels, start } = match c {
             Pending::Done(o) => o,
             Pending::Refining(r) => r.finish(),
         };
+        if keep {
+            let amplitudes = p.amps[..p.driven.len()].to_vec();
+            out.orbits.push((case, CaseOrbit { status: info.status.clone(), amplitudes, levels, start }));
+        }
         let repeats = if info.status == "aperiodic" { 1 } else { TRACE_PERIODS.div_ceil(info.order.max(1)) };
         // Each output's, for the traces.
         let output = |j: usize| output_of(&signal, read.outputs, j).repeat(repeats);
@@ -226,7 +279,125 @@ pub fn measure(scene: &Scene, sys: &System, x0: &[f64], y0: &[f64], dt: f64, cas
         }
         out.cases.insert(case.label().to_string(), info);
     }
+    if let Some(obs) = observer {
+        replay(&problems, cases, &out.orbits, obs)?;
+    }
     Ok(out)
+}
+
+impl CaseOrbit {
+    /// A case's solves as read back from a recording (nothing to replay).
+    pub fn recorded(status: String, amplitudes: Vec<f64>, levels: Vec<Level>) -> CaseOrbit {
+        CaseOrbit { status, amplitudes, levels, start: Vec::new() }
+    }
+}
+
+/// A case's gains (each output's at each of the drive's frequencies, as
+/// [`Steady::spectrum`] orders them) and their error estimates, read from
+/// its solves as [`measure`] reads them: a periodic orbit's first solve
+/// extrapolated level by level, a subharmonic orbit over its periods, an
+/// aperiodic case's periods averaged. Solves that are not such a reading
+/// (of another length, another status, amplitudes not the drive's) are an
+/// error saying which.
+pub fn read_orbit(scene: &Scene, orbit: &CaseOrbit) -> Result<(Vec<f64>, Vec<Option<f64>>), Error> {
+    let (_, harmonics) = scene.drive.common_period().ok_or_else(|| {
+        Error::Invalid("the drive's frequencies have no common period (see `drive.components`)".into())
+    })?;
+    let driven = scene.ports.driven().len();
+    let a = &orbit.amplitudes;
+    if a.len() != driven || a.iter().any(|v| !(v.is_finite() && *v >= 0.0)) || !a.iter().any(|v| *v > 0.0) {
+        return Err(Error::Invalid(format!(
+            "the drive amplitudes {a:?} are not {driven} non-negative numbers, one at least positive"
+        )));
+    }
+    let read = Reading::new(scene, &harmonics, a);
+    let Some(first) = orbit.levels.first() else {
+        return Err(Error::Invalid("no solve is recorded".into()));
+    };
+    let single = |want: &str| -> Result<(), Error> {
+        match orbit.levels.len() {
+            1 => Ok(()),
+            k => Err(Error::Invalid(format!("{k} solves are recorded for a {want} response, which has one"))),
+        }
+    };
+    for (k, l) in orbit.levels.iter().enumerate() {
+        let want = l.steps_per_period.checked_mul(l.periods).and_then(|m| m.checked_mul(read.outputs));
+        if l.steps_per_period < 8 || l.periods == 0 || want != Some(l.signal.len()) {
+            return Err(Error::Invalid(format!(
+                "solve {k} holds {} samples, not {} period(s) of {} steps of {} output(s)",
+                l.signal.len(),
+                l.periods,
+                l.steps_per_period,
+                read.outputs
+            )));
+        }
+        if l.signal.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Invalid(format!("solve {k} holds a sample that is not a finite number")));
+        }
+        let next = k.checked_sub(1).map(|j| orbit.levels[j].steps_per_period * 2);
+        if next.is_some_and(|n| n != l.steps_per_period) || (orbit.status == "periodic" && l.periods != 1) {
+            return Err(Error::Invalid(format!(
+                "solve {k} of a periodic orbit has {} step(s) over {} period(s): each solve is one period at \
+                 twice the steps of the one before",
+                l.steps_per_period, l.periods
+            )));
+        }
+    }
+    match orbit.status.as_str() {
+        "periodic" => {
+            let mut g = read.gains(&first.signal, 1);
+            let mut errors = vec![None; g.len()];
+            let (mut coarse, mut previous): (Vec<f64>, Option<Vec<f64>>) = (g.clone(), None);
+            for l in &orbit.levels[1..] {
+                let fine = read.gains(&l.signal, 1);
+                for j in 0..g.len() {
+                    let (v, e) = extrapolate(fine[j], coarse[j], previous.as_ref().map(|p| p[j]));
+                    (g[j], errors[j]) = (v, Some(e));
+                }
+                previous = Some(g.clone());
+                coarse = fine;
+            }
+            Ok((g, errors))
+        }
+        "subharmonic" if (2..=MAX_ORDER).contains(&first.periods) => {
+            single("subharmonic")?;
+            let g = read.gains(&first.signal, first.periods);
+            let errors = vec![None; g.len()];
+            Ok((g, errors))
+        }
+        "aperiodic" => {
+            single("aperiodic")?;
+            Ok(read.spread(&first.signal, first.steps_per_period))
+        }
+        s => Err(Error::Invalid(format!(
+            "status {s:?} over {} period(s) is not one of periodic (1), subharmonic (2 to {MAX_ORDER}) or aperiodic",
+            first.periods
+        ))),
+    }
+}
+
+/// Run each case's first solve's stretch ([`CaseOrbit`]) once more, for
+/// `observer`: the cases of equal length together, as lanes.
+fn replay(
+    problems: &[Problem<'_>],
+    cases: &[Case],
+    orbits: &[(Case, CaseOrbit)],
+    observer: &mut dyn Observer,
+) -> Result<(), Error> {
+    let mut lengths: Vec<usize> = orbits.iter().map(|(_, o)| o.levels[0].periods).collect();
+    lengths.sort_unstable();
+    lengths.dedup();
+    for periods in lengths {
+        let (mut ps, mut states, mut labels) = (Vec::new(), Vec::new(), Vec::new());
+        for (case, o) in orbits.iter().filter(|(_, o)| o.levels[0].periods == periods) {
+            let k = cases.iter().position(|c| c == case).expect("a measured case");
+            ps.push(&problems[k]);
+            states.push(o.start.as_slice());
+            labels.push(case.label());
+        }
+        shooting::replay(&ps, &states, &labels, periods, observer)?;
+    }
+    Ok(())
 }
 
 /// A case's shooting so far.
@@ -248,6 +419,10 @@ struct Outcome {
     info: SteadyCase,
     steps: usize,
     signal: Vec<f64>,
+    /// The signals the gains were read from, and the state the first
+    /// starts at (both empty unless kept for a recording).
+    levels: Vec<Level>,
+    start: Vec<f64>,
 }
 
 /// How a case's gains are read from its output: the driven inputs'
@@ -262,6 +437,18 @@ struct Reading {
 }
 
 impl Reading {
+    /// The reading of a case of `scene` whose driven particles have the
+    /// amplitudes `amps` (padded with zeros), at the drive components'
+    /// `harmonics` of the common period.
+    fn new(scene: &Scene, harmonics: &[usize], amps: &[f64]) -> Reading {
+        Reading {
+            driven: amps.iter().copied().filter(|a| *a > 0.0).collect(),
+            harmonics: harmonics.to_vec(),
+            weights: scene.drive.waveform().components().iter().map(|c| c.1).collect(),
+            outputs: scene.ports.outputs().len(),
+        }
+    }
+
     /// The gain of each output at each component's frequency, output by
     /// output, of a signal holding `periods` whole periods (the outputs'
     /// samples interleaved, as [`shooting::Orbit::output`]): its Fourier
@@ -279,6 +466,24 @@ impl Reading {
     }
 }
 
+impl Reading {
+    /// An aperiodic response's reading from a signal of whole periods of
+    /// `n` steps: the mean of each period's gains, with half their range
+    /// as the error, per output and component.
+    fn spread(&self, signal: &[f64], n: usize) -> (Vec<f64>, Vec<Option<f64>>) {
+        let per: Vec<Vec<f64>> = signal.chunks(n * self.outputs).map(|c| self.gains(c, 1)).collect();
+        let (mut mean, mut errors) = (Vec::new(), Vec::new());
+        for j in 0..self.harmonics.len() * self.outputs {
+            let m = per.iter().map(|v| v[j]).sum::<f64>() / per.len() as f64;
+            let (lo, hi) =
+                per.iter().map(|v| v[j]).fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+            mean.push(m);
+            errors.push(Some(0.5 * (hi - lo)));
+        }
+        (mean, errors)
+    }
+}
+
 /// Output `j`'s samples of a signal interleaving `outputs` outputs (as
 /// [`shooting::Orbit::output`]).
 fn output_of(signal: &[f64], outputs: usize, j: usize) -> Vec<f64> {
@@ -288,26 +493,27 @@ fn output_of(signal: &[f64], outputs: usize, j: usize) -> Vec<f64> {
 /// A case after Newton and the warm-ups: its orbit checked for stability
 /// (and then refined with the other cases, [`Refining`]), or its long run
 /// examined. The gains are per component.
-fn one_case(p: &Problem<'_>, n: usize, read: &Reading, tolerance: Option<f64>, work: Work) -> Result<Pending, Error> {
+fn one_case(
+    p: &Problem<'_>,
+    n: usize,
+    read: &Reading,
+    tolerance: Option<f64>,
+    work: Work,
+    keep: bool,
+) -> Result<Pending, Error> {
     let Work { solved, mut periods, newton, warm } = work;
     let mut unstable = None;
     if solved.orbit.converged {
         let (mono, rho) = stability(p, &solved, &mut periods)?;
         if rho < 1.0 {
-            return Ok(Pending::Refining(Refining::new(
-                n,
-                solved.orbit,
-                &mono,
-                rho,
-                (periods, newton),
-                tolerance,
-                read,
-            )));
+            return Ok(Pending::Refining(
+                Refining::new(n, solved.orbit, &mono, rho, (periods, newton), tolerance, read).keeping(keep),
+            ));
         }
         // An unstable orbit is not the response: run long from rest.
         unstable = Some(rho);
     }
-    let (Outcome { gains: g, mut info, steps, signal }, last) = long_run(p, read, n, warm)?;
+    let (Outcome { gains: g, mut info, steps, signal, levels, start }, last) = long_run(p, read, n, warm, keep)?;
     info.periods += periods;
     info.newton = newton;
     if info.status == "periodic" {
@@ -321,15 +527,9 @@ fn one_case(p: &Problem<'_>, n: usize, read: &Reading, tolerance: Option<f64>, w
             let mut periods = info.periods;
             let (mono, rho) = stability(p, &o, &mut periods)?;
             if rho < 1.0 {
-                return Ok(Pending::Refining(Refining::new(
-                    n,
-                    o.orbit,
-                    &mono,
-                    rho,
-                    (periods, info.newton),
-                    tolerance,
-                    read,
-                )));
+                return Ok(Pending::Refining(
+                    Refining::new(n, o.orbit, &mono, rho, (periods, info.newton), tolerance, read).keeping(keep),
+                ));
             }
         }
     }
@@ -337,7 +537,7 @@ fn one_case(p: &Problem<'_>, n: usize, read: &Reading, tolerance: Option<f64>, w
         // Why it did not settle there: that orbit's radius.
         info.spectral_radius = unstable;
     }
-    Ok(Pending::Done(Outcome { gains: g, info, steps: steps + periods * n, signal }))
+    Ok(Pending::Done(Outcome { gains: g, info, steps: steps + periods * n, signal, levels, start }))
 }
 
 /// A case's outcome, or its stable orbit still to be refined.
@@ -395,6 +595,10 @@ struct Refining {
     within_tolerance: Option<bool>,
     /// The tolerance, while the refinement goes on.
     open: Option<f64>,
+    /// Each level's signal and the first orbit's state, when kept for a
+    /// recording.
+    levels: Option<Vec<Level>>,
+    start: Vec<f64>,
 }
 
 impl Refining {
@@ -429,7 +633,20 @@ impl Refining {
             signal: orbit.output,
             within_tolerance: None,
             open: tolerance,
+            levels: None,
+            start: Vec::new(),
         }
+    }
+
+    /// With `keep`, keep each level's signal for a recording, the first
+    /// orbit's (a converged one, as every refinement starts from) first.
+    fn keeping(mut self, keep: bool) -> Refining {
+        if keep {
+            let (n, residual, signal) = (self.n, self.residual, self.signal.clone());
+            self.levels = Some(vec![Level { steps_per_period: n, periods: 1, converged: true, residual, signal }]);
+            self.start = self.state.clone();
+        }
+        self
     }
 
     /// Take the next level's orbit (at `2 finest` steps a period).
@@ -445,15 +662,8 @@ impl Refining {
         let gf = read.gains(&fine.output, 1);
         let mut within = true;
         for j in 0..gf.len() {
-            self.g[j] = gf[j] + (gf[j] - self.coarse[j]) / 3.0;
-            // The extrapolated value's error: its change from the previous
-            // extrapolation (the first time, the fine value's own error,
-            // which bounds it).
-            let e = match &self.extrapolated {
-                Some(prev) => (self.g[j] - prev[j]).abs(),
-                None => (gf[j] - self.coarse[j]).abs() / 3.0,
-            };
-            self.errors[j] = Some(e);
+            let (g, e) = extrapolate(gf[j], self.coarse[j], self.extrapolated.as_ref().map(|prev| prev[j]));
+            (self.g[j], self.errors[j]) = (g, Some(e));
             within &= e <= tol * self.g[j].abs();
         }
         self.extrapolated = Some(self.g.clone());
@@ -461,6 +671,15 @@ impl Refining {
         // of n is step (k + 1) finest/n of the fine one).
         let r = self.finest / self.n;
         self.signal = fine.output.chunks(read.outputs).skip(r - 1).step_by(r).flatten().copied().collect();
+        if let Some(levels) = self.levels.as_mut() {
+            levels.push(Level {
+                steps_per_period: self.finest,
+                periods: 1,
+                converged: fine.converged,
+                residual: fine.residual,
+                signal: fine.output,
+            });
+        }
         self.state = fine.state;
         self.coarse = gf;
         self.within_tolerance = Some(within && fine.converged);
@@ -482,8 +701,22 @@ impl Refining {
             errors: self.errors,
             within_tolerance: self.within_tolerance,
         };
-        Outcome { gains: self.g, info, steps: self.steps, signal: self.signal }
+        let (levels, start) = (self.levels.unwrap_or_default(), self.start);
+        Outcome { gains: self.g, info, steps: self.steps, signal: self.signal, levels, start }
     }
+}
+
+/// Richardson's step for a second-order scheme: the gain extrapolated from
+/// its values at steps h (`coarse`) and h/2 (`fine`), and that value's
+/// error estimate: its change from the `previous` extrapolation (the first
+/// time, the fine value's own error, which bounds it).
+fn extrapolate(fine: f64, coarse: f64, previous: Option<f64>) -> (f64, f64) {
+    let g = fine + (fine - coarse) / 3.0;
+    let e = match previous {
+        Some(prev) => (g - prev).abs(),
+        None => (fine - coarse).abs() / 3.0,
+    };
+    (g, e)
 }
 
 /// Refine the stable orbits, a level at a time: the cases still short of
@@ -521,10 +754,26 @@ fn refine<'p>(
 /// `warm` is the state a run from rest has reached and after how many
 /// periods; the run goes on from there to [`WARM_UP`] periods and then
 /// [`SPREAD_PERIODS`] more. Returns what it gives and the run's last state.
-fn long_run(p: &Problem<'_>, read: &Reading, n: usize, warm: (Vec<f64>, usize)) -> Result<(Outcome, Vec<f64>), Error> {
+fn long_run(
+    p: &Problem<'_>,
+    read: &Reading,
+    n: usize,
+    warm: (Vec<f64>, usize),
+    keep: bool,
+) -> Result<(Outcome, Vec<f64>), Error> {
     let total = WARM_UP.saturating_sub(warm.1) + SPREAD_PERIODS;
     let (ends, signal) = shooting::long_run(p, &warm.0, total, SPREAD_PERIODS)?;
     let last = ends.len() - 1;
+    // What a recording keeps: the signal read, and the state it starts at
+    // (the run's `periods` last periods).
+    let kept = |periods: usize, signal: &[f64], converged: bool, residual: f64| {
+        if !keep {
+            return (Vec::new(), Vec::new());
+        }
+        let level = Level { steps_per_period: n, periods, converged, residual, signal: signal.to_vec() };
+        let start = if periods <= last { ends[last - periods].clone() } else { warm.0.clone() };
+        (vec![level], start)
+    };
     for k in 1..=MAX_ORDER {
         let d = shooting::distance(p, &ends[last], &ends[last - k]);
         if d < REPEAT {
@@ -542,23 +791,18 @@ fn long_run(p: &Problem<'_>, read: &Reading, n: usize, warm: (Vec<f64>, usize)) 
                 errors: vec![None; g.len()],
                 within_tolerance: None,
             };
-            return Ok((Outcome { gains: g, info, steps: total * n, signal: tail.to_vec() }, ends[last].clone()));
+            let (levels, start) = kept(k, tail, true, d);
+            let outcome = Outcome { gains: g, info, steps: total * n, signal: tail.to_vec(), levels, start };
+            return Ok((outcome, ends[last].clone()));
         }
     }
-    // Aperiodic: the amplitudes of each of the last periods, per component.
-    let per: Vec<Vec<f64>> = signal.chunks(n * read.outputs).map(|c| read.gains(c, 1)).collect();
-    let (mut mean, mut errors) = (Vec::new(), Vec::new());
-    for j in 0..read.harmonics.len() * read.outputs {
-        let m = per.iter().map(|v| v[j]).sum::<f64>() / per.len() as f64;
-        let (lo, hi) =
-            per.iter().map(|v| v[j]).fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
-        mean.push(m);
-        errors.push(Some(0.5 * (hi - lo)));
-    }
+    let (mean, errors) = read.spread(&signal, n);
+    let residual = shooting::distance(p, &ends[last], &ends[last - 1]);
+    let (levels, start) = kept(SPREAD_PERIODS, &signal, false, residual);
     let info = SteadyCase {
         status: "aperiodic".into(),
         order: 0,
-        residual: shooting::distance(p, &ends[last], &ends[last - 1]),
+        residual,
         periods: total,
         newton: 0,
         spectral_radius: None,
@@ -567,7 +811,7 @@ fn long_run(p: &Problem<'_>, read: &Reading, n: usize, warm: (Vec<f64>, usize)) 
         errors,
         within_tolerance: None,
     };
-    Ok((Outcome { gains: mean, info, steps: total * n, signal }, ends[last].clone()))
+    Ok((Outcome { gains: mean, info, steps: total * n, signal, levels, start }, ends[last].clone()))
 }
 
 /// The fitness of a steady evaluation. Where a case is aperiodic its gain

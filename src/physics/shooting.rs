@@ -20,7 +20,7 @@
 //! on each entry, so the same bits.)
 
 use crate::error::Error;
-use crate::physics::dynamics::{run_lanes, LaneSpec, RunConfig};
+use crate::physics::dynamics::{run_lanes, LaneSpec, Observer, RunConfig, RunInfo};
 use crate::physics::effects;
 use crate::physics::system::System;
 use crate::scene::{Direction, Effect};
@@ -946,11 +946,65 @@ fn at_rest<'b>(p: &Problem<'b>) -> LaneSpec<'b> {
 /// rounding of the dynamics' fused multiply-adds (the same on every
 /// machine), at about the cost of one problem's period alone.
 pub fn periods_in_lanes(problems: &[&Problem<'_>], states: &[&[f64]]) -> Result<Vec<PeriodRun>, Error> {
+    let labels = vec!["refinement"; problems.len()];
+    from_states(problems, states, &labels, 1, None)
+}
+
+/// `periods` periods of each problem from its state, as
+/// [`periods_in_lanes`] runs them, shown to `observer` (each lane labelled
+/// with its case's label in `labels`): the steady response run once more
+/// to be recorded or viewed.
+pub fn replay(
+    problems: &[&Problem<'_>],
+    states: &[&[f64]],
+    labels: &[&str],
+    periods: usize,
+    observer: &mut dyn Observer,
+) -> Result<(), Error> {
+    from_states(problems, states, labels, periods, Some(observer)).map(|_| ())
+}
+
+/// An observer shown only the first `lanes` lanes of a run (those of the
+/// problems; the rest fill the run), and told the relaxed packing `rest`
+/// as the run's start (the lanes start where their states have them).
+struct FirstLanes<'a, 'o> {
+    inner: &'a mut (dyn Observer + 'o),
+    lanes: usize,
+    rest: (&'a [f64], &'a [f64]),
+}
+
+impl Observer for FirstLanes<'_, '_> {
+    fn start(&mut self, info: &RunInfo) {
+        let mut info = info.clone();
+        info.labels.truncate(self.lanes);
+        info.amplitudes.truncate(self.lanes);
+        (info.x0, info.y0) = (self.rest.0.to_vec(), self.rest.1.to_vec());
+        self.inner.start(&info);
+    }
+    fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
+        if lane < self.lanes {
+            self.inner.frame(lane, step, x, y);
+        }
+    }
+    fn wants(&self, step: usize) -> bool {
+        self.inner.wants(step)
+    }
+}
+
+/// `periods` periods of each problem from its state, four problems at a
+/// time as lanes, with an observer of the problems' lanes if given.
+fn from_states(
+    problems: &[&Problem<'_>],
+    states: &[&[f64]],
+    labels: &[&str],
+    periods: usize,
+    mut observer: Option<&mut dyn Observer>,
+) -> Result<Vec<PeriodRun>, Error> {
     let Some(p) = problems.first() else { return Ok(Vec::new()) };
-    let cfg = lane_config(p, 1, true);
+    let cfg = lane_config(p, periods, true);
     let free = p.free();
     let mut ends = Vec::with_capacity(problems.len());
-    for (group, starts) in problems.chunks(4).zip(states.chunks(4)) {
+    for ((group, starts), names) in problems.chunks(4).zip(states.chunks(4)).zip(labels.chunks(4)) {
         // Each lane's starting positions and velocities: the relaxed
         // packing with the free disks where its state has them (the
         // driven disks at their drive's phase 0, their rest).
@@ -959,11 +1013,17 @@ pub fn periods_in_lanes(problems: &[&Problem<'_>], states: &[&[f64]]) -> Result<
         let specs: [LaneSpec<'_>; 4] = std::array::from_fn(|l| match (group.get(l), full.get(l)) {
             (Some(q), Some([x, y, vx, vy])) => {
                 let v0 = Some((vx.as_slice(), vy.as_slice()));
-                LaneSpec { sys: q.sys, x0: x, y0: y, amps: q.amps, label: "refinement", v0 }
+                LaneSpec { sys: q.sys, x0: x, y0: y, amps: q.amps, label: names[l], v0 }
             }
             _ => at_rest(p),
         });
-        let run = run_lanes(specs, &cfg, None)?;
+        let run = match observer.as_deref_mut() {
+            Some(inner) => {
+                let mut first = FirstLanes { inner, lanes: group.len(), rest: (p.x0, p.y0) };
+                run_lanes(specs, &cfg, Some(&mut first))?
+            }
+            None => run_lanes(specs, &cfg, None)?,
+        };
         for (lane, [x, y, vx, vy]) in run.lanes.iter().zip(&run.final_states).take(group.len()) {
             let k = p.outputs.len();
             let mut out = vec![0.0; lane.output.len() * k];

@@ -4,6 +4,7 @@
 
 use crate::error::Error;
 use crate::evaluate::measure::EstimatorSettings;
+use crate::evaluate::steady::SteadyCase;
 use crate::evaluate::{fitness, gains, Evaluation, FitnessValue, Gains, Positions, RelaxInfo, Work};
 use crate::physics::modes::BandGap;
 use crate::recording::{proto, Recording};
@@ -61,17 +62,32 @@ impl Signals {
         let p = rec.packing.as_ref().ok_or_else(|| missing(&rec.path, "/packing message"))?;
         check_packing(rec, p)?;
         let mut output = BTreeMap::new();
-        // Every case holds the samples the evaluation says it recorded.
+        // Every case holds the samples the evaluation says it recorded: a
+        // run's steps, or a steady case's first solve's stretch.
         let every = e.record_every.max(1);
-        let recorded = [e.steps / every, e.steps.div_ceil(every)];
+        let steady = e.estimator == Estimator::Steady.name();
         for (label, s) in &rec.outputs {
+            let orbit = super::topics::orbit(label);
+            let (steps, source) = match rec.orbits.get(label).and_then(|o| o.first()) {
+                Some(o) if steady => (
+                    o.steps_per_period.saturating_mul(u64::from(o.periods)),
+                    format!("its first solve ({orbit}) is {} period(s) of {} steps", o.periods, o.steps_per_period),
+                ),
+                _ if steady => {
+                    return Err(Error::Invalid(format!(
+                        "{}: case {label} of a steady evaluation has no {orbit} messages: the recording is incomplete",
+                        rec.path.display(),
+                    )))
+                }
+                _ => (e.steps, format!("/evaluation records {} steps", e.steps)),
+            };
+            let recorded = [steps / every, steps.div_ceil(every)];
             if !recorded.contains(&(s.len() as u64)) {
                 return Err(Error::Invalid(format!(
-                    "{}: case {label} holds {} output samples, but /evaluation records {} steps every {every} \
+                    "{}: case {label} holds {} output samples, but {source}, recorded every {every} \
                      ({} samples): the recording is incomplete",
                     rec.path.display(),
                     s.len(),
-                    e.steps,
                     recorded[1]
                 )));
             }
@@ -332,29 +348,51 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
         cases.push(case);
     }
     cases.sort();
+    let live: Option<Evaluation> = serde_json::from_str(&e.result_json).ok();
+    // A steady evaluation read as it was made, from its solves; otherwise
+    // (or at another frequency, or by another estimator) from the signals.
+    let as_made = opts.omega.is_none() && opts.estimator.is_none_or(|x| x == Estimator::Steady);
+    let steady = match sig.estimator {
+        Estimator::Steady if as_made => Some(steady_cases(rec, &sig, &cases, live.as_ref())?),
+        _ => None,
+    };
     // Each output's gains (the first first), each at every frequency.
     let mut spectrum = Vec::new();
     let several = sig.outputs.len() > 1;
-    for &o in &sig.outputs {
-        for &w in &omegas {
+    for (k, &o) in sig.outputs.iter().enumerate() {
+        for (h, &w) in omegas.iter().enumerate() {
             let mut gains = Gains::new();
             for &case in &cases {
-                gains.insert(case, sig.gain_at(case.label(), w, opts.estimator, Some(o))?);
+                let g = match &steady {
+                    Some((read, _)) => read[case.label()][k * omegas.len() + h],
+                    None => sig.gain_at(case.label(), w, opts.estimator, Some(o))?,
+                };
+                gains.insert(case, g);
             }
             spectrum.push(crate::evaluate::AtFrequency { omega: w, output: several.then_some(o), gains });
         }
     }
+    let steady = steady.map(|(_, info)| info);
     let gains = spectrum[0].gains;
     let gap = rec.modes.as_ref().and_then(|m| m.band_gap.as_ref()).map(band_gap);
     let kind = FitnessKind::from_name(&e.fitness_name).ok_or_else(|| {
         Error::Invalid(format!("{}: unknown fitness {:?} in /evaluation", rec.path.display(), e.fitness_name))
     })?;
-    let value = fitness::value(kind, &gains, gap)
-        .map_err(|err| Error::Invalid(format!("{}: {} of the recording: {err}", rec.path.display(), kind.name())))?;
-    // The recorded scene's objectives, from the recomputed gains.
+    let value = match &steady {
+        Some(info) => crate::evaluate::steady::fitness_value(kind, &spectrum, info, gap),
+        None => fitness::value(kind, &gains, gap),
+    }
+    .map_err(|err| Error::Invalid(format!("{}: {} of the recording: {err}", rec.path.display(), kind.name())))?;
+    // The recorded scene's objectives, from the recomputed gains (in
+    // steady state, by the fitness's rule for aperiodic cases).
     let (mut objectives, mut objective_error) = (Vec::new(), None);
+    let periodic = steady.as_ref().map(|c| c.values().filter(|c| c.status == "periodic").count());
     for (_, o) in recorded_objectives(rec) {
-        match o.value(&spectrum, gap, None) {
+        let v = match &steady {
+            Some(info) => crate::evaluate::steady::pessimistic(|s| o.value(s, gap, periodic), &spectrum, info),
+            None => o.value(&spectrum, gap, None),
+        };
+        match v {
             Ok(v) => objectives.push(v),
             Err(err) => {
                 objectives.clear();
@@ -363,7 +401,6 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
             }
         }
     }
-    let live: Option<Evaluation> = serde_json::from_str(&e.result_json).ok();
     let p = rec.packing.as_ref().expect("checked by Signals::of");
     Ok(Evaluation {
         scene: live.as_ref().map(|l| l.scene.clone()).unwrap_or_else(|| scene.preset.clone()),
@@ -385,16 +422,85 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
             residual: 0.0,
             converged: true,
         }),
-        dt: sig.dt,
-        steps: sig.output.values().map(Vec::len).max().unwrap_or(0),
+        // A steady evaluation's are its first solve's step and steps a
+        // period; a run's, its samples' spacing and number.
+        dt: if steady.is_some() { e.dt } else { sig.dt },
+        steps: match &steady {
+            Some(_) => e.steps as usize,
+            None => sig.output.values().map(Vec::len).max().unwrap_or(0),
+        },
         extremes: live.as_ref().map(|l| l.extremes.clone()).unwrap_or_default(),
         twin: None,
         adaptive: live.as_ref().and_then(|l| l.adaptive.clone()),
-        steady: None,
+        steady,
         work: Work::default(),
         seconds: t0.elapsed().as_secs_f64(),
         traces: None,
     })
+}
+
+/// A steady recording's cases read from their solves (`/case/<c>/orbit`)
+/// as the evaluation read them: each case's gains (each output's at each
+/// of the drive's frequencies), and its `steady` entry, whose error, status,
+/// order and residual are recomputed and whose work counters and spectral
+/// radius (which need the simulation) are the recorded evaluation's.
+#[allow(clippy::type_complexity)]
+fn steady_cases(
+    rec: &Recording,
+    sig: &Signals,
+    cases: &[Case],
+    live: Option<&Evaluation>,
+) -> Result<(BTreeMap<String, Vec<f64>>, BTreeMap<String, SteadyCase>), Error> {
+    let toml = rec.scene.as_ref().map(|s| s.toml.as_str()).unwrap_or_default();
+    let scene = crate::scene::Scene::from_toml(toml, "/scene")?;
+    // The solves are read by the scene's outputs and drive, the gains laid
+    // out by the packing's and the evaluation's: they must agree.
+    let (outputs, components) = (scene.ports.outputs().len(), scene.drive.components().len());
+    if (outputs, components) != (sig.outputs.len(), sig.drive.len()) {
+        return Err(Error::Invalid(format!(
+            "{}: /scene has {outputs} output(s) and {components} drive component(s), but /packing names {} \
+             output(s) and /evaluation {} component(s)",
+            rec.path.display(),
+            sig.outputs.len(),
+            sig.drive.len()
+        )));
+    }
+    let (mut gains, mut info) = (BTreeMap::new(), BTreeMap::new());
+    let labels: Vec<&str> = cases.iter().map(|c| c.label()).collect();
+    if let Some(extra) = rec.orbits.keys().find(|l| !labels.contains(&l.as_str())) {
+        return Err(Error::Invalid(format!(
+            "{}: {} has no frames and drive of its case",
+            rec.path.display(),
+            super::topics::orbit(extra)
+        )));
+    }
+    for label in labels {
+        let topic = super::topics::orbit(label);
+        let bad = |why: String| Error::Invalid(format!("{}: {topic}: {why}", rec.path.display()));
+        let messages = rec.orbits.get(label).map(Vec::as_slice).unwrap_or_default();
+        let orbit = super::messages::orbit_of(messages, sig.outputs.len()).map_err(bad)?;
+        let (g, errors) = crate::evaluate::steady::read_orbit(&scene, &orbit).map_err(|e| bad(e.to_string()))?;
+        let (first, last) = (&orbit.levels[0], orbit.levels.last().expect("one level at least"));
+        let recorded = live.and_then(|l| l.steady.as_ref()).and_then(|s| s.get(label));
+        let case = SteadyCase {
+            order: match orbit.status.as_str() {
+                "aperiodic" => 0,
+                _ => first.periods,
+            },
+            residual: last.residual,
+            error: errors[0],
+            steps_per_period: last.steps_per_period,
+            errors: if errors.len() > 1 { errors } else { Vec::new() },
+            status: orbit.status,
+            periods: recorded.map_or(0, |r| r.periods),
+            newton: recorded.map_or(0, |r| r.newton),
+            spectral_radius: recorded.and_then(|r| r.spectral_radius),
+            within_tolerance: recorded.and_then(|r| r.within_tolerance),
+        };
+        gains.insert(label.to_string(), g);
+        info.insert(label.to_string(), case);
+    }
+    Ok((gains, info))
 }
 
 /// Every `.mcap` file named, or found (recursively) in a named folder, sorted.

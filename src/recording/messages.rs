@@ -3,6 +3,7 @@
 
 use super::{proto, Recording, SCHEMA_VERSION};
 use crate::error::Error;
+use crate::evaluate::steady::{CaseOrbit, Level};
 use crate::evaluate::{Evaluation, Evaluator};
 use crate::physics::dynamics::{Observer, RunInfo};
 use crate::physics::modes::Modes;
@@ -63,6 +64,68 @@ pub fn modes_message(m: &Modes) -> proto::Modes {
     proto::Modes { frequencies: m.frequencies.clone(), band_gap: gap_message(m.band_gap), shapes, rows }
 }
 
+/// The `/case/<c>/orbit` messages of a case's steady solves (level 0 first).
+pub fn orbit_messages(o: &CaseOrbit) -> Vec<proto::Orbit> {
+    o.levels
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            let outputs = l.signal.len() / (l.steps_per_period * l.periods).max(1);
+            let series = |j: usize| l.signal.iter().skip(j).step_by(outputs.max(1)).copied();
+            proto::Orbit {
+                level: k as u32,
+                steps_per_period: l.steps_per_period as u64,
+                periods: l.periods as u32,
+                status: o.status.clone(),
+                converged: l.converged,
+                residual: l.residual,
+                amplitude: o.amplitudes.clone(),
+                output: series(0).collect(),
+                more_outputs: (1..outputs).flat_map(series).collect(),
+            }
+        })
+        .collect()
+}
+
+/// A case's steady solves from its `/case/<c>/orbit` messages, which must be
+/// its levels 0, 1, ... in order, of one status and one drive, their
+/// sizes those of a recording this version writes (no larger than the
+/// messages themselves): an error saying what is wrong otherwise.
+pub fn orbit_of(messages: &[proto::Orbit], outputs: usize) -> Result<CaseOrbit, String> {
+    let Some(first) = messages.first() else { return Err("no orbit messages".into()) };
+    let mut levels = Vec::with_capacity(messages.len());
+    for (k, m) in messages.iter().enumerate() {
+        if m.level as usize != k || m.status != first.status || m.amplitude != first.amplitude {
+            return Err(format!(
+                "message {k} is of level {} and status {:?}, with amplitudes {:?}: the messages must be levels 0, \
+                 1, ... in order, of one status and one drive",
+                m.level, m.status, m.amplitude
+            ));
+        }
+        let len = m.output.len();
+        if m.more_outputs.len() != len * (outputs - 1) {
+            return Err(format!(
+                "level {k} holds {} further output samples for {len} output samples and {} further outputs",
+                m.more_outputs.len(),
+                outputs - 1
+            ));
+        }
+        let (Ok(steps), Ok(periods)) = (usize::try_from(m.steps_per_period), usize::try_from(m.periods)) else {
+            return Err(format!("level {k}'s steps per period {} do not fit this machine", m.steps_per_period));
+        };
+        if steps.checked_mul(periods) != Some(len) {
+            return Err(format!("level {k} holds {len} samples, not {periods} period(s) of {steps} steps"));
+        }
+        let mut signal = Vec::with_capacity(len * outputs);
+        for n in 0..len {
+            signal.push(m.output[n]);
+            signal.extend((1..outputs).map(|j| m.more_outputs[(j - 1) * len + n]));
+        }
+        levels.push(Level { steps_per_period: steps, periods, converged: m.converged, residual: m.residual, signal });
+    }
+    Ok(CaseOrbit::recorded(first.status.clone(), first.amplitude.clone(), levels))
+}
+
 /// The `/evaluation` message of an evaluation recorded every `every` steps.
 pub fn evaluation_message(ev: &Evaluator, e: &Evaluation, every: usize) -> proto::Evaluation {
     let est = ev.estimator_settings(e.dt);
@@ -104,12 +167,12 @@ pub fn in_memory(
     /// Passes the tap the frames it wants and keeps the run's description;
     /// the signals come from the evaluation's traces afterwards.
     struct Collect<'t> {
-        info: Option<RunInfo>,
+        infos: Vec<RunInfo>,
         tap: Option<&'t mut dyn Observer>,
     }
     impl Observer for Collect<'_> {
         fn start(&mut self, info: &RunInfo) {
-            self.info = Some(info.clone());
+            self.infos.push(info.clone());
             if let Some(t) = self.tap.as_deref_mut() {
                 t.start(info);
             }
@@ -123,21 +186,42 @@ pub fn in_memory(
             }
         }
     }
-    let mut c = Collect { info: None, tap: tap.take() };
+    let mut c = Collect { infos: Vec::new(), tap: tap.take() };
     let mut e = ev.evaluate(
         genome,
         crate::evaluate::Options { modes, keep_traces: true, observer: Some(&mut c), ..Default::default() },
     )?;
     let mut rec = Recording::default();
     let traces = e.traces.take().unwrap_or_default();
-    if let Some(info) = &c.info {
+    // A steady evaluation's runs replay each case's first solve's stretch:
+    // its signals are that solve's, its drive the period map's phases.
+    let steady = e.steady.is_some();
+    for (case, o) in &traces.orbits {
+        rec.orbits.insert(case.label().to_string(), orbit_messages(o));
+    }
+    for info in c.infos.iter().rev().take(if steady { usize::MAX } else { 1 }) {
         // What the frames would hold: the output as the run sampled it, and
         // the inputs where the drive put them (the same expression).
-        let table = crate::physics::dynamics::drive_table(&info.waveform, info.dt, info.steps);
+        let table: std::sync::Arc<[f64]> = if steady {
+            // Sample k of a replay sets the inputs to the phase k + 1 of
+            // the period (of `e.steps` steps).
+            let n = e.steps.max(1);
+            (0..info.steps).map(|k| info.waveform.at(info.dt, k % n + 1)).collect()
+        } else {
+            crate::physics::dynamics::drive_table(&info.waveform, info.dt, info.steps)
+        };
         for (k, label) in info.labels.iter().enumerate() {
-            let output = traces.output.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone());
+            let (output, more) = match rec.orbits.get(label).and_then(|o| o.first()) {
+                Some(o) => (
+                    Some(o.output.clone()),
+                    Some(o.more_outputs.chunks(o.output.len().max(1)).map(<[f64]>::to_vec).collect()),
+                ),
+                None => (
+                    traces.output.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone()),
+                    traces.more_outputs.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone()),
+                ),
+            };
             rec.outputs.insert(label.clone(), output.unwrap_or_default());
-            let more = traces.more_outputs.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone());
             rec.more_outputs.insert(label.clone(), more.unwrap_or_default());
             let inputs = info
                 .driven

@@ -59,6 +59,10 @@ pub mod topics {
     pub fn frames(case: &str) -> String {
         format!("/case/{case}/frames")
     }
+    /// Steady solves topic of a case (estimator `steady`).
+    pub fn orbit(case: &str) -> String {
+        format!("/case/{case}/orbit")
+    }
 }
 
 const PACKAGE: &str = "grainlogic.v1";
@@ -79,7 +83,7 @@ pub fn record_design(ev: &Evaluator, genome: &Genome, path: &Path, every: usize)
         genome,
         crate::evaluate::Options { modes: true, keep_traces: true, observer: Some(&mut rec), ..Default::default() },
     )?;
-    let modes = e.traces.take().and_then(|t| t.modes);
-    rec.finish(ev, &e, modes.as_ref())?;
+    let traces = e.traces.take();
+    rec.finish(ev, &e, traces.as_ref())?;
     Ok(e)
 }

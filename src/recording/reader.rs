@@ -42,6 +42,9 @@ pub struct Recording {
     /// The further outputs' coordinates (`Packing.more_outputs`), by case
     /// label and output, one per drive message (always read).
     pub more_outputs: BTreeMap<String, Vec<Vec<f64>>>,
+    /// `/case/<label>/orbit`, by case label, in file order: a steady
+    /// evaluation's solves (always read).
+    pub orbits: BTreeMap<String, Vec<proto::Orbit>>,
     /// Messages read.
     pub messages: usize,
 }
@@ -137,7 +140,8 @@ impl Recording {
         let ended = match index {
             Some(summary) => {
                 let small = [topics::SCENE, topics::PACKING, topics::MODES, topics::EVALUATION];
-                let first = |topic: &str| small.contains(&topic) || topic.ends_with("/drive");
+                let first =
+                    |topic: &str| small.contains(&topic) || topic.ends_with("/drive") || topic.ends_with("/orbit");
                 let mut ended = chunks(file, &summary, first, &mut reading)?;
                 // Files written before the drive messages carried the
                 // output have it only in the frames.
@@ -426,6 +430,8 @@ enum Role {
     Frames(usize),
     /// Drive of the case `labels[i]`.
     Drive(usize),
+    /// Steady solves of the case `labels[i]`.
+    Orbit(usize),
     Other,
 }
 
@@ -507,6 +513,7 @@ impl<'p> Reading<'p> {
             t => match t.split('/').collect::<Vec<_>>().as_slice() {
                 ["", "case", label, "frames"] => Role::Frames(self.label(label)),
                 ["", "case", label, "drive"] => Role::Drive(self.label(label)),
+                ["", "case", label, "orbit"] => Role::Orbit(self.label(label)),
                 _ => Role::Other,
             },
         };
@@ -604,6 +611,11 @@ impl<'p> Reading<'p> {
                 if self.keep_frames {
                     rec.drives.entry(self.labels[i].clone()).or_default().push(d.clone());
                 }
+            }
+            Role::Orbit(i) => {
+                let topic = topics::orbit(&self.labels[i]);
+                let o: proto::Orbit = decode(path, &topic, n, data).map_err(fatal)?;
+                rec.orbits.entry(self.labels[i].clone()).or_default().push(o);
             }
             Role::Other => {}
         }

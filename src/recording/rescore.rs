@@ -4,7 +4,9 @@
 use super::analyse::{analyse, AnalyseOptions, Signals};
 use super::Recording;
 use crate::error::Error;
-use crate::evaluate::{Evaluation, Gains};
+use crate::evaluate::{AtFrequency, Evaluation, Gains};
+use crate::physics::modes::BandGap;
+use crate::scene::Case;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -35,20 +37,55 @@ impl FitnessExpr {
     }
 
     /// Evaluate on one recording whose analysis (with its own settings) is
-    /// `base`.
+    /// `base`. A steady recording is scored as its evaluation scored its
+    /// objectives: where a case is aperiodic, the lowest value its gains'
+    /// error bars allow ([`crate::evaluate::steady::pessimistic`]).
     fn eval_on(&self, rec: &Recording, base: &Evaluation) -> Result<f64, Error> {
-        use evalexpr::{ContextWithMutableFunctions, ContextWithMutableVariables, Function, HashMapContext, Value};
         let sig = Arc::new(Signals::of(rec)?);
+        match &base.steady {
+            Some(cases) => {
+                let periodic = Some(cases.values().filter(|c| c.status == "periodic").count());
+                crate::evaluate::steady::pessimistic(
+                    |s| self.eval_at(rec, &sig, Some(s), &s[0].gains, base.band_gap, periodic),
+                    &base.spectrum(),
+                    cases,
+                )
+            }
+            None => self.eval_at(rec, &sig, None, &base.gains, base.band_gap, None),
+        }
+    }
+
+    /// The expression's value at these gains; `gain(case, omega)` reads
+    /// `spectrum` at the frequencies it holds (a steady recording's gains,
+    /// as read from its solves), and the recorded signals elsewhere.
+    fn eval_at(
+        &self,
+        rec: &Recording,
+        sig: &Arc<Signals>,
+        spectrum: Option<&[AtFrequency]>,
+        gains: &Gains,
+        gap: Option<BandGap>,
+        periodic: Option<usize>,
+    ) -> Result<f64, Error> {
+        use evalexpr::{ContextWithMutableFunctions, ContextWithMutableVariables, Function, HashMapContext, Value};
         let mut ctx = HashMapContext::<evalexpr::DefaultNumericTypes>::new();
-        for (k, v) in crate::evaluate::fitness::expression_values(&base.gains, base.band_gap, None) {
+        for (k, v) in crate::evaluate::fitness::expression_values(gains, gap, periodic) {
             ctx.set_value(k.into(), Value::Float(v)).expect("settable");
         }
         let s = sig.clone();
         let inputs = sig.output.keys().next().map_or(2, String::len);
+        let first = sig.outputs.first().copied();
+        let held = spectrum.map(<[AtFrequency]>::to_vec).unwrap_or_default();
         ctx.set_function(
             "gain".into(),
             Function::new(move |arg: &Value<evalexpr::DefaultNumericTypes>| {
                 let (case, w, output) = crate::evaluate::fitness::gain_arguments(arg, inputs)?;
+                let at = held
+                    .iter()
+                    .find(|a| (a.omega - w).abs() <= 1e-9 * w && (output.is_none() || a.output.or(first) == output));
+                if let Some(g) = at.and_then(|a| Case::from_label(&case).and_then(|c| a.gains.get(c))) {
+                    return Ok(Value::Float(g));
+                }
                 s.gain_at(&case, w, None, output)
                     .map(Value::Float)
                     .map_err(|e| evalexpr::EvalexprError::CustomMessage(format!("gain({case}, {w}): {e}")))

@@ -2,12 +2,11 @@
 //! thread of its own beside the simulation, written under a temporary name
 //! and renamed when complete.
 
-use super::messages::{evaluation_message, modes_message, packing_message, scene_message};
+use super::messages::{evaluation_message, modes_message, orbit_messages, packing_message, scene_message};
 use super::{log_time, proto, schema_name, topics, DEFAULT_ZSTD_LEVEL, DESCRIPTOR_SET};
 use crate::error::Error;
-use crate::evaluate::{Evaluation, Evaluator};
+use crate::evaluate::{Evaluation, Evaluator, Traces};
 use crate::physics::dynamics::{Observer, RunInfo};
-use crate::physics::modes::Modes;
 use crate::scene::genome::Genome;
 use crate::scene::{Direction, LoadedScene};
 use std::collections::BTreeMap;
@@ -285,7 +284,7 @@ impl Recorder {
         let mut writer =
             opts.create(BufWriter::with_capacity(1 << 20, file)).map_err(mcap_err(&tmp, "cannot start"))?;
         let mut schemas = BTreeMap::new();
-        for m in ["Scene", "Packing", "Modes", "Drive", "Frame", "Evaluation"] {
+        for m in ["Scene", "Packing", "Modes", "Drive", "Frame", "Orbit", "Evaluation"] {
             let id =
                 writer.add_schema(&schema_name(m), "protobuf", DESCRIPTOR_SET).map_err(mcap_err(&tmp, "schema"))?;
             schemas.insert(m, id);
@@ -358,13 +357,21 @@ impl Recorder {
     /// The file is renamed into place but not synced to disk: a crash of
     /// this process leaves only the temporary file; a power cut right after
     /// can leave a truncated recording, which readers report as truncated.
-    pub fn finish(mut self, ev: &Evaluator, e: &Evaluation, modes: Option<&Modes>) -> Result<PathBuf, Error> {
+    ///
+    /// `traces` are the evaluation's (taken out of it): their modes, and a
+    /// steady evaluation's solves, are written.
+    pub fn finish(mut self, ev: &Evaluator, e: &Evaluation, traces: Option<&Traces>) -> Result<PathBuf, Error> {
         self.flush_block();
         if !self.packing_written {
             self.write_packing(&e.relaxed.x, &e.relaxed.y);
         }
-        if let Some(m) = modes {
+        if let Some(m) = traces.and_then(|t| t.modes.as_ref()) {
             self.message("Modes", topics::MODES, 0, &modes_message(m));
+        }
+        for (case, o) in traces.iter().flat_map(|t| &t.orbits) {
+            for m in orbit_messages(o) {
+                self.message("Orbit", &topics::orbit(case.label()), 0, &m);
+            }
         }
         let msg = evaluation_message(ev, e, self.every);
         let t = log_time(self.last_time);

@@ -201,8 +201,8 @@ pub fn recording(
             let mut rec = crate::recording::Recorder::create_with_level(path, every, &ev.loaded, g, zstd_level)?;
             let mut e =
                 ev.evaluate(g, Options { keep_traces: true, observer: Some(&mut rec), ..Options::default() })?;
-            let modes = e.traces.take().and_then(|t| t.modes);
-            rec.finish(ev, &e, modes.as_ref())?;
+            let traces = e.traces.take();
+            rec.finish(ev, &e, traces.as_ref())?;
             bytes += std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
         }
         Ok((t.elapsed().as_secs_f64() / count as f64, per_evaluation(c, cpu_seconds(), count)))

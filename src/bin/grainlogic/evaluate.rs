@@ -83,7 +83,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
                 ev.evaluate(&genome, opts).with_context(|| format!("evaluating {genome} in {}", ev.loaded.origin))?;
             let traces = e.traces.take();
             if let Some(r) = recorder {
-                let path = r.finish(&ev, &e, traces.as_ref().and_then(|t| t.modes.as_ref()))?;
+                let path = r.finish(&ev, &e, traces.as_ref())?;
                 eprintln!("recorded {}", path.display());
                 if let Some(t) = &target {
                     // The view of the archive: what a replay shows.
