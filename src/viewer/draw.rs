@@ -318,6 +318,9 @@ pub struct TruthRow {
     pub label: String,
     /// The gain at each drive frequency.
     pub gains: Vec<f64>,
+    /// With the steady estimator, how the case's steady state was found
+    /// (its status and the gain's error estimate).
+    pub steady: Option<String>,
 }
 
 /// The truth table and the fitness terms, as Markdown.
@@ -337,14 +340,20 @@ pub fn truth_table(
     // One column per input (A, B, ...), as many as the labels have digits.
     let inputs = rows.iter().map(|r| r.label.len()).max().unwrap_or(2).clamp(1, 8);
     let names: Vec<String> = (0..inputs).map(|k| format!("input {}", (b'A' + k as u8) as char)).collect();
-    s.push_str(&format!("| {} | case | {} |\n|", names.join(" | "), head.join(" | ")));
+    let steady = rows.iter().any(|r| r.steady.is_some());
+    let last = if steady { " steady state |" } else { "" };
+    s.push_str(&format!("| {} | case | {} |{last}\n|", names.join(" | "), head.join(" | ")));
     s.push_str(&":-:|".repeat(inputs + 1));
     s.push_str(&"--:|".repeat(head.len()));
+    if steady {
+        s.push_str(":--|");
+    }
     s.push('\n');
     for r in rows {
         let bits: Vec<String> = (0..inputs).map(|k| r.label.chars().nth(k).unwrap_or('?').to_string()).collect();
         let g: Vec<String> = r.gains.iter().map(|g| format!("{g:.6}")).collect();
-        s.push_str(&format!("| {} | G{} | {} |\n", bits.join(" | "), r.label, g.join(" | ")));
+        let how = if steady { format!(" {} |", r.steady.as_deref().unwrap_or("")) } else { String::new() };
+        s.push_str(&format!("| {} | G{} | {} |{how}\n", bits.join(" | "), r.label, g.join(" | ")));
     }
     s.push('\n');
     for (j, w) in omegas.iter().enumerate() {
@@ -367,6 +376,9 @@ pub fn truth_table(
         s.push_str(&format!("band gap {w:.4}: from {lo:.4} to {hi:.4}\n\n"));
     }
     s.push_str(&format!("fitness ({}) = **{:.6}**\n", fitness.0, fitness.1));
+    if rows.iter().any(|r| r.steady.as_deref().is_some_and(|h| h.starts_with("aperiodic"))) {
+        s.push_str("\n(an aperiodic case's gain is known within its error bar: the fitness is the lowest value the bars allow)\n");
+    }
     s
 }
 
@@ -445,9 +457,9 @@ mod tests {
     #[test]
     fn the_truth_table_shows_each_case_and_the_paper_fitness_terms() {
         let rows = [
-            TruthRow { label: "11".into(), gains: vec![0.4] },
-            TruthRow { label: "10".into(), gains: vec![0.1] },
-            TruthRow { label: "01".into(), gains: vec![0.3] },
+            TruthRow { label: "11".into(), gains: vec![0.4], steady: None },
+            TruthRow { label: "10".into(), gains: vec![0.1], steady: None },
+            TruthRow { label: "01".into(), gains: vec![0.3], steady: None },
         ];
         let t = truth_table("and-mass", "0101", &rows, ("and-ness", 2.0), Some((1.0, 2.0, 3.0)), &[2.5]);
         assert!(t.contains("| 1 | 0 | G10 | 0.100000 |"), "{t}");
@@ -456,9 +468,9 @@ mod tests {
         assert!(t.contains("band gap 1.0000"), "{t}");
         // With two drive frequencies: a column and the gates at each.
         let rows = [
-            TruthRow { label: "11".into(), gains: vec![0.4, 0.1] },
-            TruthRow { label: "10".into(), gains: vec![0.1, 0.2] },
-            TruthRow { label: "01".into(), gains: vec![0.3, 0.2] },
+            TruthRow { label: "11".into(), gains: vec![0.4, 0.1], steady: None },
+            TruthRow { label: "10".into(), gains: vec![0.1, 0.2], steady: None },
+            TruthRow { label: "01".into(), gains: vec![0.3, 0.2], steady: None },
         ];
         let t = truth_table("two", "0101", &rows, ("and-ness", 2.0), None, &[7.0, 10.5]);
         assert!(t.contains("drive ω = 7.0000 + 10.5000"), "{t}");

@@ -149,6 +149,9 @@ pub struct CaseView {
     pub gain: f64,
     /// Its gain at each of the drive's frequencies (the first is `gain`).
     pub gains: Vec<f64>,
+    /// With the steady estimator: the case's status and its gain's error
+    /// estimate, as the truth table shows them.
+    pub steady: Option<String>,
     /// Each disk's response at the drive frequency, from the drawn frames.
     pub response: draw::Response,
 }
@@ -392,7 +395,8 @@ impl EvaluationView {
                 Some(s) => s.iter().zip(&driven).map(|(s, &i)| s.iter().map(|v| v - rest(i)).collect()).collect(),
                 None => Vec::new(),
             };
-            let spectrum = spectrum(&output, dt, drive_omegas.iter().copied().fold(e.omega, f64::max));
+            let top = drive_omegas.iter().copied().fold(e.omega, f64::max);
+            let spectrum = spectrum(&output, dt, top, e.estimator == crate::scene::Estimator::Steady.name());
             let thin = |s: &[f64]| s.iter().step_by(stride).copied().collect::<Vec<f64>>();
             // Sample k was taken at step k * every, as the recorder writes it.
             let steps: Vec<u64> = (0..output.len() as u64).step_by(stride).map(|k| k * every).collect();
@@ -419,6 +423,7 @@ impl EvaluationView {
                 .map(|(&o, s)| thin(&s.iter().map(|v| v - rest(o as usize)).collect::<Vec<f64>>()))
                 .collect();
             let (drive, output) = (drive.iter().map(|d| thin(d)).collect(), thin(&output));
+            let steady = analysed.steady.as_ref().and_then(|m| m.get(&label)).map(steady_summary);
             cases.insert(
                 label,
                 CaseView {
@@ -431,6 +436,7 @@ impl EvaluationView {
                     more_outputs,
                     gain,
                     gains,
+                    steady,
                     ..Default::default()
                 },
             );
@@ -528,6 +534,9 @@ pub struct LiveLogger<'a> {
     blocks: Vec<Block>,
     /// Every drawn frame per lane, for the response at the drive.
     kept: Vec<Track>,
+    /// The frames of earlier runs' cases (a steady evaluation replays its
+    /// cases in a run per length of their stretch), by case label.
+    done: BTreeMap<String, Track>,
     error: Option<Error>,
 }
 
@@ -543,7 +552,16 @@ impl<'a> LiveLogger<'a> {
     ) -> Self {
         let sys = crate::physics::system::System::new(ev.scene(), genome);
         let view = EvaluationView { with_modes, options, ..EvaluationView::packing(ev.scene(), &sys, genome) };
-        LiveLogger { viewer, view, every: 1, info: None, blocks: Vec::new(), kept: Vec::new(), error: None }
+        LiveLogger {
+            viewer,
+            view,
+            every: 1,
+            info: None,
+            blocks: Vec::new(),
+            kept: Vec::new(),
+            done: BTreeMap::new(),
+            error: None,
+        }
     }
 
     fn flush(&mut self, lane: usize) {
@@ -567,16 +585,24 @@ impl<'a> LiveLogger<'a> {
             return Err(e);
         }
         let labels = self.info.map(|i| i.labels).unwrap_or_default();
-        Ok(labels.into_iter().zip(self.kept).collect())
+        self.done.extend(labels.into_iter().zip(self.kept));
+        Ok(self.done)
     }
 }
 
 impl crate::physics::dynamics::Observer for LiveLogger<'_> {
     fn start(&mut self, info: &crate::physics::dynamics::RunInfo) {
+        // A run after another: the earlier run's cases are done.
+        for lane in 0..self.blocks.len() {
+            self.flush(lane);
+        }
+        if let Some(earlier) = self.info.take() {
+            self.done.extend(earlier.labels.into_iter().zip(std::mem::take(&mut self.kept)));
+        }
         self.every = self.view.options.every.unwrap_or_else(|| frame_every(info.dt, info.omega, 1)).max(1);
         self.view.x0 = info.x0.clone();
         self.view.y0 = info.y0.clone();
-        self.view.labels = info.labels.clone();
+        self.view.labels = self.done.keys().cloned().chain(info.labels.iter().cloned()).collect();
         self.view.omega = info.omega;
         self.view.drive = info.waveform.components().iter().map(|c| c.0).collect();
         self.view.along_y = info.direction == crate::scene::Direction::Y;
@@ -648,10 +674,21 @@ pub fn show_live(
     Ok((e, view.cases.len()))
 }
 
-/// The output's magnitude spectrum (second half of the run), up to four
-/// times the drive frequency.
-fn spectrum(s: &[f64], dt: f64, omega: f64) -> (Vec<f64>, Vec<f64>) {
-    let (w, m) = crate::evaluate::measure::spectrum(&s[s.len() / 2..], dt);
+/// A steady case's status and error estimate, briefly.
+fn steady_summary(c: &crate::evaluate::steady::SteadyCase) -> String {
+    let error = c.error.map(|e| format!(" ± {e:.1e}")).unwrap_or_default();
+    match c.status.as_str() {
+        "subharmonic" => format!("subharmonic (period {}){error}", c.order),
+        s => format!("{s}{error}"),
+    }
+}
+
+/// The output's magnitude spectrum, up to four times the drive frequency:
+/// of the run's second half, or of the whole of a `steady` response's
+/// stretch (whole periods of it, from the start).
+fn spectrum(s: &[f64], dt: f64, omega: f64, steady: bool) -> (Vec<f64>, Vec<f64>) {
+    let from = if steady { 0 } else { s.len() / 2 };
+    let (w, m) = crate::evaluate::measure::spectrum(&s[from..], dt);
     let keep: Vec<usize> = (1..w.len()).filter(|&k| w[k] <= 4.0 * omega).collect();
     (keep.iter().map(|&k| w[k]).collect(), keep.iter().map(|&k| m[k]).collect())
 }

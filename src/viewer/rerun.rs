@@ -393,8 +393,11 @@ impl Viewer {
         if v.with_modes {
             self.modes(v)?;
         }
-        let rows: Vec<draw::TruthRow> =
-            v.cases.iter().map(|(l, c)| draw::TruthRow { label: l.clone(), gains: c.gains_or_gain() }).collect();
+        let rows: Vec<draw::TruthRow> = v
+            .cases
+            .iter()
+            .map(|(l, c)| draw::TruthRow { label: l.clone(), gains: c.gains_or_gain(), steady: c.steady.clone() })
+            .collect();
         let drive = v.drive_frequencies();
         let text = draw::truth_table(&v.scene, &v.genome, &rows, (&v.fitness.0, v.fitness.1), v.band_gap, &drive);
         self.static_("evaluation", &rerun::TextDocument::from_markdown(text))
