@@ -565,10 +565,9 @@ fn a_steady_recording_analyses_to_the_evaluation_exactly() {
     let (e, mem) = grainlogic::recording::in_memory(&ev, &Genome::example(ev.scene()), false, None).unwrap();
     let m = analyse(&mem, AnalyseOptions::default()).unwrap();
     assert_eq!((m.gains, m.steady), (e.gains, e.steady));
-    assert_eq!(mem.inputs["10"][0].len(), rec.inputs["10"][0].len());
-    for (a, b) in mem.inputs["10"][0].iter().zip(&rec.inputs["10"][0]) {
-        assert!((a - b).abs() <= 1e-12, "the drive as replayed: {a} vs {b}");
-    }
+    // Its signals are the replayed frames', as the file holds them.
+    assert_eq!((&mem.inputs, &mem.outputs, &mem.amplitudes), (&rec.inputs, &rec.outputs, &rec.amplitudes));
+    assert_eq!(mem.orbits, rec.orbits);
 }
 
 /// Damaged solves are named errors, never gains.

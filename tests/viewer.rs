@@ -274,3 +274,37 @@ fn every_output_is_a_series_of_the_signals_live_and_replayed() {
     }
     same_data(&rerun, &live, &replay);
 }
+
+/// A steady evaluation is drawn as its cases' first stretches (a period of
+/// a periodic orbit, an aperiodic case's last periods), replayed in a run
+/// per length: live, every case is drawn over its whole stretch, and a
+/// replay of its recording logs the same data.
+#[test]
+fn a_steady_evaluation_is_drawn_live_as_its_recording_replays() {
+    let Some(rerun) = rerun_cli() else { return };
+    let d = Scratch::new("viewer-steady");
+    let (live, mcap, replay) = (d.join("live.rrd"), d.join("run.mcap"), d.join("replay.rrd"));
+    let save = |p: &PathBuf| format!("save:{}", p.display());
+    // A design with periodic and aperiodic cases: stretches of two lengths.
+    let g = "010101111111000110101110111110";
+    let json = grainlogic(&["evaluate", "--scene", "and-mass-steady", "--genome", g, "--format", "json"]);
+    let e: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    let statuses: Vec<&str> = ["11", "10", "01"].iter().map(|c| e["steady"][c]["status"].as_str().unwrap()).collect();
+    assert!(statuses.contains(&"periodic") && statuses.contains(&"aperiodic"), "{statuses:?}");
+    grainlogic(&["evaluate", "--scene", "and-mass-steady", "--genome", g, "--rerun", &save(&live)]);
+    grainlogic(&["evaluate", "--scene", "and-mass-steady", "--genome", g, "--record", mcap.to_str().unwrap()]);
+    grainlogic(&["replay", mcap.to_str().unwrap(), "--rerun", &save(&replay)]);
+    let out = Command::new(&rerun).args(["rrd", "print", "--verbose"]).arg(&live).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let (dt, omega, n) = (e["dt"].as_f64().unwrap(), e["omega"].as_f64().unwrap(), e["steps"].as_u64().unwrap());
+    let k = grainlogic::viewer::frame_every(dt, omega, 1);
+    for (case, status) in ["11", "10", "01"].iter().zip(&statuses) {
+        let periods = if *status == "aperiodic" { grainlogic::evaluate::steady::SPREAD_PERIODS as u64 } else { 1 };
+        let frames = (periods * n).div_ceil(k) as usize;
+        for (entity, component) in [("packing/disks", "Points2D:positions"), ("signals", "Scalars:scalars")] {
+            let path = format!("/case/{case}/{entity}");
+            assert_eq!(rows(&text, &path, component), frames, "{path} ({status})");
+        }
+    }
+    same_data(&rerun, &live, &replay);
+}

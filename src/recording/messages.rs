@@ -164,76 +164,102 @@ pub fn in_memory(
     modes: bool,
     mut tap: Option<&mut dyn Observer>,
 ) -> Result<(Evaluation, Recording), Error> {
-    /// Passes the tap the frames it wants and keeps the run's description;
-    /// the signals come from the evaluation's traces afterwards.
+    /// Passes the tap the frames it wants and keeps each run's description;
+    /// a run's signals come from the evaluation's traces afterwards, a
+    /// steady evaluation's replays' from their frames (`capture`).
     struct Collect<'t> {
         infos: Vec<RunInfo>,
         tap: Option<&'t mut dyn Observer>,
+        capture: bool,
+        /// Per run and lane, what its drive messages would hold.
+        signals: Vec<Vec<Signals>>,
+    }
+    #[derive(Clone, Default)]
+    struct Signals {
+        output: Vec<f64>,
+        more: Vec<Vec<f64>>,
+        inputs: Vec<Vec<f64>>,
     }
     impl Observer for Collect<'_> {
         fn start(&mut self, info: &RunInfo) {
+            if self.capture {
+                let one = Signals {
+                    more: vec![Vec::new(); info.more_outputs.len()],
+                    inputs: vec![Vec::new(); info.driven.len()],
+                    ..Signals::default()
+                };
+                self.signals.push(vec![one; info.labels.len()]);
+            }
             self.infos.push(info.clone());
             if let Some(t) = self.tap.as_deref_mut() {
                 t.start(info);
             }
         }
         fn wants(&self, step: usize) -> bool {
-            self.tap.as_deref().is_some_and(|t| t.wants(step))
+            self.capture || self.tap.as_deref().is_some_and(|t| t.wants(step))
         }
         fn frame(&mut self, lane: usize, step: usize, x: &[f64], y: &[f64]) {
-            if let Some(t) = self.tap.as_deref_mut() {
+            if let (true, Some(info), Some(run)) = (self.capture, self.infos.last(), self.signals.last_mut()) {
+                let along = if info.direction == Direction::Y { y } else { x };
+                if let Some(s) = run.get_mut(lane) {
+                    s.output.push(along[info.output]);
+                    for (m, &o) in s.more.iter_mut().zip(&info.more_outputs) {
+                        m.push(along[o]);
+                    }
+                    for (d, &i) in s.inputs.iter_mut().zip(&info.driven) {
+                        d.push(along[i]);
+                    }
+                }
+            }
+            if let Some(t) = self.tap.as_deref_mut().filter(|t| t.wants(step)) {
                 t.frame(lane, step, x, y);
             }
         }
     }
-    let mut c = Collect { infos: Vec::new(), tap: tap.take() };
+    let capture = ev.scene().measurement.estimator == crate::scene::Estimator::Steady;
+    let mut c = Collect { infos: Vec::new(), tap: tap.take(), capture, signals: Vec::new() };
     let mut e = ev.evaluate(
         genome,
         crate::evaluate::Options { modes, keep_traces: true, observer: Some(&mut c), ..Default::default() },
     )?;
     let mut rec = Recording::default();
     let traces = e.traces.take().unwrap_or_default();
-    // A steady evaluation's runs replay each case's first solve's stretch:
-    // its signals are that solve's, its drive the period map's phases.
-    let steady = e.steady.is_some();
     for (case, o) in &traces.orbits {
         rec.orbits.insert(case.label().to_string(), orbit_messages(o));
     }
-    for info in c.infos.iter().rev().take(if steady { usize::MAX } else { 1 }) {
-        // What the frames would hold: the output as the run sampled it, and
-        // the inputs where the drive put them (the same expression).
-        let table: std::sync::Arc<[f64]> = if steady {
-            // Sample k of a replay sets the inputs to the phase k + 1 of
-            // the period (of `e.steps` steps).
-            let n = e.steps.max(1);
-            (0..info.steps).map(|k| info.waveform.at(info.dt, k % n + 1)).collect()
-        } else {
-            crate::physics::dynamics::drive_table(&info.waveform, info.dt, info.steps)
-        };
-        for (k, label) in info.labels.iter().enumerate() {
-            let (output, more) = match rec.orbits.get(label).and_then(|o| o.first()) {
-                Some(o) => (
-                    Some(o.output.clone()),
-                    Some(o.more_outputs.chunks(o.output.len().max(1)).map(<[f64]>::to_vec).collect()),
-                ),
-                None => (
-                    traces.output.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone()),
-                    traces.more_outputs.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone()),
-                ),
-            };
-            rec.outputs.insert(label.clone(), output.unwrap_or_default());
-            rec.more_outputs.insert(label.clone(), more.unwrap_or_default());
-            let inputs = info
-                .driven
-                .iter()
-                .zip(info.amplitudes[k])
-                .map(|(&i, a)| {
-                    let base = if info.direction == Direction::Y { info.y0[i] } else { info.x0[i] };
-                    crate::evaluate::drive_signal(base, a, &table)
-                })
-                .collect();
-            rec.inputs.insert(label.clone(), inputs);
-            rec.amplitudes.insert(label.clone(), info.amplitudes[k][..info.driven.len()].to_vec());
+    // A steady evaluation's runs replay its cases' first stretches (a run
+    // per length): their signals are what the frames held.
+    for (info, run) in c.infos.iter().zip(&c.signals) {
+        for ((label, s), a) in info.labels.iter().zip(run).zip(&info.amplitudes) {
+            rec.outputs.insert(label.clone(), s.output.clone());
+            rec.more_outputs.insert(label.clone(), s.more.clone());
+            rec.inputs.insert(label.clone(), s.inputs.clone());
+            rec.amplitudes.insert(label.clone(), a[..info.driven.len()].to_vec());
+        }
+    }
+    if let Some(info) = c.infos.last() {
+        if c.signals.is_empty() {
+            // What the frames would hold: the output as the run sampled
+            // it, and the inputs where the drive put them (the same
+            // expression).
+            let table = crate::physics::dynamics::drive_table(&info.waveform, info.dt, info.steps);
+            for (k, label) in info.labels.iter().enumerate() {
+                let output = traces.output.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone());
+                rec.outputs.insert(label.clone(), output.unwrap_or_default());
+                let more = traces.more_outputs.iter().find(|(c, _)| c.label() == label).map(|(_, o)| o.clone());
+                rec.more_outputs.insert(label.clone(), more.unwrap_or_default());
+                let inputs = info
+                    .driven
+                    .iter()
+                    .zip(info.amplitudes[k])
+                    .map(|(&i, a)| {
+                        let base = if info.direction == Direction::Y { info.y0[i] } else { info.x0[i] };
+                        crate::evaluate::drive_signal(base, a, &table)
+                    })
+                    .collect();
+                rec.inputs.insert(label.clone(), inputs);
+                rec.amplitudes.insert(label.clone(), info.amplitudes[k][..info.driven.len()].to_vec());
+            }
         }
         rec.packing = Some(packing_message(&ev.loaded, genome, &info.x0, &info.y0));
     }

@@ -479,6 +479,20 @@ mod tests {
             t.contains("XOR-ness at ω = 10.5000 = ((G10 + G01)/2) / G11 = 0.200000 / 0.100000 = **2.0000**"),
             "{t}"
         );
+        // In steady state: each case's status and error bar, and the rule
+        // of the fitness where a case is aperiodic (only then).
+        let steady = |s: &str| Some(s.to_string());
+        let mut rows = [
+            TruthRow { label: "11".into(), gains: vec![0.4], steady: steady("aperiodic ± 1.0e-2") },
+            TruthRow { label: "10".into(), gains: vec![0.1], steady: steady("periodic ± 2.5e-8") },
+            TruthRow { label: "01".into(), gains: vec![0.3], steady: steady("periodic") },
+        ];
+        let t = truth_table("s", "0101", &rows, ("and-ness", 1.9), None, &[7.0]);
+        assert!(t.contains("| output gain | steady state |\n|:-:|:-:|:-:|--:|:--|"), "{t}");
+        assert!(t.contains("| 1 | 1 | G11 | 0.400000 | aperiodic ± 1.0e-2 |"), "{t}");
+        assert!(t.contains("lowest value the bars allow"), "{t}");
+        rows[0].steady = steady("periodic");
+        assert!(!truth_table("s", "0101", &rows, ("and-ness", 2.0), None, &[7.0]).contains("bars allow"));
     }
 
     #[test]
