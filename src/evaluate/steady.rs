@@ -464,9 +464,7 @@ impl Reading {
         }
         g
     }
-}
 
-impl Reading {
     /// An aperiodic response's reading from a signal of whole periods of
     /// `n` steps: the mean of each period's gains, with half their range
     /// as the error, per output and component.
