@@ -271,6 +271,10 @@ fn every_output_is_a_series_of_the_signals_live_and_replayed() {
         let out = Command::new(&rerun).args(["rrd", "print", "-vvv"]).arg(f).output().unwrap();
         let text = String::from_utf8_lossy(&out.stdout);
         assert!(text.contains("[input A (2), input B (4), output (27), output (25)]"), "{}: series names", f.display());
+        // Each output's spectrum, the further one's beside the first's.
+        for entity in ["/case/11/spectrum/output", "/case/11/spectrum/output_25"] {
+            assert!(text.contains(&format!(" - {entity} - ")), "{}: {entity}", f.display());
+        }
     }
     same_data(&rerun, &live, &replay);
 }

@@ -145,6 +145,8 @@ pub struct CaseView {
     pub more_outputs: Vec<Vec<f64>>,
     /// Magnitude spectrum of the output's second half, from every sample: (omega, |X|).
     pub spectrum: (Vec<f64>, Vec<f64>),
+    /// The same of each further output, in the order of `more_outputs`.
+    pub more_spectra: Vec<(Vec<f64>, Vec<f64>)>,
     /// The gain of this case.
     pub gain: f64,
     /// Its gain at each of the drive's frequencies (the first is `gain`).
@@ -396,7 +398,8 @@ impl EvaluationView {
                 None => Vec::new(),
             };
             let top = drive_omegas.iter().copied().fold(e.omega, f64::max);
-            let spectrum = spectrum(&output, dt, top, e.estimator == crate::scene::Estimator::Steady.name());
+            let steady = e.estimator == crate::scene::Estimator::Steady.name();
+            let spectrum = spectrum(&output, dt, top, steady);
             let thin = |s: &[f64]| s.iter().step_by(stride).copied().collect::<Vec<f64>>();
             // Sample k was taken at step k * every, as the recorder writes it.
             let steps: Vec<u64> = (0..output.len() as u64).step_by(stride).map(|k| k * every).collect();
@@ -416,12 +419,14 @@ impl EvaluationView {
                 .iter()
                 .map(|a| Case::from_label(&label).and_then(|c| a.gains.get(c)).unwrap_or(0.0))
                 .collect();
-            let more_outputs: Vec<Vec<f64>> = p
+            let more: Vec<Vec<f64>> = p
                 .more_outputs
                 .iter()
                 .zip(rec.more_outputs.get(&label).map(Vec::as_slice).unwrap_or_default())
-                .map(|(&o, s)| thin(&s.iter().map(|v| v - rest(o as usize)).collect::<Vec<f64>>()))
+                .map(|(&o, s)| s.iter().map(|v| v - rest(o as usize)).collect())
                 .collect();
+            let more_spectra = more.iter().map(|s| self::spectrum(s, dt, top, steady)).collect();
+            let more_outputs = more.iter().map(|s| thin(s)).collect();
             let (drive, output) = (drive.iter().map(|d| thin(d)).collect(), thin(&output));
             let steady = analysed.steady.as_ref().and_then(|m| m.get(&label)).map(steady_summary);
             cases.insert(
@@ -431,6 +436,7 @@ impl EvaluationView {
                     times,
                     frames,
                     spectrum,
+                    more_spectra,
                     drive,
                     output,
                     more_outputs,

@@ -387,7 +387,7 @@ impl Viewer {
     pub fn log_results(&self, v: &EvaluationView) -> Result<(), Error> {
         for (label, c) in &v.cases {
             let base = layout::case_entity(label);
-            self.spectrum(&format!("{base}/spectrum"), &c.spectrum, &v.drive_frequencies())?;
+            self.spectrum(&format!("{base}/spectrum"), v, c)?;
             self.response(&format!("{base}/response"), v, c)?;
         }
         if v.with_modes {
@@ -405,29 +405,41 @@ impl Viewer {
 
     /// The output's spectrum as a plot with a log scale, and the drive
     /// frequency as a marked line in it.
-    fn spectrum(&self, path: &str, spectrum: &(Vec<f64>, Vec<f64>), drive: &[f64]) -> Result<(), Error> {
-        let (w, m) = spectrum;
-        let peak = m.iter().copied().filter(|x| x.is_finite()).fold(0.0, f64::max);
-        let floor = m.iter().copied().filter(|&x| x > peak * 1e-8).fold(peak, f64::min);
+    fn spectrum(&self, path: &str, v: &EvaluationView, c: &super::CaseView) -> Result<(), Error> {
+        let drive = v.drive_frequencies();
+        // The output's, then each further output's (coloured as in the
+        // signals plot), on one scale.
+        let all: Vec<&(Vec<f64>, Vec<f64>)> = std::iter::once(&c.spectrum).chain(&c.more_spectra).collect();
+        let magnitudes = || all.iter().flat_map(|(_, m)| m.iter().copied()).filter(|x| x.is_finite());
+        let peak = magnitudes().fold(0.0, f64::max);
+        let floor = magnitudes().filter(|&x| x > peak * 1e-8).fold(peak, f64::min);
         let top = drive.iter().copied().fold(0.0, f64::max);
+        let several = all.len() > 1;
         let plot = Plot {
             x: draw::Axis::linear("ω (angular frequency)", 0.0, 4.0 * top),
-            y: draw::Axis::log("|X(ω)| of the output", floor, peak),
+            y: draw::Axis::log(if several { "|X(ω)| of the outputs" } else { "|X(ω)| of the output" }, floor, peak),
             width: PLOT_W,
             height: 0.7 * PLOT_H,
         };
         let mut axes = Layer::axes(&plot);
-        for &omega in drive {
+        for &omega in &drive {
             let (a, b) = (plot.at(omega, plot.y.lo), plot.at(omega, plot.y.hi));
             axes.line(vec![a, b], draw::DRIVE, 0.004);
             axes.text([b[0] + 0.1 * PLOT_W as f32, 0.8 * b[1]], format!("drive ω = {omega:.4}"), draw::DRIVE);
         }
-        self.layer(format!("{path}/axes"), &axes, false)?;
-        let line: Vec<[f32; 2]> = w.iter().zip(m).map(|(&w, &m)| plot.at(w, m.max(plot.y.lo))).collect();
-        self.put2d(
-            format!("{path}/output"),
-            &rerun::LineStrips2D::new([line]).with_colors([OUTPUT]).with_radii([0.004]),
-        )
+        let outputs = std::iter::once(v.output).chain(v.more_outputs.iter().copied());
+        let colours = std::iter::once(OUTPUT).chain((0..).map(|k| MORE_OUTPUTS[k % MORE_OUTPUTS.len()]));
+        for (k, ((o, colour), (w, m))) in outputs.zip(colours).zip(all).enumerate() {
+            let line: Vec<[f32; 2]> = w.iter().zip(m).map(|(&w, &m)| plot.at(w, m.max(plot.y.lo))).collect();
+            if several {
+                // A legend at the top right, in the lines' colours.
+                let h = plot.height as f32;
+                axes.text([0.8 * plot.width as f32, (0.95 - 0.12 * k as f32) * h], format!("output ({o})"), colour);
+            }
+            let entity = if k == 0 { format!("{path}/output") } else { format!("{path}/output_{o}") };
+            self.put2d(entity, &rerun::LineStrips2D::new([line]).with_colors([colour]).with_radii([0.004]))?;
+        }
+        self.layer(format!("{path}/axes"), &axes, false)
     }
 
     /// The parts of the response view that do not depend on the run: the
