@@ -64,6 +64,7 @@ fn counts_beyond_the_limits_are_refused_before_any_work() {
     fails_with(&["evaluate", "--tolerance", "nan"], &["--tolerance", "integration.tolerance", "NaN"]);
     fails_with(&["evaluate", "--tolerance", "-1e-3"], &["--tolerance", "integration.tolerance", "-0.001"]);
     fails_with(&["evaluate", "--twin", "-1e-12"], &["--twin", "positive length", "-0.000000000001"]);
+    fails_with(&["evaluate", "--scene", "and-mass-steady", "--twin", "1e-9"], &["--twin", "steady", "lock-in"]);
     #[cfg(unix)]
     {
         let fifo = d.join("scene.toml");

@@ -305,9 +305,13 @@ impl Evaluator {
         let mut steady_cases = None;
         if !cases.is_empty() && est.estimator == Estimator::Steady {
             if opts.twin.is_some() {
+                // A twin moves the free disks' rest positions; a steady
+                // orbit is an attractor, the same wherever they start, so
+                // a twin would only say which basin Newton landed in.
                 return Err(Error::Invalid(
-                    "the steady estimator does not run twins yet: use the scene's estimator \"lock-in\" \
-                     with scheme \"second-order\" for those"
+                    "--twin: the steady estimator runs no twin: a steady orbit does not depend on where the \
+                     free disks start, and each case's status and spectral radius say whether it settles; for a \
+                     twin use the scene's estimator \"lock-in\" with scheme \"second-order\""
                         .into(),
                 ));
             }
