@@ -416,29 +416,10 @@ impl Evaluator {
         let gains = spectrum[0].gains;
         let kind = scene.fitness.kind;
         let gap = modes.as_ref().and_then(|m| m.band_gap);
-        let value = match &steady {
-            Some(cases) => steady::fitness_value(kind, &spectrum, cases, gap)?,
-            None => fitness::value(kind, &gains, gap)?,
-        };
+        let value = steady::fitness_value(kind, &spectrum, steady.as_ref(), gap)?;
         // The objectives a scene lists, read by the fitness's rule (in
         // steady state, the pessimistic end of an aperiodic case's bar).
-        let mut objectives = Vec::new();
-        let mut objective_error = None;
-        let periodic = steady.as_ref().map(|c| c.values().filter(|c| c.status == "periodic").count());
-        for o in &self.objectives {
-            let v = match &steady {
-                Some(cases) => steady::pessimistic(|s| o.value(s, gap, periodic), &spectrum, cases),
-                None => o.value(&spectrum, gap, None),
-            };
-            match v {
-                Ok(v) => objectives.push(v),
-                Err(e) => {
-                    objectives.clear();
-                    objective_error = Some(e.to_string());
-                    break;
-                }
-            }
-        }
+        let (objectives, objective_error) = steady::objective_values(&self.objectives, &spectrum, steady.as_ref(), gap);
         if let (Some(t), Some(m)) = (traces.as_mut(), modes.as_ref()) {
             t.modes = Some(m.clone());
         }

@@ -812,17 +812,50 @@ fn long_run(
     Ok((Outcome { gains: mean, info, steps: total * n, signal, levels, start }, ends[last].clone()))
 }
 
-/// The fitness of a steady evaluation. Where a case is aperiodic its gain
-/// is only known within its error bar, and the fitness is the lowest the
-/// bar allows (each such gain moved to either end of its bar): noise cannot
-/// win a search.
+/// The fitness of an evaluation's gains, `steady` its cases' entries when
+/// read in steady state. Where a case is aperiodic its gain is only known
+/// within its error bar, and the fitness is the lowest the bar allows
+/// (each such gain moved to either end of its bar): noise cannot win a
+/// search.
 pub fn fitness_value(
     kind: FitnessKind,
     spectrum: &[AtFrequency],
-    cases: &BTreeMap<String, SteadyCase>,
+    steady: Option<&BTreeMap<String, SteadyCase>>,
     gap: Option<BandGap>,
 ) -> Result<f64, Error> {
-    pessimistic(|s| fitness::value(kind, &s[0].gains, gap), spectrum, cases)
+    match steady {
+        Some(cases) => pessimistic(|s| fitness::value(kind, &s[0].gains, gap), spectrum, cases),
+        None => fitness::value(kind, &spectrum[0].gains, gap),
+    }
+}
+
+/// The number of periodic cases (what an objective's `periodic` reads).
+pub fn periodic_cases(cases: &BTreeMap<String, SteadyCase>) -> usize {
+    cases.values().filter(|c| c.status == "periodic").count()
+}
+
+/// The values of `objectives` at an evaluation's gains, by the fitness's
+/// rule ([`fitness_value`]); on the first that cannot be read, none, and
+/// why.
+pub fn objective_values<'o>(
+    objectives: impl IntoIterator<Item = &'o crate::scene::objective::Objective>,
+    spectrum: &[AtFrequency],
+    steady: Option<&BTreeMap<String, SteadyCase>>,
+    gap: Option<BandGap>,
+) -> (Vec<f64>, Option<String>) {
+    let periodic = steady.map(periodic_cases);
+    let mut values = Vec::new();
+    for o in objectives {
+        let v = match steady {
+            Some(cases) => pessimistic(|s| o.value(s, gap, periodic), spectrum, cases),
+            None => o.value(spectrum, gap, None),
+        };
+        match v {
+            Ok(v) => values.push(v),
+            Err(e) => return (Vec::new(), Some(e.to_string())),
+        }
+    }
+    (values, None)
 }
 
 /// The most uncertain gains whose every corner [`pessimistic`] tries

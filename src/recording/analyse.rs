@@ -5,7 +5,7 @@
 use crate::error::Error;
 use crate::evaluate::measure::EstimatorSettings;
 use crate::evaluate::steady::SteadyCase;
-use crate::evaluate::{fitness, gains, Evaluation, FitnessValue, Gains, Positions, RelaxInfo, Work};
+use crate::evaluate::{gains, Evaluation, FitnessValue, Gains, Positions, RelaxInfo, Work};
 use crate::physics::modes::BandGap;
 use crate::recording::{proto, Recording};
 use crate::scene::{Case, Estimator, FitnessKind, Named};
@@ -378,29 +378,13 @@ pub fn analyse(rec: &Recording, opts: AnalyseOptions) -> Result<Evaluation, Erro
     let kind = FitnessKind::from_name(&e.fitness_name).ok_or_else(|| {
         Error::Invalid(format!("{}: unknown fitness {:?} in /evaluation", rec.path.display(), e.fitness_name))
     })?;
-    let value = match &steady {
-        Some(info) => crate::evaluate::steady::fitness_value(kind, &spectrum, info, gap),
-        None => fitness::value(kind, &gains, gap),
-    }
-    .map_err(|err| Error::Invalid(format!("{}: {} of the recording: {err}", rec.path.display(), kind.name())))?;
+    let value = crate::evaluate::steady::fitness_value(kind, &spectrum, steady.as_ref(), gap)
+        .map_err(|err| Error::Invalid(format!("{}: {} of the recording: {err}", rec.path.display(), kind.name())))?;
     // The recorded scene's objectives, from the recomputed gains (in
     // steady state, by the fitness's rule for aperiodic cases).
-    let (mut objectives, mut objective_error) = (Vec::new(), None);
-    let periodic = steady.as_ref().map(|c| c.values().filter(|c| c.status == "periodic").count());
-    for (_, o) in recorded_objectives(rec) {
-        let v = match &steady {
-            Some(info) => crate::evaluate::steady::pessimistic(|s| o.value(s, gap, periodic), &spectrum, info),
-            None => o.value(&spectrum, gap, None),
-        };
-        match v {
-            Ok(v) => objectives.push(v),
-            Err(err) => {
-                objectives.clear();
-                objective_error = Some(err.to_string());
-                break;
-            }
-        }
-    }
+    let named = recorded_objectives(rec);
+    let (objectives, objective_error) =
+        crate::evaluate::steady::objective_values(named.iter().map(|(_, o)| o), &spectrum, steady.as_ref(), gap);
     let p = rec.packing.as_ref().expect("checked by Signals::of");
     Ok(Evaluation {
         scene: live.as_ref().map(|l| l.scene.clone()).unwrap_or_else(|| scene.preset.clone()),

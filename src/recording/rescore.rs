@@ -44,7 +44,7 @@ impl FitnessExpr {
         let sig = Arc::new(Signals::of(rec)?);
         match &base.steady {
             Some(cases) => {
-                let periodic = Some(cases.values().filter(|c| c.status == "periodic").count());
+                let periodic = Some(crate::evaluate::steady::periodic_cases(cases));
                 crate::evaluate::steady::pessimistic(
                     |s| self.eval_at(rec, &sig, Some(s), &s[0].gains, base.band_gap, periodic),
                     &base.spectrum(),
