@@ -411,8 +411,11 @@ fn a_two_output_design_keeps_and_draws_every_outputs_trace() {
         for (signal, want) in
             [(first, d.evaluation.gains.get(case).unwrap()), (&more[0], at_25[0].gains.get(case).unwrap())]
         {
+            // The trace is the finest orbit's output, not extrapolated: it
+            // reads the gain up to that level's own step error (about 1e-4
+            // where the refinement stops at 8N steps a period).
             let read = grainlogic::physics::shooting::amplitude_at_drive(signal, periods) / driven;
-            assert!(((read - want) / want).abs() < 1e-4, "{label}: trace reads {read}, gain {want}");
+            assert!(((read - want) / want).abs() < 1e-3, "{label}: trace reads {read}, gain {want}");
         }
     }
     assert!(grainlogic::output::plot::response(&d, "x", 2).is_err(), "no third output");

@@ -352,6 +352,15 @@ fn run_impl<const L: usize, V: Lane<L>>(
             y0: specs[0].y0.to_vec(),
         });
     }
+    // The second-order scheme takes the trapezoid's excess impulse off a
+    // step in which a spring engages or lets go (the paper's does not).
+    let kinks = (cfg.scheme == Scheme::SecondOrder).then(|| Kinks {
+        x: x.clone(),
+        y: y.clone(),
+        before: Vec::new(),
+        after: Vec::new(),
+        same_list: false,
+    });
     // 1. positions (the first drift; each later one closes the previous step)
     let (dt_p, dt2h_p) = (Pack::splat(dt), Pack::splat(dt * dt / 2.0));
     for ((px, py), m) in x.iter_mut().zip(y.iter_mut()).zip(&motion) {
@@ -389,6 +398,7 @@ fn run_impl<const L: usize, V: Lane<L>>(
         fy: &mut fy,
         lanes: &mut lanes,
         observer,
+        kinks,
     };
     // The effects and the damping rule are compile-time parameters of the
     // step loop, so that it carries no code for what the system lacks.
@@ -454,6 +464,20 @@ struct Steps<'a, 'o, const L: usize> {
     fy: &'a mut Lanes<L>,
     lanes: &'a mut Vec<LaneResult>,
     observer: Option<&'a mut (dyn Observer + 'o)>,
+    /// With the second-order scheme, what finds the contacts and walls
+    /// that engage or let go within a step ([`effects::crossing_excess`]).
+    kinks: Option<Kinks<L>>,
+}
+
+/// The positions at the start of the step, and each listed pair's lanes in
+/// contact there and at its end (see [`Neighbors::crossings`]).
+struct Kinks<const L: usize> {
+    x: Lanes<L>,
+    y: Lanes<L>,
+    before: Vec<u32>,
+    after: Vec<u32>,
+    /// Whether `before` is of the list in use (not rebuilt since).
+    same_list: bool,
 }
 
 impl<const L: usize> Steps<'_, '_, L> {
@@ -522,8 +546,27 @@ impl<const L: usize> Steps<'_, '_, L> {
             if TETHER && rebuilt {
                 tether_wrap = !self.nb.tethers_image_free(b, self.consts);
             }
-            if sys.effects.contains(Effect::Contact) {
-                self.nb.add_contact_forces_in::<V>(x, y, self.fx, self.fy, b);
+            match self.kinks.as_mut() {
+                Some(k) => {
+                    if sys.effects.contains(Effect::Contact) {
+                        self.nb.add_contact_forces_touching::<V, true>(x, y, self.fx, self.fy, b, &mut k.after);
+                    }
+                    let touching = (k.same_list && !rebuilt).then_some((&k.before[..], &k.after[..]));
+                    let (motion, consts) = (&mut *self.motion, self.consts);
+                    self.nb.crossings::<V>(sys, (&k.x, &k.y), (x, y), WALLS, touching, |i, l, gx, gy| {
+                        let im = consts.particles[i].inv_mass[l];
+                        motion[i].vx[l] -= gx * im * half_dt;
+                        motion[i].vy[l] -= gy * im * half_dt;
+                    });
+                    k.x.copy_from_slice(x);
+                    k.y.copy_from_slice(y);
+                    std::mem::swap(&mut k.before, &mut k.after);
+                    k.same_list = true;
+                }
+                None if sys.effects.contains(Effect::Contact) => {
+                    self.nb.add_contact_forces_in::<V>(x, y, self.fx, self.fy, b);
+                }
+                None => {}
             }
             let drifts = step + 1 < cfg.steps;
             let nb = &*self.nb;

@@ -59,7 +59,7 @@ pub fn contact_hessian(k: f64, d: f64, dx: f64, dy: f64) -> [f64; 3] {
     }
     let r = r2.sqrt();
     let (nx, ny) = (dx / r, dy / r);
-    let a = k / (d * d);
+    let a = contact_normal_stiffness(k, d);
     let b = k * (1.0 - r / d) / (d * r);
     [a * nx * nx - b * (1.0 - nx * nx), (a + b) * nx * ny, a * ny * ny - b * (1.0 - ny * ny)]
 }
@@ -84,14 +84,58 @@ pub fn wall_force<T: Real>(k: T, inv_r: T, gap: T) -> T {
     k * (T::splat(1.0) - gap * inv_r).positive_part() * inv_r
 }
 
+/// A wall's stiffness along its normal, `k / R^2`: its force is
+/// `k/R^2 (R - g)` for a gap `g < R`.
+#[inline(always)]
+pub fn wall_normal_stiffness(k: f64, radius: f64) -> f64 {
+    k / (radius * radius)
+}
+
 /// Wall Hessian: `d2V/dg2 = k/R^2` along the wall normal when touching.
 #[inline(always)]
 pub fn wall_hessian(k: f64, radius: f64, gap: f64) -> f64 {
     if gap < radius {
-        k / (radius * radius)
+        wall_normal_stiffness(k, radius)
     } else {
         0.0
     }
+}
+
+/// A contact's stiffness along its normal, `k / d^2`: its force is
+/// `k/d^2 (d - r)` along the line of centres (the `n n^T` part of
+/// [`contact_hessian`]).
+#[inline(always)]
+pub fn contact_normal_stiffness(k: f64, d: f64) -> f64 {
+    k / (d * d)
+}
+
+/// The trapezoid's excess over a step in which a one-sided linear spring
+/// engages or lets go.
+///
+/// The second-order scheme's kick takes a step's impulse of a force by the
+/// trapezoid, `h/2 (F0 + F1)`. A contact and a wall are one-sided springs:
+/// a force `s delta` along the normal at a depth `delta > 0`, none at
+/// `delta <= 0`, so the force has a kink where the depth changes sign.
+/// Where that happens within a step, the trapezoid overstates the impulse
+/// by `h/2 s e` (for a depth linear in time over the step), an error of
+/// the step's first order that lands on the grid by chance: it leaves a
+/// gain an error of order `h^2` that changes irregularly with `h`, which
+/// Richardson extrapolation cannot remove. The kick takes it off.
+///
+/// Returns `(e, de/d delta0, de/d delta1)` for the depths at the step's
+/// start and end when their signs differ, else `None`:
+/// `e = -delta0 delta1 / |delta1 - delta0|`, which vanishes as either end
+/// approaches the kink (so the corrected step is continuous with an
+/// ordinary one).
+#[inline(always)]
+pub fn crossing_excess(delta0: f64, delta1: f64) -> Option<(f64, f64, f64)> {
+    if (delta0 > 0.0) == (delta1 > 0.0) {
+        return None;
+    }
+    let u = delta1 - delta0;
+    let e = -(delta0 * delta1) / u.abs();
+    let w = u * u.abs();
+    Some((e, -(delta1 * delta1) / w, (delta0 * delta0) / w))
 }
 
 /// Tether energy `V = kt/2 |u|^2 / R^2` for a displacement `u` from the anchor.

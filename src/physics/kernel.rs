@@ -104,6 +104,8 @@ pub struct Neighbors<const L: usize> {
     /// that it cannot touch one before the next merge (set by the merge;
     /// all false without contacts, as no lists then bound the moves).
     pub wall_free: Vec<bool>,
+    /// The particles that are not [`Neighbors::wall_free`].
+    near_walls: Vec<usize>,
     /// Number of list builds over all lanes, the first ones included.
     pub builds: usize,
 }
@@ -209,6 +211,7 @@ impl<const L: usize> Neighbors<L> {
                 f64::INFINITY
             },
             wall_free: vec![false; n],
+            near_walls: (0..n).collect(),
             builds: 0,
         };
         if contacts {
@@ -263,6 +266,8 @@ impl<const L: usize> Neighbors<L> {
         for ((free, yi), r) in self.wall_free.iter_mut().zip(y).zip(&sys.radius) {
             *free = yi.iter().all(|&y| y.min(ly - y) > r + reach);
         }
+        self.near_walls.clear();
+        self.near_walls.extend((0..self.n).filter(|&i| !self.wall_free[i]));
         self.groups.clear();
         let below = self.image_free_below;
         let image_free = |p: &Pair<L>| (0..L).all(|l| (x[p.i as usize][l] - x[p.j as usize][l]).abs() < below);
@@ -306,6 +311,108 @@ impl<const L: usize> Neighbors<L> {
     pub fn listed(&self, l: usize) -> impl Iterator<Item = &Pair<L>> {
         let singles = self.singles.iter().map(|(p, _)| p);
         self.groups.iter().flat_map(|g| g.real()).chain(singles).filter(move |p| p.mask[l] != 0.0)
+    }
+
+    /// The trapezoid's excess impulse ([`effects::crossing_excess`]) of
+    /// each contact and wall that engaged or let go between `(x0, y0)` and
+    /// `(x, y)`, in every lane: `excess(i, l, fx, fy)` is handed the force
+    /// `s e n` on particle `i` of lane `l` by which the kick's trapezoid
+    /// overstates that step's impulse. A crossing is rare, so each pair is
+    /// tested in all lanes at once and worked out lane by lane only where
+    /// its sign of `r^2 - d^2` changed.
+    ///
+    /// `touching` holds the pairs' lanes in contact at the step's start and
+    /// at its end ([`Neighbors::add_contact_forces_touching`]) where the
+    /// list is the same at both; without it each pair's distances at both
+    /// are compared.
+    #[inline(always)]
+    pub fn crossings<V: Lane<L>>(
+        &self,
+        sys: &System,
+        (x0, y0): (&Lanes<L>, &Lanes<L>),
+        (x, y): (&Lanes<L>, &Lanes<L>),
+        walls: bool,
+        touching: Option<(&[u32], &[u32])>,
+        mut excess: impl FnMut(usize, usize, f64, f64),
+    ) {
+        let b = &sys.boundary;
+        let slots = 4 * self.groups.len() + self.singles.len();
+        let touching = touching.filter(|(a, b)| a.len() == slots && b.len() == slots);
+        // Most steps have no contact that engages or lets go.
+        let none = touching.is_some_and(|(a, b)| a == b);
+        if self.contacts && !none {
+            let groups = 4 * self.groups.len();
+            let pair = |k: usize| {
+                if k < groups {
+                    let g = &self.groups[k / 4];
+                    (&g.pairs[k % 4], g.wrap)
+                } else {
+                    let (p, wrap) = &self.singles[k - groups];
+                    (p, *wrap)
+                }
+            };
+            for k in 0..slots {
+                let changed = match touching {
+                    Some((before, after)) => before[k] ^ after[k],
+                    None => {
+                        let (p, wrap) = pair(k);
+                        // SAFETY: every pair of the merged list has both
+                        // particles below n, the length of each position
+                        // array.
+                        let (r20, r21) = unsafe {
+                            if wrap {
+                                (separation::<L, V, true>(p, x0, y0, b).2, separation::<L, V, true>(p, x, y, b).2)
+                            } else {
+                                (separation::<L, V, false>(p, x0, y0, b).2, separation::<L, V, false>(p, x, y, b).2)
+                            }
+                        };
+                        let d = 1.0 / p.inv_d;
+                        let d2 = V::splat(d * d);
+                        r20.at_least(d2) ^ r21.at_least(d2)
+                    }
+                };
+                if changed == 0 {
+                    continue;
+                }
+                let (p, wrap) = pair(k);
+                let (i, j) = (p.i as usize, p.j as usize);
+                let d = 1.0 / p.inv_d;
+                for l in (0..L).filter(|&l| changed & (1 << l) != 0 && p.mask[l] != 0.0) {
+                    let at = |x: &Lanes<L>, y: &Lanes<L>| {
+                        let dx = x[i][l] - x[j][l];
+                        let dx = if wrap { b.wrap(dx) } else { dx };
+                        let dy = y[i][l] - y[j][l];
+                        (dx, dy, (dx * dx + dy * dy).sqrt())
+                    };
+                    let (s0, s1) = (at(x0, y0), at(x, y));
+                    let Some((e, _, _)) = effects::crossing_excess(d - s0.2, d - s1.2) else { continue };
+                    // Along the line of centres where the disks overlap.
+                    let (dx, dy, r) = if s1.2 < d { s1 } else { s0 };
+                    let se = p.k_over_d[l] * p.inv_d * e;
+                    let (gx, gy) = (se * dx / r, se * dy / r);
+                    excess(i, l, gx, gy);
+                    excess(j, l, -gx, -gy);
+                }
+            }
+        }
+        if walls {
+            for &i in &self.near_walls {
+                let r = self.radius[i];
+                let (below, top) = (V::splat(r), V::splat(b.ly - r));
+                let (ya, yb) = (V::load(&y0[i]), V::load(&y[i]));
+                if ya.at_least(below) == yb.at_least(below) && top.at_least(ya) == top.at_least(yb) {
+                    continue;
+                }
+                for l in 0..L {
+                    for (g0, g1, up) in [(y0[i][l], y[i][l], 1.0), (b.ly - y0[i][l], b.ly - y[i][l], -1.0)] {
+                        if let Some((e, _, _)) = effects::crossing_excess(r - g0, r - g1) {
+                            let k = self.stiffness[i][l];
+                            excess(i, l, 0.0, up * effects::wall_normal_stiffness(k, r) * e);
+                        }
+                    }
+                }
+            }
+        }
     }
 
     /// Whether, as long as the lists are in use, every particle of every
@@ -437,22 +544,49 @@ impl<const L: usize> Neighbors<L> {
         fy: &mut [[f64; L]],
         b: &Boundary,
     ) {
+        self.add_contact_forces_touching::<V, false>(x, y, fx, fy, b, &mut Vec::new());
+    }
+
+    /// [`Neighbors::add_contact_forces_in`], with `TOUCHING` noting each
+    /// pair's lanes in contact in `touching` (bit `l` for lane `l`; the
+    /// groups' four slots, padding included, then the pairs taken alone),
+    /// for [`Neighbors::crossings`] to compare with the step before.
+    #[inline(always)]
+    pub fn add_contact_forces_touching<V: Lane<L>, const TOUCHING: bool>(
+        &self,
+        x: &[[f64; L]],
+        y: &[[f64; L]],
+        fx: &mut [[f64; L]],
+        fy: &mut [[f64; L]],
+        b: &Boundary,
+        touching: &mut Vec<u32>,
+    ) {
+        if TOUCHING {
+            touching.resize(4 * self.groups.len() + self.singles.len(), 0);
+        }
         let n = self.n;
         let (x, y, fx, fy) = (&x[..n], &y[..n], &mut fx[..n], &mut fy[..n]);
+        let groups = 4 * self.groups.len();
         // SAFETY: each slice has n elements, and every pair of the merged
         // list has both particles below n (see `groups`).
         unsafe {
-            for g in &self.groups {
-                if g.wrap {
-                    add_group_forces::<L, V, true>(&g.pairs, x, y, fx, fy, b);
+            for (k, g) in self.groups.iter().enumerate() {
+                let t = if g.wrap {
+                    add_group_forces::<L, V, true>(&g.pairs, x, y, fx, fy, b)
                 } else {
-                    add_group_forces::<L, V, false>(&g.pairs, x, y, fx, fy, b);
+                    add_group_forces::<L, V, false>(&g.pairs, x, y, fx, fy, b)
+                };
+                if TOUCHING {
+                    touching[4 * k..4 * k + 4].copy_from_slice(&t);
                 }
             }
-            for (p, wrap) in &self.singles {
+            for (k, (p, wrap)) in self.singles.iter().enumerate() {
                 let d =
                     if *wrap { separation::<L, V, true>(p, x, y, b) } else { separation::<L, V, false>(p, x, y, b) };
                 let f = effects::contact_force_factor(V::load(&p.k_listed), V::splat(p.inv_d), d.2);
+                if TOUCHING {
+                    touching[groups + k] = f.at_least(V::splat(f64::MIN_POSITIVE));
+                }
                 apply_contact_force(p, d, f, fx, fy);
             }
         }
@@ -505,7 +639,8 @@ impl<const L: usize> Group<L> {
 }
 
 /// The forces of a group of pairs added to both their particles, with the
-/// four inverse distances computed together ([`effects::inverse_roots4`]).
+/// four inverse distances computed together ([`effects::inverse_roots4`]);
+/// returns each pair's lanes in contact (bit `l` for lane `l`).
 ///
 /// # Safety
 /// Both particles of every pair are below the length of each slice.
@@ -517,17 +652,20 @@ unsafe fn add_group_forces<const L: usize, V: Lane<L>, const WRAP: bool>(
     fx: &mut [[f64; L]],
     fy: &mut [[f64; L]],
     b: &Boundary,
-) {
+) -> [u32; 4] {
     let [p0, p1, p2, p3] = pairs;
     // SAFETY: as the caller guarantees.
     let sep = |p: &Pair<L>| unsafe { separation::<L, V, WRAP>(p, x, y, b) };
     let d = [sep(p0), sep(p1), sep(p2), sep(p3)];
     let inv = effects::inverse_roots4([d[0].2, d[1].2, d[2].2, d[3].2]);
-    for ((p, d), inv_r) in pairs.iter().zip(d).zip(inv) {
+    let mut touching = [0; 4];
+    for (((p, d), inv_r), t) in pairs.iter().zip(d).zip(inv).zip(&mut touching) {
         let f = effects::contact_force_factor_at(V::load(&p.k_listed), V::splat(p.inv_d), inv_r);
+        *t = f.at_least(V::splat(f64::MIN_POSITIVE));
         // SAFETY: as the caller guarantees.
         unsafe { apply_contact_force(p, d, f, fx, fy) };
     }
+    touching
 }
 
 /// A pair's separation `(dx, dy, r^2)`; `WRAP` takes the minimum image of

@@ -198,6 +198,37 @@ struct Model<'a> {
     inv_m: Vec<f64>,
     /// `sin(omega dt n)`, n = 0..=N.
     phase: Vec<f64>,
+    /// The positions at the start of the step, and the springs that
+    /// engaged or let go within it ([`effects::crossing_excess`]).
+    start_x: Vec<f64>,
+    start_y: Vec<f64>,
+    crossings: Vec<Crossing>,
+    /// How many crossings the steps so far have had.
+    crossed: usize,
+}
+
+/// A one-sided spring that engaged or let go within a step: what the
+/// tangent needs of the kick's correction `-h/2 s e n` (on `i`; on `j`
+/// its negative).
+#[derive(Clone, Copy)]
+struct Crossing {
+    i: usize,
+    /// The other disk of a contact; `None` for a wall.
+    j: Option<usize>,
+    /// The normal stiffness times the excess and its derivatives by the
+    /// depths at the step's start and end.
+    se: f64,
+    de0: f64,
+    de1: f64,
+    /// The unit normals at the start and at the end (along which the
+    /// depth falls), and the distance at the end where the spring is
+    /// compressed (`None` for a wall, whose normal is fixed).
+    n0: [f64; 2],
+    n1: [f64; 2],
+    /// Whether the spring is compressed at the end (engaging) rather than
+    /// at the start, and its centres' distance there.
+    engaging: bool,
+    r: Option<f64>,
 }
 
 /// A pair within reach, with what its force needs that does not change
@@ -263,6 +294,10 @@ impl<'a> Model<'a> {
             b_over_m,
             inv_m,
             phase,
+            start_x: vec![0.0; n],
+            start_y: vec![0.0; n],
+            crossings: Vec::new(),
+            crossed: 0,
         };
         m.build(p.x0, p.y0);
         m
@@ -399,6 +434,8 @@ impl<'a> Model<'a> {
     /// are set to their drive).
     fn step(&mut self, st: &mut State, k: usize, fx: &mut [f64], fy: &mut [f64]) {
         let (dt, dt2h, half) = (self.dt, 0.5 * self.dt * self.dt, 0.5 * self.dt);
+        self.start_x.copy_from_slice(&st.x);
+        self.start_y.copy_from_slice(&st.y);
         for &i in &self.free {
             st.x[i] += st.vx[i] * dt + st.ax[i] * dt2h;
             st.y[i] += st.vy[i] * dt + st.ay[i] * dt2h;
@@ -406,12 +443,126 @@ impl<'a> Model<'a> {
         self.drive(&mut st.x, &mut st.y, k + 1);
         self.refresh(&st.x, &st.y);
         self.forces(&st.x, &st.y, fx, fy);
+        self.find_crossings(&st.x, &st.y);
+        for c in &self.crossings {
+            // The trapezoid's excess impulse off the kick.
+            let (gx, gy) = if c.engaging { (c.n1[0], c.n1[1]) } else { (c.n0[0], c.n0[1]) };
+            let (gx, gy) = (c.se * gx * half, c.se * gy * half);
+            st.vx[c.i] -= gx * self.inv_m[c.i];
+            st.vy[c.i] -= gy * self.inv_m[c.i];
+            if let Some(j) = c.j {
+                st.vx[j] += gx * self.inv_m[j];
+                st.vy[j] += gy * self.inv_m[j];
+            }
+        }
         for &i in &self.free {
             let (acx, acy) = (fx[i] * self.inv_m[i], fy[i] * self.inv_m[i]);
             st.vx[i] = (st.vx[i] + (st.ax[i] + acx) * half) * self.implicit[i];
             st.vy[i] = (st.vy[i] + (st.ay[i] + acy) * half) * self.implicit[i];
             st.ax[i] = acx - self.b_over_m[i] * st.vx[i];
             st.ay[i] = acy - self.b_over_m[i] * st.vy[i];
+        }
+    }
+
+    /// The springs that engaged or let go between the step's start
+    /// (`start_x`, `start_y`) and `x, y`, into `crossings`.
+    fn find_crossings(&mut self, x: &[f64], y: &[f64]) {
+        self.crossings.clear();
+        let sys = self.p.sys;
+        for p in &self.pairs {
+            let (i, j) = (p.i, p.j);
+            let (dx0, dy0) = (self.separation(&self.start_x, p), self.start_y[i] - self.start_y[j]);
+            let (dx1, dy1) = (self.separation(x, p), y[i] - y[j]);
+            let (r20, r21) = (dx0 * dx0 + dy0 * dy0, dx1 * dx1 + dy1 * dy1);
+            if (r20 < p.d2) == (r21 < p.d2) {
+                continue;
+            }
+            let (r0, r1) = (r20.sqrt(), r21.sqrt());
+            let Some((e, de0, de1)) = effects::crossing_excess(p.d - r0, p.d - r1) else { continue };
+            let s = effects::contact_normal_stiffness(p.k, p.d);
+            let engaging = r21 < p.d2;
+            self.crossings.push(Crossing {
+                i,
+                j: Some(j),
+                se: s * e,
+                de0: s * de0,
+                de1: s * de1,
+                n0: [dx0 / r0, dy0 / r0],
+                n1: [dx1 / r1, dy1 / r1],
+                engaging,
+                r: Some(if engaging { r1 } else { r0 }),
+            });
+        }
+        if sys.effects.contains(Effect::Walls) {
+            let ly = sys.boundary.ly;
+            for &i in &self.free {
+                let r = sys.radius[i];
+                // The floor pushes up, the ceiling down; the depth is the
+                // radius less the gap.
+                for (g0, g1, up) in [(self.start_y[i], y[i], 1.0), (ly - self.start_y[i], ly - y[i], -1.0)] {
+                    let Some((e, de0, de1)) = effects::crossing_excess(r - g0, r - g1) else { continue };
+                    let s = effects::wall_normal_stiffness(sys.stiffness[i], r);
+                    let n = [0.0, up];
+                    self.crossings.push(Crossing {
+                        i,
+                        j: None,
+                        se: s * e,
+                        de0: s * de0,
+                        de1: s * de1,
+                        n0: n,
+                        n1: n,
+                        engaging: r - g1 > 0.0,
+                        r: None,
+                    });
+                }
+            }
+        }
+        self.crossed += self.crossings.len();
+    }
+
+    /// The tangent of the crossings' correction: for each, the change of
+    /// `-h/2 s e n / m` by the columns' displacements at the step's start
+    /// (`q0`) and end (`q1`), added into the velocity rows `tv` (row-major,
+    /// `m` columns).
+    fn crossing_tangent(&self, q0: &[f64], q1: &[f64], tv: &mut [f64], m: usize) {
+        let half = 0.5 * self.dt;
+        let row = |r: usize| r * m..(r + 1) * m;
+        for c in &self.crossings {
+            let (fi, fj) = (self.slot[c.i], c.j.and_then(|j| self.slot[j]));
+            // The relative displacement (i less j) of each column, x and y,
+            // at the start and at the end.
+            let rel = |q: &[f64], comp: usize, col: usize| {
+                let a = fi.map_or(0.0, |f| q[2 * f * m + comp * m + col]);
+                let b = fj.map_or(0.0, |f| q[2 * f * m + comp * m + col]);
+                a - b
+            };
+            let ne = if c.engaging { c.n1 } else { c.n0 };
+            let mut dg = vec![[0.0; 2]; m];
+            for (col, g) in dg.iter_mut().enumerate() {
+                let (u0, u1) = ([rel(q0, 0, col), rel(q0, 1, col)], [rel(q1, 0, col), rel(q1, 1, col)]);
+                // The depth falls as the centres part along the normal.
+                let dd0 = -(c.n0[0] * u0[0] + c.n0[1] * u0[1]);
+                let dd1 = -(c.n1[0] * u1[0] + c.n1[1] * u1[1]);
+                let dse = c.de0 * dd0 + c.de1 * dd1;
+                let mut v = [dse * ne[0], dse * ne[1]];
+                if let Some(r) = c.r {
+                    // The normal turns: (I - n n^T) u / r at the compressed end.
+                    let u = if c.engaging { u1 } else { u0 };
+                    let along = ne[0] * u[0] + ne[1] * u[1];
+                    v[0] += c.se * (u[0] - along * ne[0]) / r;
+                    v[1] += c.se * (u[1] - along * ne[1]) / r;
+                }
+                *g = [v[0] * half, v[1] * half];
+            }
+            for (f, sign) in [(fi, -1.0), (fj, 1.0)] {
+                let Some(f) = f else { continue };
+                let im = self.inv_m[self.free[f]];
+                for comp in 0..2 {
+                    for (o, g) in tv[row(2 * f + comp)].iter_mut().zip(&dg) {
+                        *o += sign * g[comp] * im;
+                    }
+                }
+            }
         }
     }
 
@@ -523,6 +674,7 @@ impl<'a> Model<'a> {
         let mut tv = Vec::new();
         let mut ta = Vec::new();
         let mut hq = Vec::new();
+        let mut tq0 = Vec::new();
         if tangent {
             tq = vec![0.0; d * m];
             tv = vec![0.0; d * m];
@@ -552,6 +704,12 @@ impl<'a> Model<'a> {
             if tangent {
                 for ((q, v), a) in tq.iter_mut().zip(&tv).zip(&ta) {
                     *q += v * dt + a * dt2h;
+                }
+                if !self.crossings.is_empty() {
+                    // The columns at the step's start, for the crossings.
+                    tq0.clear();
+                    tq0.extend(tq.iter().zip(&tv).zip(&ta).map(|((q, v), a)| q - (v * dt + a * dt2h)));
+                    self.crossing_tangent(&tq0, &tq, &mut tv, m);
                 }
                 hq.fill(0.0);
                 self.hessian_apply(&st.x, &st.y, &tq, m, &mut hq);
@@ -1245,6 +1403,9 @@ mod tests {
         let s = linear_response(&p).unwrap();
         let (_, _, mono) = model.period(&s, true).unwrap();
         let mono = mono.unwrap();
+        // The period has contacts that engage or let go, whose kick
+        // corrections the tangent follows.
+        assert!(model.crossed > 0, "no crossings");
         // Central differences of P, column by column.
         let h = 1e-7;
         let mut worst: f64 = 0.0;
@@ -1261,6 +1422,39 @@ mod tests {
             }
         }
         assert!(worst < 1e-5, "monodromy against central differences: {worst:e}");
+    }
+
+    #[test]
+    fn the_extrapolated_gain_converges_at_fourth_order_where_contacts_open_and_close() {
+        // Case 11 of a design whose contacts engage and let go along its
+        // orbit: without the kick's crossing correction, the Richardson
+        // values' changes wander in sign and fall only about 4 times a
+        // level (an irregular h^2 error); with it the gain's error is a
+        // smooth series in h^2 and they fall 11 to 20 times a level.
+        let (sys, x, y, scene) = relaxed("and-mass-steady", "101000001101110000111111000001");
+        // The first level's steps a period at the evaluator's time step, and
+        // five finer (the irregular error shows from the fourth).
+        let base = 135;
+        let coarse = problem(&sys, &x, &y, &scene, [0.01, 0.01], base);
+        let mut s = warm_up(std::slice::from_ref(&coarse), 200).unwrap().pop().unwrap();
+        let mut gains = Vec::new();
+        let mut crossed = 0;
+        for level in 0..6 {
+            let p = problem(&sys, &x, &y, &scene, [0.01, 0.01], base << level);
+            let o = solve(&p, Some(s), None).unwrap();
+            assert!(o.orbit.converged, "level {level}: residual {:e}", o.orbit.residual);
+            let mut model = Model::new(&p);
+            model.period(&o.orbit.state, false).unwrap();
+            crossed += model.crossed;
+            gains.push(amplitude_at_drive(&o.orbit.output, 1) / 0.02);
+            s = o.orbit.state;
+        }
+        assert!(crossed >= 5, "the orbits have {crossed} crossings");
+        let rich: Vec<f64> = gains.windows(2).map(|w| w[1] + (w[1] - w[0]) / 3.0).collect();
+        let changes: Vec<f64> = rich.windows(2).map(|w| w[1] - w[0]).collect();
+        for c in changes.windows(2) {
+            assert!(c[1].abs() < c[0].abs() / 8.0, "Richardson changes {changes:?} (gains {gains:?})");
+        }
     }
 
     #[test]

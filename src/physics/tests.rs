@@ -305,3 +305,30 @@ fn the_stability_bounds_bracket_the_largest_eigenfrequency() {
     assert!(lower <= exact * (1.0 + 1e-12) && exact <= upper, "{lower} <= {exact} <= {upper}");
     assert!(lower > 0.99 * exact, "the power iteration reaches {lower} of {exact}");
 }
+
+#[test]
+fn the_crossing_excess_is_the_trapezoids_error_over_a_kinked_step() {
+    // A depth linear in time over a step of length 1, of either sign at
+    // either end: the trapezoid's value less the integral of its positive
+    // part (by the midpoint rule on a fine grid), against e/2.
+    let positive = |d0: f64, d1: f64| {
+        let n = 200_000;
+        (0..n).map(|k| (d0 + (d1 - d0) * (k as f64 + 0.5) / n as f64).max(0.0)).sum::<f64>() / n as f64
+    };
+    for (d0, d1) in [(-1.0, 1.0), (0.3, -0.7), (-2e-3, 5e-4), (4.0, -1e-3), (-0.2, 3.0)] {
+        let (e, de0, de1) = crate::physics::effects::crossing_excess(d0, d1).expect("a sign change");
+        let over = 0.5 * (f64::max(d0, 0.0) + f64::max(d1, 0.0)) - positive(d0, d1);
+        let scale = f64::max(d0.abs(), d1.abs());
+        assert!((over - 0.5 * e).abs() < 1e-9 * scale, "({d0}, {d1}): excess {e}, trapezoid over by {over}");
+        // Its derivatives, by central differences.
+        let h = 1e-6 * scale;
+        let at = |a: f64, b: f64| crate::physics::effects::crossing_excess(a, b).unwrap().0;
+        let fd0 = (at(d0 + h, d1) - at(d0 - h, d1)) / (2.0 * h);
+        let fd1 = (at(d0, d1 + h) - at(d0, d1 - h)) / (2.0 * h);
+        assert!((fd0 - de0).abs() < 1e-6 && (fd1 - de1).abs() < 1e-6, "({d0}, {d1}): {de0} {de1} vs {fd0} {fd1}");
+    }
+    // No sign change, no excess: the trapezoid is exact to second order.
+    assert_eq!(crate::physics::effects::crossing_excess(0.2, 0.1), None);
+    assert_eq!(crate::physics::effects::crossing_excess(-0.2, -0.1), None);
+    assert_eq!(crate::physics::effects::crossing_excess(0.0, -0.1), None);
+}
