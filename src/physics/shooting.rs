@@ -220,13 +220,14 @@ struct Crossing {
     se: f64,
     de0: f64,
     de1: f64,
-    /// The unit normals at the start and at the end (along which the
-    /// depth falls), and the distance at the end where the spring is
-    /// compressed (`None` for a wall, whose normal is fixed).
+    /// The unit normals at the step's start and end, along which the
+    /// spring pushes `i` (for a contact from `j` to `i`, along which the
+    /// depth falls as the centres part).
     n0: [f64; 2],
     n1: [f64; 2],
     /// Whether the spring is compressed at the end (engaging) rather than
-    /// at the start, and its centres' distance there.
+    /// at the start, and a contact's centres' distance there (`None` for a
+    /// wall, whose normal does not turn).
     engaging: bool,
     r: Option<f64>,
 }
