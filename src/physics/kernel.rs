@@ -317,9 +317,10 @@ impl<const L: usize> Neighbors<L> {
     /// each contact and wall that engaged or let go between `(x0, y0)` and
     /// `(x, y)`, in every lane: `excess(i, l, fx, fy)` is handed the force
     /// `s e n` on particle `i` of lane `l` by which the kick's trapezoid
-    /// overstates that step's impulse. A crossing is rare, so each pair is
-    /// tested in all lanes at once and worked out lane by lane only where
-    /// its sign of `r^2 - d^2` changed.
+    /// overstates that step's impulse. Each pair is tested in all lanes at
+    /// once and worked out lane by lane only where it engaged or let go (at
+    /// about every other step in a strongly driven packing, far more seldom
+    /// per pair).
     ///
     /// `touching` holds the pairs' lanes in contact at the step's start and
     /// at its end ([`Neighbors::add_contact_forces_touching`]) where the

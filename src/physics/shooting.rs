@@ -528,6 +528,7 @@ impl<'a> Model<'a> {
     fn crossing_tangent(&self, q0: &[f64], q1: &[f64], tv: &mut [f64], m: usize) {
         let half = 0.5 * self.dt;
         let row = |r: usize| r * m..(r + 1) * m;
+        let mut dg = vec![[0.0; 2]; m];
         for c in &self.crossings {
             let (fi, fj) = (self.slot[c.i], c.j.and_then(|j| self.slot[j]));
             // The relative displacement (i less j) of each column, x and y,
@@ -538,7 +539,6 @@ impl<'a> Model<'a> {
                 a - b
             };
             let ne = if c.engaging { c.n1 } else { c.n0 };
-            let mut dg = vec![[0.0; 2]; m];
             for (col, g) in dg.iter_mut().enumerate() {
                 let (u0, u1) = ([rel(q0, 0, col), rel(q0, 1, col)], [rel(q1, 0, col), rel(q1, 1, col)]);
                 // The depth falls as the centres part along the normal.
