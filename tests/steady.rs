@@ -269,24 +269,25 @@ fn a_superposed_drive_s_periodic_cases_agree_with_long_brute_force_runs() {
 }
 
 #[test]
-fn a_case_newton_misses_but_a_long_run_settles_is_polished_and_agrees_with_brute_force() {
-    // C01 of this design: Newton from the linear response and after the
-    // warm-ups finds no orbit (or only an unstable one); the long run from
-    // rest settles on a stable one, which Newton then reaches from the
-    // run's end.
-    let (preset, genome) = ("and-mass-steady", "111001001100011000000001110011");
+fn a_strongly_driven_case_is_the_orbit_a_run_from_rest_settles_on() {
+    // C01 of these designs: Newton from the linear response finds no orbit
+    // (the first), or a stable orbit that a run from rest does not settle
+    // on (the second: G01 0.0354 there, where brute force gives 0.0586).
+    // Each is solved from the warm-up's state and must agree with 1200
+    // periods from rest.
     let n = 136;
-    let steady = evaluate(at_steps_per_period(preset, genome, n, Estimator::Steady, 1), genome);
-    let info = &steady.steady.as_ref().unwrap()["01"];
-    let long_run = grainlogic::evaluate::steady::WARM_UP + grainlogic::evaluate::steady::SPREAD_PERIODS;
-    assert_eq!(info.status, "periodic", "{info:?}");
-    assert!(info.periods > long_run, "reached through the long run: {info:?}");
-    assert!(info.residual < 1e-9, "polished by Newton: {info:?}");
-    assert!(info.spectral_radius.is_some_and(|r| r < 1.0), "its own, stable orbit's radius: {info:?}");
-    let long = evaluate(at_steps_per_period(preset, genome, n, Estimator::LockIn, 1200), genome);
-    let (got, want) = (steady.gains[Case::C01], long.gains[Case::C01]);
-    let rel = ((got - want) / want).abs();
-    assert!(rel < 1e-6, "steady {got}, 1200 periods of brute force {want} ({rel:e})");
+    for genome in ["111001001100011000000001110011", "001110110100010110000001111001"] {
+        let preset = "and-mass-steady";
+        let steady = evaluate(at_steps_per_period(preset, genome, n, Estimator::Steady, 1), genome);
+        let info = &steady.steady.as_ref().unwrap()["01"];
+        assert_eq!(info.status, "periodic", "{genome}: {info:?}");
+        assert!(info.residual < 1e-9, "{genome}: {info:?}");
+        assert!(info.spectral_radius.is_some_and(|r| r < 1.0), "{genome}: a stable orbit: {info:?}");
+        let long = evaluate(at_steps_per_period(preset, genome, n, Estimator::LockIn, 1200), genome);
+        let (got, want) = (steady.gains[Case::C01], long.gains[Case::C01]);
+        let rel = ((got - want) / want).abs();
+        assert!(rel < 1e-6, "{genome}: steady {got}, 1200 periods of brute force {want} ({rel:e})");
+    }
 }
 
 #[test]

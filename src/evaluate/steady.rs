@@ -206,18 +206,17 @@ pub fn measure(
         steps,
     };
     let problems: Vec<Problem<'_>> = amps.iter().map(|&a| problem(a, n)).collect();
-    // Newton from the linear response, which reaches the orbit of a
-    // weakly nonlinear case in a step or two.
+    // A weakly nonlinear case (a small drive) from the linear response;
+    // the others by the dynamics itself: they run from rest for a while
+    // (together, as lanes of one run) and Newton starts from there, in the
+    // basin of the orbit a long run settles on; where it finds no orbit,
+    // the run goes on and Newton tries again.
     let mut work = Vec::with_capacity(cases.len());
     for p in &problems {
-        let solved = shooting::solve(p, None, None)?;
+        let solved = shooting::solve_near_linear(p)?;
         let (periods, newton) = (solved.orbit.periods, solved.orbit.newton);
         work.push(Work { solved, periods, newton, warm: (shooting::rest_state(p), 0) });
     }
-    // Globalisation by the dynamics itself: where Newton did not reach an
-    // orbit from the linear response, run from rest for a while (the cases
-    // that need it together, as lanes of one run) and try again from
-    // there, in the basin of the orbit a long run settles on.
     let mut from_rest = 0;
     for stage in WARM_STAGES {
         let open: Vec<usize> = (0..work.len()).filter(|&c| !work[c].solved.orbit.converged).collect();
@@ -231,7 +230,7 @@ pub fn measure(
             let w = &mut work[c];
             w.periods += from_rest;
             w.warm = (state.clone(), from_rest);
-            let o = shooting::solve(&problems[c], Some(state), None)?;
+            let o = shooting::solve(&problems[c], state, None)?;
             w.periods += o.orbit.periods;
             w.newton += o.orbit.newton;
             w.solved = o;
@@ -518,7 +517,7 @@ fn one_case(
         // The long run settled on a period-1 orbit: Newton from its end
         // reaches it to the residual tolerance, and it is refined like any
         // periodic case.
-        let o = shooting::solve(p, Some(last), None)?;
+        let o = shooting::solve(p, last, None)?;
         info.periods += o.orbit.periods;
         info.newton += o.orbit.newton;
         if o.orbit.converged {
@@ -742,7 +741,7 @@ fn refine<'p>(
         }
         for k in alone {
             let q = at(k, 2 * cases[k].finest);
-            let s = shooting::solve(&q, Some(std::mem::take(&mut cases[k].state)), None)?;
+            let s = shooting::solve(&q, std::mem::take(&mut cases[k].state), None)?;
             cases[k].take(s, read[k]);
         }
     }
@@ -955,6 +954,69 @@ mod tests {
     use crate::evaluate::gains::Gains;
     use crate::scene::objective::Objective;
     use crate::scene::CaseSet;
+
+    /// A case that shooting has not settled goes to the long run from rest;
+    /// where that settles after one period, Newton from the run's end
+    /// polishes it: the orbit the usual route (Newton from 100 periods of
+    /// warm-up) reaches, to the residual's tolerance. (With the warm-up
+    /// first, no case of 1,400 random and-mass-steady and
+    /// and-stiffness-steady designs took this path, so it is taken here by
+    /// hand.)
+    #[test]
+    fn a_case_whose_long_run_settles_is_polished_by_newton_to_its_orbit() {
+        let scene = Scene::load("and-mass-steady").unwrap().scene;
+        let g = crate::Genome::parse("111001001100011000000001110011", &scene).unwrap();
+        let mut sys = System::new(&scene, &g);
+        let r = crate::physics::relax::relax(
+            &sys,
+            &scene.relaxation,
+            System::min_pair_k(&scene),
+            scene.integration.neighbor_list,
+        );
+        sys.set_anchors(&r.x, &r.y);
+        let (base, harmonics) = scene.drive.common_period().unwrap();
+        let n = 136;
+        let p = Problem {
+            sys: &sys,
+            x0: &r.x,
+            y0: &r.y,
+            driven: scene.ports.driven(),
+            outputs: scene.ports.outputs(),
+            direction: scene.ports.direction,
+            omega: base,
+            waveform: scene.drive.waveform(),
+            amps: scene.ports.amplitudes(Case::C01, scene.drive.amplitude),
+            steps: n,
+        };
+        let read = Reading::new(&scene, &harmonics, &p.amps);
+        let rest = shooting::rest_state(&p);
+        let untried = shooting::Orbit {
+            state: rest.clone(),
+            output: Vec::new(),
+            residual: f64::INFINITY,
+            newton: 0,
+            periods: 0,
+            converged: false,
+        };
+        let work = Work {
+            solved: shooting::Solved { orbit: untried, monodromy: None, chord: None },
+            periods: 0,
+            newton: 0,
+            warm: (rest, 0),
+        };
+        let Pending::Refining(r) = one_case(&p, n, &read, None, work, false).unwrap() else {
+            panic!("the long run from rest settles on a stable orbit")
+        };
+        let o = r.finish();
+        assert!(o.info.periods > WARM_UP + SPREAD_PERIODS, "{:?}", o.info);
+        assert!(o.info.residual < shooting::RESIDUAL_TOLERANCE, "{:?}", o.info);
+        let warm = shooting::warm_up(std::slice::from_ref(&p), WARM_STAGES[0]).unwrap().pop().unwrap();
+        let usual = shooting::solve(&p, warm, None).unwrap();
+        assert!(usual.orbit.converged);
+        let want = read.gains(&usual.orbit.output, 1)[0];
+        let rel = ((o.gains[0] - want) / want).abs();
+        assert!(rel < 1e-8, "polished {} against {want} ({rel:e})", o.gains[0]);
+    }
 
     /// Three inputs, four readings (two frequencies at two outputs), every
     /// case aperiodic: 28 uncertain gains, too many for every corner.

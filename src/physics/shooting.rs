@@ -9,9 +9,10 @@
 //! method needs the monodromy `M = dP/ds`, integrated here beside the
 //! trajectory from the variational (tangent) equations, whose stiffness is
 //! each effect's Hessian (`effects`, the same definitions as the forces and
-//! the modes). The first guess is the linear response at the relaxed
-//! packing (`(K - w^2 M + i w B) u = f`), so Newton starts near the orbit
-//! and needs no warm-up; a line search on the residual globalises it.
+//! the modes). Newton starts from a state a run from rest has reached
+//! (`warm_up`), or, for a weakly nonlinear case, from the linear response
+//! at the relaxed packing (`(K - w^2 M + i w B) u = f`); a line search on
+//! the residual globalises it.
 //!
 //! Every operation is a plain IEEE multiply or add in a fixed order (no
 //! fused multiply-add, no library kernel that picks its code by CPU), so the
@@ -145,14 +146,6 @@ pub struct Orbit {
 
 /// The largest number of Newton iterations.
 const MAX_NEWTON: usize = 8;
-
-/// A pass with a fresh Jacobian is poor when it leaves more than this
-/// fraction of the residual, and Newton from the linear response gives up
-/// after [`POOR_PASSES`] such passes (the caller then lets the dynamics
-/// bring the state closer).
-const POOR_CONTRACTION: f64 = 0.5;
-/// Poor passes after which Newton gives up.
-const POOR_PASSES: usize = 2;
 
 /// A refinement's chord steps go on while each leaves at most this
 /// fraction of the residual.
@@ -915,22 +908,39 @@ pub struct Solved {
     pub chord: Option<Chord>,
 }
 
-/// Find the periodic orbit from `start` (the linear response when `None`).
-/// `chord`, from a coarser solve of the same map, is tried first as the
-/// Jacobian (chord steps with Broyden updates), before any tangent is
-/// integrated.
-pub fn solve(p: &Problem<'_>, start: Option<Vec<f64>>, chord: Option<Chord>) -> Result<Solved, Error> {
+/// Find the periodic orbit from `start` (a state a run from rest has
+/// reached, say). `chord`, from a coarser solve of the same map, is tried
+/// first as the Jacobian (chord steps with Broyden updates), before any
+/// tangent is integrated. Newton goes on to its last iteration, as an
+/// orbit found there may be one a long run approaches too slowly to be
+/// seen settling.
+pub fn solve(p: &Problem<'_>, start: Vec<f64>, chord: Option<Chord>) -> Result<Solved, Error> {
+    solve_within(p, start, chord, f64::INFINITY)
+}
+
+/// Scaled residual of the linear response below which a case is weakly
+/// nonlinear: its orbit lies about that close to the linear response, and
+/// Newton starts there. (The linear response is the continuous system's,
+/// so at a small drive its residual is the period map's own step error,
+/// about 1e-3 at the presets' steps; the presets' drive leaves 0.07 to 1.)
+pub const NEAR_LINEAR: f64 = 1e-2;
+
+/// Newton from the linear response where the case is weakly nonlinear
+/// (the linear response's residual below [`NEAR_LINEAR`]), as at a small
+/// drive: there it reaches the orbit in a step or two, and to the
+/// rounding of the linear solution. Otherwise nothing is solved (the
+/// returned orbit is the linear response, not converged, after its one
+/// period): a strong drive opens and closes contacts, Newton from there
+/// finds an orbit for only about a third of the presets' cases, and some of
+/// those are not the one a run from rest settles on.
+pub fn solve_near_linear(p: &Problem<'_>) -> Result<Solved, Error> {
+    solve_within(p, linear_response(p)?, None, NEAR_LINEAR)
+}
+
+/// [`solve`], unless the start's residual is `limit` or more.
+fn solve_within(p: &Problem<'_>, start: Vec<f64>, chord: Option<Chord>, limit: f64) -> Result<Solved, Error> {
     let mut model = Model::new(p);
-    // From the linear response Newton gives up early (the caller's
-    // fallback, a warm-up, is cheaper than a string of poor Jacobians);
-    // from any other start it keeps going to the last iteration, as an
-    // orbit found there may be one a long run approaches too slowly to be
-    // seen settling.
-    let impatient = start.is_none();
-    let mut s = match start {
-        Some(s) => s,
-        None => linear_response(p)?,
-    };
+    let mut s = start;
     let dim = s.len();
     let tol = p.tolerance();
     let mut periods = 0;
@@ -946,9 +956,7 @@ pub fn solve(p: &Problem<'_>, start: Option<Vec<f64>>, chord: Option<Chord>) -> 
     // has entries.
     let enough = if jac.is_some() { CHORD_CONTRACTION } else { 0.25 };
     let mut fresh = false;
-    let mut poor = 0;
-    while norm >= tol && newton < MAX_NEWTON {
-        let before = norm;
+    while norm >= tol && norm < limit && newton < MAX_NEWTON {
         if jac.is_none() {
             // A fresh Jacobian: the monodromy at the current state.
             let (_, o2, mono) = model.period(&s, true)?;
@@ -1001,14 +1009,6 @@ pub fn solve(p: &Problem<'_>, start: Option<Vec<f64>>, chord: Option<Chord>) -> 
         }
         if stuck {
             break;
-        }
-        if impatient && fresh && norm > POOR_CONTRACTION * before {
-            // A fresh Jacobian that did not even halve the residual: far
-            // from the orbit, or no orbit near. Twice is enough to say so.
-            poor += 1;
-            if poor >= POOR_PASSES {
-                break;
-            }
         }
         if norm >= tol {
             // The next pass integrates a fresh Jacobian.
@@ -1284,7 +1284,7 @@ pub fn solve_chords_in_lanes(
         .zip(problems)
         .map(|(c, p)| {
             if c.alone {
-                let mut o = solve(p, Some(c.s), None)?;
+                let mut o = solve(p, c.s, None)?;
                 o.orbit.periods += c.periods;
                 return Ok(o);
             }
@@ -1442,7 +1442,7 @@ mod tests {
         let mut crossed = 0;
         for level in 0..6 {
             let p = problem(&sys, &x, &y, &scene, [0.01, 0.01], base << level);
-            let o = solve(&p, Some(s), None).unwrap();
+            let o = solve(&p, s, None).unwrap();
             assert!(o.orbit.converged, "level {level}: residual {:e}", o.orbit.residual);
             let mut model = Model::new(&p);
             model.period(&o.orbit.state, false).unwrap();
