@@ -27,8 +27,9 @@ use crate::scene::{Case, FitnessKind, Scene};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-/// Periods run from rest (in stages, Newton tried after each) before a
-/// case that shooting did not settle is examined.
+/// Periods run from rest in stages (each continuing the last, Newton
+/// tried after each) before a case that shooting did not settle is
+/// examined.
 pub const WARM_STAGES: [usize; 2] = [100, 200];
 /// Periods run from rest before a case that shooting did not settle at
 /// all is examined for a subharmonic or aperiodic response.
@@ -223,12 +224,18 @@ pub fn measure(
         if open.is_empty() {
             break;
         }
-        from_rest += stage;
         let some: Vec<Problem<'_>> = open.iter().map(|&c| problems[c].clone()).collect();
-        let states = shooting::warm_up(&some, from_rest)?;
+        // The first stage from rest, a later one from where the last left off.
+        let states = if from_rest == 0 {
+            shooting::warm_up(&some, stage)?
+        } else {
+            let starts: Vec<&[f64]> = open.iter().map(|&c| work[c].warm.0.as_slice()).collect();
+            shooting::warm_up_from(&some, &starts, stage)?
+        };
+        from_rest += stage;
         for (&c, state) in open.iter().zip(states) {
             let w = &mut work[c];
-            w.periods += from_rest;
+            w.periods += stage;
             w.warm = (state.clone(), from_rest);
             let o = shooting::solve(&problems[c], state, None)?;
             w.periods += o.orbit.periods;

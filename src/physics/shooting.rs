@@ -1064,6 +1064,15 @@ pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>
     Ok(states)
 }
 
+/// [`warm_up`] continued: each problem's run from `states` (where an
+/// earlier warm-up left it, at the drive's phase 0) for `periods` more
+/// periods, as lanes; the state each reaches.
+pub fn warm_up_from(problems: &[Problem<'_>], states: &[&[f64]], periods: usize) -> Result<Vec<Vec<f64>>, Error> {
+    let refs: Vec<&Problem<'_>> = problems.iter().collect();
+    let labels = vec!["warm-up"; problems.len()];
+    Ok(from_states(&refs, states, &labels, periods, None)?.into_iter().map(|(end, _)| end).collect())
+}
+
 /// A period from a state: the state at its end, and the outputs at each
 /// step (interleaved as [`Orbit::output`]).
 pub type PeriodRun = (Vec<f64>, Vec<f64>);
