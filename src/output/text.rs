@@ -419,6 +419,25 @@ pub fn scaling(r: &crate::studies::bench::Scaling) -> String {
     s
 }
 
+/// `bench eigenvalues` as lines.
+pub fn eigen_bench(rows: &[crate::studies::bench::EigenBench]) -> String {
+    let mut s = String::from(
+        "spectral radius of monodromy-like matrices (known radius): ours against nalgebra's complex_eigenvalues\n",
+    );
+    let _ = writeln!(
+        s,
+        "{:>6} {:>9} {:>10} {:>13} {:>16} {:>11} {:>15}",
+        "size", "matrices", "ms", "nalgebra ms", "nalgebra / ours", "error", "nalgebra error"
+    );
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "{:>6} {:>9} {:>10.3} {:>13.3} {:>15.2}x {:>11.1e} {:>15.1e}",
+            r.size, r.matrices, r.ms, r.nalgebra_ms, r.ratio, r.error, r.nalgebra_error
+        );
+    }
+    s
+}
 /// `bench steady` as a table.
 pub fn steady_bench(rows: &[crate::studies::bench::SteadyBench]) -> String {
     let mut s = String::from("distributions: lower quartile / median / upper quartile (largest)\n");

@@ -10,12 +10,15 @@
 //! (`cells.rs`), run the same definitions fast for the integrator
 //! ([`dynamics`]) and the relaxers ([`relax`]); [`modes`] solves the
 //! Hessian's eigenproblem, by the band solver of [`band`] for its
-//! frequencies.
+//! frequencies; [`shooting`] finds the driven packing's periodic orbits,
+//! and [`eigenvalues`] the spectral radius that says whether one is
+//! stable.
 
 pub mod band;
 pub(crate) mod cells;
 pub mod dynamics;
 pub mod effects;
+pub mod eigenvalues;
 pub(crate) mod kernel;
 pub mod modes;
 pub mod relax;

@@ -1314,9 +1314,11 @@ pub fn monodromy(p: &Problem<'_>, state: &[f64]) -> Result<DMatrix<f64>, Error> 
 }
 
 /// The spectral radius of a monodromy: the largest modulus of its
-/// eigenvalues (nalgebra's real Schur form).
+/// eigenvalues ([`eigenvalues`](crate::physics::eigenvalues); where its
+/// iteration does not converge, nalgebra's real Schur form).
 pub fn spectral_radius(m: &DMatrix<f64>) -> f64 {
-    m.clone().complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max)
+    crate::physics::eigenvalues::spectral_radius(m.as_slice(), m.nrows())
+        .unwrap_or_else(|| m.clone().complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max))
 }
 
 /// Integrate `periods` whole periods from `state`, returning the state at

@@ -53,6 +53,23 @@ pub enum Which {
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
     },
+    /// The spectral radius (the steady orbits' stability) by our
+    /// eigenvalue solver and by nalgebra's, on random matrices of known
+    /// radius: time and error.
+    Eigenvalues {
+        /// Matrix orders, comma-separated (112: a 30-disk steady case).
+        #[arg(long = "size", value_delimiter = ',', default_value = "112,448")]
+        sizes: Vec<usize>,
+        /// Matrices per size.
+        #[arg(long, default_value_t = 40, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+        matrices: u64,
+        /// Seed of the matrices.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
+    },
     /// How time per step, per evaluation and memory grow with the lattice,
     /// from 30 to 1,600 disks, with the fitted exponents.
     Scaling {
@@ -179,6 +196,10 @@ pub fn run(which: Which) -> Result<ExitCode> {
         Which::Steady { scenes, genomes, seed, format } => {
             let rows = bench::steady(&scenes, genomes as usize, seed)?;
             print_rows(&rows, format, text::steady_bench)?;
+        }
+        Which::Eigenvalues { sizes, matrices, seed, format } => {
+            let rows = bench::eigenvalues(&sizes, matrices as usize, seed)?;
+            print_rows(&rows, format, text::eigen_bench)?;
         }
         Which::Scaling { scene, sizes, genomes, modes, seed, format } => {
             let loaded = Scene::load(&scene)?;
