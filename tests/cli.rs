@@ -127,6 +127,25 @@ fn benchmark_counts_below_their_minimum_fail_clearly() {
     fails_with(&["bench", "recording", "--repeat", "0"], &["--repeat", "'0'"]);
     fails_with(&["bench", "viewer", "--evaluations", "0"], &["--evaluations", "'0'"]);
     fails_with(&["bench", "accuracy", "--genomes", "1"], &["--genomes", "'1'"]);
+    fails_with(&["bench", "eigenvalues", "--matrices", "0"], &["--matrices", "'0'"]);
+    fails_with(&["bench", "eigenvalues", "--size", "1"], &["--size 1", "between 2 and 1024"]);
+    fails_with(&["bench", "eigenvalues", "--size", "5000"], &["--size 5000", "between 2 and 1024"]);
+}
+
+#[test]
+fn bench_eigenvalues_finds_the_radius_each_matrix_was_built_with() {
+    let out = grainlogic(&["bench", "eigenvalues", "--size", "3,20", "--matrices", "4", "--format", "json"]);
+    let rows = json(&out);
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.iter().map(|r| r["size"].as_u64().unwrap()).collect::<Vec<_>>(), [3, 20]);
+    for r in rows {
+        assert_eq!(r["matrices"], 4);
+        for key in ["error", "nalgebra_error"] {
+            let e = r[key].as_f64().unwrap();
+            assert!(e < 1e-12, "{key} {e:e} in {r}");
+        }
+        assert!(r["ms"].as_f64().unwrap() > 0.0 && r["ratio"].as_f64().unwrap() > 0.0, "{r}");
+    }
 }
 
 #[test]
