@@ -395,11 +395,13 @@ pub struct SteadyBench {
     pub seconds: crate::search::Stats,
     /// Seconds per evaluation of the genomes whose cases are all periodic.
     pub seconds_all_periodic: crate::search::Stats,
-    /// Seconds per evaluation under the paper preset, same genomes.
+    /// Seconds per evaluation under the paper preset, same genomes (each
+    /// run right after the genome's steady evaluation, on its thread).
     pub paper_seconds: crate::search::Stats,
     /// Mean steady cost over mean paper cost, over all genomes.
     pub ratio: f64,
-    /// The same for the all-periodic designs.
+    /// The same over the all-periodic designs (and the paper preset's
+    /// runs of those designs).
     pub ratio_all_periodic: f64,
     /// Evaluations that failed.
     pub failures: usize,
@@ -535,13 +537,16 @@ fn steady_one(name: &str, count: usize, seed: u64) -> Result<SteadyBench, Error>
         let r = e.evaluate(g, Options::default());
         (r, t.elapsed().as_secs_f64())
     };
-    let runs: Vec<_> = gs.par_iter().map(|g| timed(&ev, g)).collect();
-    let paper_secs: Vec<f64> = gs.par_iter().map(|g| timed(&paper, g).1).collect();
+    // Each genome under both presets back to back, so that the machine's
+    // drifts in speed fall on both sides of the ratio alike.
+    let runs: Vec<_> = gs.par_iter().map(|g| (timed(&ev, g), timed(&paper, g).1)).collect();
+    let paper_secs: Vec<f64> = runs.iter().map(|r| r.1).collect();
+    let mut paper_periodic = Vec::new();
     let mut cases = std::collections::BTreeMap::new();
     let (mut periods, mut periods_periodic, mut newton, mut rho) = (vec![], vec![], vec![], vec![]);
     let (mut secs, mut secs_periodic, mut failures, mut all_periodic) = (vec![], vec![], 0, 0);
     let (mut within, mut beyond) = (0, Vec::new());
-    for (r, s) in runs {
+    for ((r, s), paper_s) in runs {
         let Ok(e) = r else {
             failures += 1;
             continue;
@@ -552,6 +557,7 @@ fn steady_one(name: &str, count: usize, seed: u64) -> Result<SteadyBench, Error>
         if periodic {
             all_periodic += 1;
             secs_periodic.push(s);
+            paper_periodic.push(paper_s);
         }
         for (label, c) in &st {
             match c.within_tolerance {
@@ -588,7 +594,7 @@ fn steady_one(name: &str, count: usize, seed: u64) -> Result<SteadyBench, Error>
         beyond_tolerance: beyond.len(),
         beyond_relative_error: (!beyond.is_empty()).then(|| Stats::of(&beyond).median),
         ratio: sa.mean / pa.mean,
-        ratio_all_periodic: sp.mean / pa.mean,
+        ratio_all_periodic: sp.mean / Stats::of(&paper_periodic).mean,
         seconds: sa,
         seconds_all_periodic: sp,
         paper_seconds: pa,
