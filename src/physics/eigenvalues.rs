@@ -42,7 +42,9 @@ pub fn eigenvalues(a: &mut [f64], n: usize) -> Option<Vec<(f64, f64)>> {
 /// which has the same eigenvalues); `None` as [`eigenvalues`].
 pub fn spectral_radius(columns: &[f64], n: usize) -> Option<f64> {
     let ev = eigenvalues(&mut columns.to_vec(), n)?;
-    Some(ev.iter().map(|&(re, im)| re.hypot(im)).fold(0.0, f64::max))
+    // The modulus by a square root, not `hypot` (a library function whose
+    // last bit may differ between platforms); the moduli here are O(1).
+    Some(ev.iter().map(|&(re, im)| (re * re + im * im).sqrt()).fold(0.0, f64::max))
 }
 
 /// Scale row i by 1/f and column i by f (f a power of 2) until every
