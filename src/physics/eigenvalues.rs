@@ -47,6 +47,47 @@ pub fn spectral_radius(columns: &[f64], n: usize) -> Option<f64> {
     Some(ev.iter().map(|&(re, im)| (re * re + im * im).sqrt()).fold(0.0, f64::max))
 }
 
+/// nalgebra's spectral radius of `m` (its real Schur form): the
+/// fallback, and what `bench eigenvalues` compares with.
+pub fn nalgebra_spectral_radius(m: &nalgebra::DMatrix<f64>) -> f64 {
+    m.clone().complex_eigenvalues().iter().map(|z| (z.re * z.re + z.im * z.im).sqrt()).fold(0.0, f64::max)
+}
+
+/// A random matrix of order `n` with known eigenvalues, like a damped
+/// orbit's monodromy: `S D S^-1` with `D` block diagonal, each 2 x 2 block
+/// a rotation by an angle in (0.05, 3.1) scaled by a modulus from
+/// `moduli` (a complex pair; for odd `n` a last 1 x 1 block holds a real
+/// eigenvalue within the largest modulus), and `S = I + R / sqrt(n)` with
+/// `R` uniform in [-1, 1]. The matrix (nalgebra's, column by column) and
+/// its eigenvalues.
+pub fn with_known_eigenvalues(
+    n: usize,
+    moduli: std::ops::Range<f64>,
+    rng: &mut impl rand::Rng,
+) -> (nalgebra::DMatrix<f64>, Vec<(f64, f64)>) {
+    let top = moduli.end;
+    let mut d = nalgebra::DMatrix::<f64>::zeros(n, n);
+    let mut eigenvalues = Vec::with_capacity(n);
+    for b in 0..n / 2 {
+        let (r, t): (f64, f64) = (rng.random_range(moduli.clone()), rng.random_range(0.05..3.1));
+        let (i, j) = (2 * b, 2 * b + 1);
+        let (c, s) = (r * t.cos(), r * t.sin());
+        (d[(i, i)], d[(i, j)], d[(j, i)], d[(j, j)]) = (c, -s, s, c);
+        eigenvalues.extend([(c, s), (c, -s)]);
+    }
+    if n % 2 == 1 {
+        let v: f64 = rng.random_range(-top..top);
+        d[(n - 1, n - 1)] = v;
+        eigenvalues.push((v, 0.0));
+    }
+    let scale = 1.0 / (n as f64).sqrt();
+    let s = nalgebra::DMatrix::<f64>::from_fn(n, n, |i, j| {
+        rng.random_range(-1.0..1.0) * scale + if i == j { 1.0 } else { 0.0 }
+    });
+    let inv = s.clone().try_inverse().unwrap_or_else(|| nalgebra::DMatrix::identity(n, n));
+    (&s * d * inv, eigenvalues)
+}
+
 /// Scale row i by 1/f and column i by f (f a power of 2) until every
 /// row's and column's off-diagonal norms are within a factor 2 of each
 /// other: a similarity, exact in binary.
@@ -375,27 +416,10 @@ mod tests {
         worst
     }
 
-    /// `S D S^-1` for `D` of 2 x 2 blocks `r (cos t, -sin t; sin t, cos t)`
-    /// (and a last real entry for odd n), with those eigenvalues.
+    /// [`with_known_eigenvalues`], moduli 0.1 to 1.5 (some outside the
+    /// unit circle), from `seed`.
     fn built(n: usize, seed: u64) -> (DMatrix<f64>, Vec<(f64, f64)>) {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let mut d = DMatrix::<f64>::zeros(n, n);
-        let mut want = Vec::new();
-        for b in 0..n / 2 {
-            let (r, t): (f64, f64) = (rng.random_range(0.1..1.5), rng.random_range(0.05..3.1));
-            let (i, j) = (2 * b, 2 * b + 1);
-            (d[(i, i)], d[(i, j)], d[(j, i)], d[(j, j)]) = (r * t.cos(), -r * t.sin(), r * t.sin(), r * t.cos());
-            want.extend([(r * t.cos(), r * t.sin()), (r * t.cos(), -r * t.sin())]);
-        }
-        if n % 2 == 1 {
-            let v = rng.random_range(-1.0..1.0);
-            d[(n - 1, n - 1)] = v;
-            want.push((v, 0.0));
-        }
-        let scale = 1.0 / (n as f64).sqrt();
-        let s = DMatrix::from_fn(n, n, |i, j| rng.random_range(-1.0..1.0) * scale + if i == j { 1.0 } else { 0.0 });
-        let inv = s.clone().try_inverse().expect("invertible");
-        (&s * d * inv, want)
+        with_known_eigenvalues(n, 0.1..1.5, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed))
     }
 
     #[test]

@@ -1318,7 +1318,7 @@ pub fn monodromy(p: &Problem<'_>, state: &[f64]) -> Result<DMatrix<f64>, Error> 
 /// iteration does not converge, nalgebra's real Schur form).
 pub fn spectral_radius(m: &DMatrix<f64>) -> f64 {
     crate::physics::eigenvalues::spectral_radius(m.as_slice(), m.nrows())
-        .unwrap_or_else(|| m.clone().complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max))
+        .unwrap_or_else(|| crate::physics::eigenvalues::nalgebra_spectral_radius(m))
 }
 
 /// Integrate `periods` whole periods from `state`, returning the state at

@@ -418,7 +418,7 @@ pub struct EigenBench {
     pub size: usize,
     /// Matrices timed.
     pub matrices: usize,
-    /// Median milliseconds per matrix, ours and nalgebra's.
+    /// Our median milliseconds per matrix.
     pub ms: f64,
     /// nalgebra's median milliseconds per matrix.
     pub nalgebra_ms: f64,
@@ -428,34 +428,6 @@ pub struct EigenBench {
     pub error: f64,
     /// The same of nalgebra's radius.
     pub nalgebra_error: f64,
-}
-
-/// A random matrix of order `n` with a known spectral radius, like a damped
-/// orbit's monodromy: `S D S^-1` with `D` block diagonal, each 2 x 2 block
-/// a rotation by an angle in (0, pi) scaled by a modulus in [0.3, 0.99]
-/// (a complex pair; a last 1 x 1 block holds a real eigenvalue in
-/// [-0.99, 0.99]), and `S = I + R / sqrt(n)` with `R` uniform in [-1, 1].
-/// The matrix (column by column) and its spectral radius.
-pub fn monodromy_like(n: usize, rng: &mut impl rand::Rng) -> (nalgebra::DMatrix<f64>, f64) {
-    let mut d = nalgebra::DMatrix::<f64>::zeros(n, n);
-    let mut radius: f64 = 0.0;
-    for b in 0..n / 2 {
-        let (r, t): (f64, f64) = (rng.random_range(0.3..0.99), rng.random_range(0.05..3.1));
-        let (i, j) = (2 * b, 2 * b + 1);
-        (d[(i, i)], d[(i, j)], d[(j, i)], d[(j, j)]) = (r * t.cos(), -r * t.sin(), r * t.sin(), r * t.cos());
-        radius = radius.max(r);
-    }
-    if n % 2 == 1 {
-        let v: f64 = rng.random_range(-0.99..0.99);
-        d[(n - 1, n - 1)] = v;
-        radius = radius.max(v.abs());
-    }
-    let scale = 1.0 / (n as f64).sqrt();
-    let s = nalgebra::DMatrix::<f64>::from_fn(n, n, |i, j| {
-        rng.random_range(-1.0..1.0) * scale + if i == j { 1.0 } else { 0.0 }
-    });
-    let inv = s.clone().try_inverse().unwrap_or_else(|| nalgebra::DMatrix::identity(n, n));
-    (&s * d * inv, radius)
 }
 
 /// The largest matrix `bench eigenvalues` takes (256 free disks; the
@@ -474,12 +446,13 @@ pub fn eigenvalues(sizes: &[usize], count: usize, seed: u64) -> Result<Vec<Eigen
         let (mut own, mut lib, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
         let (mut error, mut nalgebra_error): (f64, f64) = (0.0, 0.0);
         for _ in 0..count {
-            let (m, radius) = monodromy_like(n, &mut rng);
+            let (m, eigenvalues) = crate::physics::eigenvalues::with_known_eigenvalues(n, 0.3..0.99, &mut rng);
+            let radius = eigenvalues.iter().map(|&(re, im)| (re * re + im * im).sqrt()).fold(0.0, f64::max);
             let t = Instant::now();
             let r = crate::physics::eigenvalues::spectral_radius(m.as_slice(), n);
             let t_own = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let rl = m.clone().complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max);
+            let rl = crate::physics::eigenvalues::nalgebra_spectral_radius(&m);
             let t_lib = t.elapsed().as_secs_f64();
             error = error.max(r.map_or(f64::INFINITY, |r| (r - radius).abs()));
             nalgebra_error = nalgebra_error.max((rl - radius).abs());
