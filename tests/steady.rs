@@ -26,6 +26,14 @@ fn linear_gains(scene: &Scene, genome: &str) -> Vec<(Case, f64)> {
     linear_gains_at(scene, genome, scene.drive.omega)
 }
 
+/// The largest coordinate of a disk in the relaxed packing.
+fn largest_coordinate(scene: &Scene, genome: &str) -> f64 {
+    let g = Genome::parse(genome, scene).unwrap();
+    let sys = System::new(scene, &g);
+    let r = relax::relax(&sys, &scene.relaxation, System::min_pair_k(scene), scene.integration.neighbor_list);
+    r.x.iter().chain(&r.y).fold(0.0, |m: f64, v| m.max(v.abs()))
+}
+
 /// [`linear_gains`] at the angular frequency `w`.
 fn linear_gains_at(scene: &Scene, genome: &str, w: f64) -> Vec<(Case, f64)> {
     let g = Genome::parse(genome, scene).unwrap();
@@ -165,6 +173,18 @@ fn at_a_small_drive_each_frequency_of_a_superposed_drive_gives_its_own_linear_re
         evaluate(s, genome)
     };
     let (small, double) = (at(AMPLITUDE), at(2.0 * AMPLITUDE));
+    // What no solve resolves: each step rounds the coordinates to an ulp
+    // (of the largest, 1.2e-16 here), and over the N steps of the finest
+    // level's period these roundings add up as a random walk would, to
+    // sqrt(N) ulps, as a periodic forcing along a periodic orbit, whatever
+    // the drive. In the band gap at 10.5 the output's amplitude is only
+    // 5e-9 (gain 5e-5 at A = 1e-4), which 66 ulps at 32N = 4352 steps
+    // resolve to 1.5e-6. The comparison allows that, over the inputs' drive,
+    // as (4 g(A) - g(2A)) / 3 combines the two amplitudes.
+    let ulp = f64::EPSILON * largest_coordinate(&scene, genome);
+    let resolution = |e: &grainlogic::Evaluation, case: Case| {
+        ulp * (e.steady.as_ref().unwrap()[case.label()].steps_per_period as f64).sqrt()
+    };
     assert_eq!(small.frequencies.len(), 2);
     for (j, w) in [scene.drive.omega, second].into_iter().enumerate() {
         assert_eq!(small.frequencies[j].omega, w);
@@ -183,7 +203,9 @@ fn at_a_small_drive_each_frequency_of_a_superposed_drive_gives_its_own_linear_re
             let (e1, e2) = (err(&small), err(&double));
             assert!(e1 < 1e-6 * g1 && e2 < 1e-6 * g2, "omega {w} {case:?}: error estimates {e1:e}, {e2:e}");
             let limit = (4.0 * g1 - g2) / 3.0;
-            let allowed = 1e-8 * want + (4.0 * e1 + e2) / 3.0;
+            let drive: f64 = scene.ports.amplitudes(case, AMPLITUDE).iter().sum();
+            let floor = (4.0 * resolution(&small, case) / drive + resolution(&double, case) / (2.0 * drive)) / 3.0;
+            let allowed = 1e-8 * want + (4.0 * e1 + e2) / 3.0 + floor;
             assert!(
                 (limit - want).abs() < allowed,
                 "omega {w} {case:?}: limit {limit} against linear {want} (allowed {allowed:e}); at A {g1}, 2A {g2}"
