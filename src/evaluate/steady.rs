@@ -584,9 +584,11 @@ struct Refining {
     /// their error estimates.
     g: Vec<f64>,
     errors: Vec<Option<f64>>,
-    /// The finest level's own gains, orbit state and chord.
+    /// The finest level's own gains, orbit state and chord, and the orbit
+    /// state of the level before it.
     coarse: Vec<f64>,
     state: Vec<f64>,
+    before: Option<Vec<f64>>,
     chord: Option<shooting::Chord>,
     extrapolated: Option<Vec<f64>>,
     rho: f64,
@@ -625,6 +627,7 @@ impl Refining {
             coarse: g.clone(),
             g,
             state: orbit.state,
+            before: None,
             // The coarse monodromy (with Broyden's updates from each
             // level's steps) serves as the fine solves' chord.
             chord: tolerance.map(|_| shooting::Chord::from_monodromy(mono)),
@@ -684,12 +687,26 @@ impl Refining {
                 signal: fine.output,
             });
         }
-        self.state = fine.state;
+        self.before = Some(std::mem::replace(&mut self.state, fine.state));
         self.coarse = gf;
         self.within_tolerance = Some(within && fine.converged);
         if !fine.converged || within || self.finest >= self.n << MAX_REFINE {
             self.open = None;
         }
+    }
+
+    /// Where the next level's solve starts: the orbit's state moves with
+    /// the step as its error does, `s(h) = s* + a h^2 + ...`, so from the
+    /// last two levels' states at h and 2h the state at h/2 is predicted
+    /// as `s(h) + (s(h) - s(2h)) / 4`; after the first level, at its state.
+    fn next_start(&self) -> Vec<f64> {
+        let mut s = self.state.clone();
+        if let Some(before) = &self.before {
+            for (v, b) in s.iter_mut().zip(before) {
+                *v += (*v - b) / 4.0;
+            }
+        }
+        s
     }
 
     fn finish(self) -> Outcome {
@@ -740,7 +757,7 @@ fn refine<'p>(
         }
         let (chorded, alone): (Vec<usize>, Vec<usize>) = open.into_iter().partition(|&k| cases[k].chord.is_some());
         let qs: Vec<Problem<'p>> = chorded.iter().map(|&k| at(k, 2 * cases[k].finest)).collect();
-        let starts = chorded.iter().map(|&k| std::mem::take(&mut cases[k].state)).collect();
+        let starts = chorded.iter().map(|&k| cases[k].next_start()).collect();
         let chords = chorded.iter().map(|&k| cases[k].chord.take().expect("chorded")).collect();
         let solved = shooting::solve_chords_in_lanes(&qs, starts, chords)?;
         for (&k, s) in chorded.iter().zip(solved) {
@@ -748,7 +765,7 @@ fn refine<'p>(
         }
         for k in alone {
             let q = at(k, 2 * cases[k].finest);
-            let s = shooting::solve(&q, std::mem::take(&mut cases[k].state), None)?;
+            let s = shooting::solve(&q, cases[k].next_start(), None)?;
             cases[k].take(s, read[k]);
         }
     }
