@@ -63,7 +63,8 @@ pub fn evaluation_named(e: &Evaluation, names: &[String]) -> String {
             }
             let _ = writeln!(
                 s,
-                "steady    {label}: {}{} ({} Newton, {} periods of {} steps, residual {:.1e}{rho}{err})",
+                "steady    {label}: {}{} ({} Newton, {} periods simulated, {} steps a period at the finest, residual \
+                 {:.1e}{rho}{err})",
                 c.status,
                 if c.order > 1 { format!(" of order {}", c.order) } else { String::new() },
                 c.newton,
