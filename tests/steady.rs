@@ -26,20 +26,24 @@ fn linear_gains(scene: &Scene, genome: &str) -> Vec<(Case, f64)> {
     linear_gains_at(scene, genome, scene.drive.omega)
 }
 
+/// The design's system (anchored at its relaxed packing) and that packing.
+fn relaxed(scene: &Scene, genome: &str) -> (System, relax::Relaxed) {
+    let g = Genome::parse(genome, scene).unwrap();
+    let mut sys = System::new(scene, &g);
+    let r = relax::relax(&sys, &scene.relaxation, System::min_pair_k(scene), scene.integration.neighbor_list);
+    sys.set_anchors(&r.x, &r.y);
+    (sys, r)
+}
+
 /// The largest coordinate of a disk in the relaxed packing.
 fn largest_coordinate(scene: &Scene, genome: &str) -> f64 {
-    let g = Genome::parse(genome, scene).unwrap();
-    let sys = System::new(scene, &g);
-    let r = relax::relax(&sys, &scene.relaxation, System::min_pair_k(scene), scene.integration.neighbor_list);
+    let (_, r) = relaxed(scene, genome);
     r.x.iter().chain(&r.y).fold(0.0, |m: f64, v| m.max(v.abs()))
 }
 
 /// [`linear_gains`] at the angular frequency `w`.
 fn linear_gains_at(scene: &Scene, genome: &str, w: f64) -> Vec<(Case, f64)> {
-    let g = Genome::parse(genome, scene).unwrap();
-    let mut sys = System::new(scene, &g);
-    let r = relax::relax(&sys, &scene.relaxation, System::min_pair_k(scene), scene.integration.neighbor_list);
-    sys.set_anchors(&r.x, &r.y);
+    let (sys, r) = relaxed(scene, genome);
     let k = sys.hessian(&r.x, &r.y, sys.dynamic_effects());
     let driven = scene.ports.driven();
     let free: Vec<usize> = (0..sys.n).filter(|i| !driven.contains(i)).collect();

@@ -41,16 +41,21 @@ pub fn eigenvalues(a: &mut [f64], n: usize) -> Option<Vec<(f64, f64)>> {
 /// column (as nalgebra stores it: read row by row, that is its transpose,
 /// which has the same eigenvalues); `None` as [`eigenvalues`].
 pub fn spectral_radius(columns: &[f64], n: usize) -> Option<f64> {
-    let ev = eigenvalues(&mut columns.to_vec(), n)?;
-    // The modulus by a square root, not `hypot` (a library function whose
-    // last bit may differ between platforms); the moduli here are O(1).
-    Some(ev.iter().map(|&(re, im)| (re * re + im * im).sqrt()).fold(0.0, f64::max))
+    Some(largest_modulus(&eigenvalues(&mut columns.to_vec(), n)?))
+}
+
+/// The largest modulus of eigenvalues `(re, im)`, each by a square root,
+/// not `hypot` (a library function whose last bit may differ between
+/// platforms); the moduli here are O(1).
+pub fn largest_modulus(eigenvalues: &[(f64, f64)]) -> f64 {
+    eigenvalues.iter().map(|&(re, im)| (re * re + im * im).sqrt()).fold(0.0, f64::max)
 }
 
 /// nalgebra's spectral radius of `m` (its real Schur form): the
 /// fallback, and what `bench eigenvalues` compares with.
 pub fn nalgebra_spectral_radius(m: &nalgebra::DMatrix<f64>) -> f64 {
-    m.clone().complex_eigenvalues().iter().map(|z| (z.re * z.re + z.im * z.im).sqrt()).fold(0.0, f64::max)
+    let ev: Vec<(f64, f64)> = m.clone().complex_eigenvalues().iter().map(|z| (z.re, z.im)).collect();
+    largest_modulus(&ev)
 }
 
 /// A random matrix of order `n` with known eigenvalues, like a damped

@@ -447,7 +447,7 @@ pub fn eigenvalues(sizes: &[usize], count: usize, seed: u64) -> Result<Vec<Eigen
         let (mut error, mut nalgebra_error): (f64, f64) = (0.0, 0.0);
         for _ in 0..count {
             let (m, eigenvalues) = crate::physics::eigenvalues::with_known_eigenvalues(n, 0.3..0.99, &mut rng);
-            let radius = eigenvalues.iter().map(|&(re, im)| (re * re + im * im).sqrt()).fold(0.0, f64::max);
+            let radius = crate::physics::eigenvalues::largest_modulus(&eigenvalues);
             let t = Instant::now();
             let r = crate::physics::eigenvalues::spectral_radius(m.as_slice(), n);
             let t_own = t.elapsed().as_secs_f64();
