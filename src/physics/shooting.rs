@@ -832,18 +832,42 @@ fn response_at(
 /// steps taken with it show how the map really responds. Passed from a
 /// solve to the next finer one (a chord), it saves the tangent there.
 ///
-/// Products with it are loops in a fixed order, so they give the same
+/// The inverse is never formed: `M - I` is kept as its LU factors, and
+/// the updates as the rank-one terms they add, `H = (M - I)^-1 + sum u w^T`.
+/// A solve with the factors costs what a product with the inverse did,
+/// and the factorisation a quarter of the inverse (nalgebra's
+/// `try_inverse` solves for every column of the identity): at the
+/// `-steady` presets' 112 x 112 that was 7% of an evaluation's time.
+///
+/// Solves and products are loops in a fixed order, so they give the same
 /// bits on every machine.
 #[derive(Debug, Clone)]
 pub struct Chord {
-    /// The inverse, row-major.
-    inv: Vec<f64>,
+    base: Box<Base>,
+    /// The updates' terms `(u, w)`, oldest first.
+    updates: Vec<(Vec<f64>, Vec<f64>)>,
     dim: usize,
 }
 
+/// The inverse of `M - I` before any update.
+#[derive(Debug, Clone)]
+enum Base {
+    /// `P (M - I) = L U`: the unit lower factor, the upper one, and `P`.
+    Factors { l: DMatrix<f64>, u: DMatrix<f64>, p: nalgebra::linalg::PermutationSequence<nalgebra::Dyn> },
+    /// A dense inverse, row-major: where `M - I` is singular (a direction
+    /// the map leaves neutral, such as a disk with no contact) its
+    /// least-squares (pseudo-) inverse; after [`MAX_TERMS`] updates, the
+    /// updated inverse folded into one matrix.
+    Dense(Vec<f64>),
+}
+
+/// Updates kept as terms before they are folded into a dense inverse
+/// (each adds two vectors to every product; Newton and a refinement's
+/// levels make a few to a few dozen).
+const MAX_TERMS: usize = 64;
+
 impl Chord {
-    /// The inverse of `m - I`; where that is singular (a direction the map
-    /// leaves neutral, such as a disk with no contact) the least-squares
+    /// The inverse of `m - I`; where that is singular the least-squares
     /// (pseudo-) inverse.
     pub fn from_monodromy(m: &DMatrix<f64>) -> Chord {
         let dim = m.nrows();
@@ -851,17 +875,70 @@ impl Chord {
         for k in 0..dim {
             j[(k, k)] -= 1.0;
         }
-        let inv = j.clone().try_inverse().filter(|h| h.iter().all(|v| v.is_finite())).unwrap_or_else(|| {
+        let lu = j.clone().lu();
+        let u = lu.u();
+        let regular = lu.is_invertible() && u.iter().all(|v| v.is_finite());
+        let base = if regular {
+            Base::Factors { l: lu.l(), u, p: lu.p().clone() }
+        } else {
             let svd = j.svd(true, true);
             let eps = 1e-12 * svd.singular_values.max();
-            svd.pseudo_inverse(eps).unwrap_or_else(|_| DMatrix::zeros(dim, dim))
-        });
-        Chord { inv: (0..dim * dim).map(|k| inv[(k / dim, k % dim)]).collect(), dim }
+            let inv = svd.pseudo_inverse(eps).unwrap_or_else(|_| DMatrix::zeros(dim, dim));
+            Base::Dense((0..dim * dim).map(|k| inv[(k / dim, k % dim)]).collect())
+        };
+        Chord { base: Box::new(base), updates: Vec::new(), dim }
+    }
+
+    /// `(M - I)^-1 v`, or with `transposed` `(M - I)^-T v`.
+    fn base_apply(&self, v: &[f64], transposed: bool) -> Vec<f64> {
+        match self.base.as_ref() {
+            Base::Factors { l, u, p } => {
+                let mut b = DVector::from_column_slice(v);
+                // Singularity was ruled out when the factors were made.
+                if transposed {
+                    let _ = u.tr_solve_upper_triangular_mut(&mut b);
+                    let _ = l.tr_solve_lower_triangular_mut(&mut b);
+                    p.inv_permute_rows(&mut b);
+                } else {
+                    p.permute_rows(&mut b);
+                    let _ = l.solve_lower_triangular_with_diag_mut(&mut b, 1.0);
+                    let _ = u.solve_upper_triangular_mut(&mut b);
+                }
+                b.as_slice().to_vec()
+            }
+            Base::Dense(inv) => {
+                let n = self.dim;
+                if transposed {
+                    let mut out = vec![0.0; n];
+                    for (row, x) in inv.chunks(n).zip(v) {
+                        for (o, h) in out.iter_mut().zip(row) {
+                            *o += x * h;
+                        }
+                    }
+                    out
+                } else {
+                    inv.chunks(n).map(|row| row.iter().zip(v).map(|(a, b)| a * b).sum()).collect()
+                }
+            }
+        }
+    }
+
+    /// `H v`, or with `transposed` `H^T v`.
+    fn product(&self, v: &[f64], transposed: bool) -> Vec<f64> {
+        let mut out = self.base_apply(v, transposed);
+        for (u, w) in &self.updates {
+            let (a, b) = if transposed { (w, u) } else { (u, w) };
+            let c: f64 = b.iter().zip(v).map(|(x, y)| x * y).sum();
+            for (o, x) in out.iter_mut().zip(a) {
+                *o += c * x;
+            }
+        }
+        out
     }
 
     /// `H v`.
     fn apply(&self, v: &[f64]) -> Vec<f64> {
-        self.inv.chunks(self.dim).map(|row| row.iter().zip(v).map(|(a, b)| a * b).sum()).collect()
+        self.product(v, false)
     }
 
     /// The Newton step `-H f`.
@@ -874,7 +951,6 @@ impl Chord {
     /// makes `H df = ds`. Skipped where the denominator is not safely
     /// away from 0.
     fn update(&mut self, ds: &[f64], df: &[f64]) {
-        let n = self.dim;
         let hdf = self.apply(df);
         let denom: f64 = ds.iter().zip(&hdf).map(|(a, b)| a * b).sum();
         let scale = ds.iter().map(|v| v * v).sum::<f64>().sqrt() * hdf.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -882,19 +958,29 @@ impl Chord {
         if !safe {
             return;
         }
+        if self.updates.len() == MAX_TERMS {
+            self.fold();
+        }
         // ds^T H (a row vector).
-        let mut dsh = vec![0.0; n];
-        for (row, d) in self.inv.chunks(n).zip(ds) {
-            for (o, h) in dsh.iter_mut().zip(row) {
-                *o += d * h;
+        let dsh = self.product(ds, true);
+        let u = ds.iter().zip(&hdf).map(|(d, h)| (d - h) / denom).collect();
+        self.updates.push((u, dsh));
+    }
+
+    /// The inverse with its updates as one dense matrix (the base then).
+    fn fold(&mut self) {
+        let n = self.dim;
+        let mut inv = vec![0.0; n * n];
+        let mut e = vec![0.0; n];
+        for c in 0..n {
+            e[c] = 1.0;
+            for (r, v) in self.product(&e, false).into_iter().enumerate() {
+                inv[r * n + c] = v;
             }
+            e[c] = 0.0;
         }
-        for (r, row) in self.inv.chunks_mut(n).enumerate() {
-            let u = (ds[r] - hdf[r]) / denom;
-            for (h, b) in row.iter_mut().zip(&dsh) {
-                *h += u * b;
-            }
-        }
+        *self.base = Base::Dense(inv);
+        self.updates.clear();
     }
 }
 
@@ -1373,6 +1459,7 @@ mod tests {
     use super::*;
     use crate::physics::relax;
     use crate::{Genome, Scene};
+    use rand::{Rng, SeedableRng};
 
     /// A relaxed damped packing of a preset (second-order scheme).
     fn relaxed(preset: &str, genome: &str) -> (System, Vec<f64>, Vec<f64>, Scene) {
@@ -1572,6 +1659,39 @@ mod tests {
     }
 
     #[test]
+    fn the_factored_chord_with_its_update_terms_is_the_updated_dense_inverse() {
+        // Broyden's updates on an explicit inverse, the textbook way, against
+        // the chord's factors and terms, past the point where the terms are
+        // folded into one matrix.
+        let n = 6;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let m = DMatrix::from_fn(n, n, |i, j| if i == j { 0.5 } else { 0.0 } + rng.random_range(-0.2..0.2));
+        let mut chord = Chord::from_monodromy(&m);
+        let mut h = (m.clone() - DMatrix::identity(n, n)).try_inverse().unwrap();
+        for k in 0..MAX_TERMS + 10 {
+            let ds = DVector::from_fn(n, |_, _| rng.random_range(-1.0..1.0));
+            let df = DVector::from_fn(n, |_, _| rng.random_range(-1.0..1.0));
+            let hdf = &h * &df;
+            let dsh = ds.transpose() * &h;
+            if ds.dot(&hdf).abs() > 1e-6 * ds.norm() * hdf.norm() {
+                h += (&ds - &hdf) * &dsh / ds.dot(&hdf);
+            }
+            chord.update(ds.as_slice(), df.as_slice());
+            let scale = h.amax();
+            for c in 0..n {
+                let e: Vec<f64> = (0..n).map(|r| if r == c { 1.0 } else { 0.0 }).collect();
+                for (r, v) in chord.apply(&e).iter().enumerate() {
+                    assert!((v - h[(r, c)]).abs() < 1e-9 * scale, "update {k}: H[{r},{c}] {v} against {}", h[(r, c)]);
+                }
+            }
+            // The secant condition of the last update.
+            for (a, b) in chord.apply(df.as_slice()).iter().zip(ds.iter()) {
+                assert!((a - b).abs() < 1e-9 * scale, "update {k}: H df {a} against ds {b}");
+            }
+        }
+    }
+
+    #[test]
     fn broydens_update_makes_the_inverse_map_the_step_it_saw() {
         // A monodromy with a known inverse of M - I, then one update.
         let m = DMatrix::from_row_slice(3, 3, &[0.5, 0.1, 0.0, -0.2, 0.3, 0.1, 0.0, 0.05, 0.9]);
@@ -1593,11 +1713,11 @@ mod tests {
         }
         // Directions orthogonal to H^T ds are left as they were.
         let hds = {
-            let h0 = Chord::from_monodromy(&m);
+            let h0 = j.clone().try_inverse().unwrap();
             let mut v = [0.0; 3];
-            for (r, row) in h0.inv.chunks(3).enumerate() {
-                for (c, h) in row.iter().enumerate() {
-                    v[c] += ds[r] * h;
+            for r in 0..3 {
+                for c in 0..3 {
+                    v[c] += ds[r] * h0[(r, c)];
                 }
             }
             v
