@@ -568,7 +568,6 @@ impl<'a> Model<'a> {
         let sys = self.p.sys;
         let b = &sys.boundary;
         let row = |r: usize| r * m..(r + 1) * m;
-        let mut diff = vec![0.0; 2 * m];
         for p in &self.pairs {
             let (i, j) = (p.i, p.j);
             let dx = self.separation(x, p);
@@ -580,34 +579,50 @@ impl<'a> Model<'a> {
             if h == [0.0; 3] {
                 continue;
             }
-            // (dq_i - dq_j) for both coordinates; an input's dq is 0.
-            let (fi, fj) = (self.slot[i], self.slot[j]);
-            for c in 0..2 {
-                let dst = &mut diff[c * m..(c + 1) * m];
-                match (fi, fj) {
-                    (Some(a), Some(bb)) => {
-                        for ((o, p), q) in dst.iter_mut().zip(&dq[row(2 * a + c)]).zip(&dq[row(2 * bb + c)]) {
-                            *o = p - q;
-                        }
-                    }
-                    (Some(a), None) => dst.copy_from_slice(&dq[row(2 * a + c)]),
-                    (None, Some(bb)) => {
-                        for (o, q) in dst.iter_mut().zip(&dq[row(2 * bb + c)]) {
-                            *o = -q;
-                        }
-                    }
-                    (None, None) => dst.fill(0.0),
-                }
-            }
-            let (dxr, dyr) = diff.split_at(m);
-            for (f, sign) in [(fi, 1.0), (fj, -1.0)] {
-                let Some(f) = f else { continue };
-                for (c, (h0, h1)) in [(h[0], h[1]), (h[1], h[2])].into_iter().enumerate() {
-                    let (s0, s1) = (sign * h0, sign * h1);
-                    for ((o, a), bq) in out[row(2 * f + c)].iter_mut().zip(dxr).zip(dyr) {
-                        *o += s0 * a + s1 * bq;
+            // The force on i of each column, `g = h (dq_i - dq_j)` (an
+            // input's dq is 0), and on j its negative: one product a pair,
+            // the same bits as each disk's own (negation is exact).
+            let force = |ux: f64, uy: f64| (h[0] * ux + h[1] * uy, h[1] * ux + h[2] * uy);
+            match (self.slot[i], self.slot[j]) {
+                (Some(fi), Some(fj)) => {
+                    let (oi, oj) = two_rows(out, fi, fj, m);
+                    let (qi, qj) =
+                        (&dq[row(2 * fi).start..row(2 * fi + 1).end], &dq[row(2 * fj).start..row(2 * fj + 1).end]);
+                    let (oix, oiy) = oi.split_at_mut(m);
+                    let (ojx, ojy) = oj.split_at_mut(m);
+                    let (qix, qiy) = qi.split_at(m);
+                    let (qjx, qjy) = qj.split_at(m);
+                    let rows = oix.iter_mut().zip(oiy.iter_mut()).zip(ojx.iter_mut().zip(ojy.iter_mut()));
+                    let cols = qix.iter().zip(qiy).zip(qjx.iter().zip(qjy));
+                    for (((ix, iy), (jx, jy)), ((ax, ay), (bx, by))) in rows.zip(cols) {
+                        let (gx, gy) = force(ax - bx, ay - by);
+                        *ix += gx;
+                        *iy += gy;
+                        *jx -= gx;
+                        *jy -= gy;
                     }
                 }
+                (Some(fi), None) => {
+                    let (ox, oy) = out[row(2 * fi).start..row(2 * fi + 1).end].split_at_mut(m);
+                    for ((ix, iy), (ax, ay)) in
+                        ox.iter_mut().zip(oy.iter_mut()).zip(dq[row(2 * fi)].iter().zip(&dq[row(2 * fi + 1)]))
+                    {
+                        let (gx, gy) = force(*ax, *ay);
+                        *ix += gx;
+                        *iy += gy;
+                    }
+                }
+                (None, Some(fj)) => {
+                    let (ox, oy) = out[row(2 * fj).start..row(2 * fj + 1).end].split_at_mut(m);
+                    for ((jx, jy), (bx, by)) in
+                        ox.iter_mut().zip(oy.iter_mut()).zip(dq[row(2 * fj)].iter().zip(&dq[row(2 * fj + 1)]))
+                    {
+                        let (gx, gy) = force(-bx, -by);
+                        *jx -= gx;
+                        *jy -= gy;
+                    }
+                }
+                (None, None) => {}
             }
         }
         for (f, &i) in self.free.iter().enumerate() {
@@ -742,6 +757,19 @@ impl<'a> Model<'a> {
                 *a = -(h * im) - bm * v;
             }
         }
+    }
+}
+
+/// The rows of free disks `a` and `b` (their x and y rows, `2 m` values
+/// each) of a row-major block of `m` columns, both mutable (`a != b`).
+fn two_rows(out: &mut [f64], a: usize, b: usize, m: usize) -> (&mut [f64], &mut [f64]) {
+    let w = 2 * m;
+    if a < b {
+        let (lo, hi) = out.split_at_mut(b * w);
+        (&mut lo[a * w..(a + 1) * w], &mut hi[..w])
+    } else {
+        let (lo, hi) = out.split_at_mut(a * w);
+        (&mut hi[..w], &mut lo[b * w..(b + 1) * w])
     }
 }
 
