@@ -905,7 +905,12 @@ impl Chord {
         }
         let lu = j.clone().lu();
         let u = lu.u();
-        let regular = lu.is_invertible() && u.iter().all(|v| v.is_finite());
+        // Pivots so small that a solve could overflow count as singular
+        // (as an inverse with entries that are not finite did).
+        let pivots = u.diagonal().map(f64::abs);
+        let regular = lu.is_invertible()
+            && u.iter().all(|v| v.is_finite())
+            && pivots.min() > f64::EPSILON * f64::EPSILON * pivots.max();
         let base = if regular {
             Base::Factors { l: lu.l(), u, p: lu.p().clone() }
         } else {
@@ -1716,6 +1721,24 @@ mod tests {
             for (a, b) in chord.apply(df.as_slice()).iter().zip(ds.iter()) {
                 assert!((a - b).abs() < 1e-9 * scale, "update {k}: H df {a} against ds {b}");
             }
+        }
+    }
+
+    #[test]
+    fn a_direction_the_map_leaves_neutral_is_solved_in_the_least_squares_sense() {
+        // M has the eigenvalue 1 (a disk that nothing holds): M - I is
+        // singular, and the step is the least-squares one, 0 along it.
+        let m = DMatrix::from_diagonal(&DVector::from_column_slice(&[1.0, 0.5, 0.2]));
+        let mut chord = Chord::from_monodromy(&m);
+        let step = chord.step(&[0.3, 0.1, 0.4]);
+        for (a, b) in step.iter().zip([0.0, 0.2, 0.5]) {
+            assert!((a - b).abs() < 1e-15, "least-squares step {a} against {b}");
+        }
+        // Updates work on it as on the factors.
+        let (ds, df) = ([0.01, 0.02, -0.03], [0.004, -0.01, 0.02]);
+        chord.update(&ds, &df);
+        for (a, b) in chord.apply(&df).iter().zip(ds) {
+            assert!((a - b).abs() < 1e-15, "secant condition H df = ds: {a} against {b}");
         }
     }
 
