@@ -568,6 +568,8 @@ impl<'a> Model<'a> {
         let sys = self.p.sys;
         let b = &sys.boundary;
         let row = |r: usize| r * m..(r + 1) * m;
+        // A free disk's x and y rows, together.
+        let disk = |f: usize| 2 * f * m..2 * (f + 1) * m;
         for p in &self.pairs {
             let (i, j) = (p.i, p.j);
             let dx = self.separation(x, p);
@@ -586,12 +588,10 @@ impl<'a> Model<'a> {
             match (self.slot[i], self.slot[j]) {
                 (Some(fi), Some(fj)) => {
                     let (oi, oj) = two_rows(out, fi, fj, m);
-                    let (qi, qj) =
-                        (&dq[row(2 * fi).start..row(2 * fi + 1).end], &dq[row(2 * fj).start..row(2 * fj + 1).end]);
                     let (oix, oiy) = oi.split_at_mut(m);
                     let (ojx, ojy) = oj.split_at_mut(m);
-                    let (qix, qiy) = qi.split_at(m);
-                    let (qjx, qjy) = qj.split_at(m);
+                    let (qix, qiy) = dq[disk(fi)].split_at(m);
+                    let (qjx, qjy) = dq[disk(fj)].split_at(m);
                     let rows = oix.iter_mut().zip(oiy.iter_mut()).zip(ojx.iter_mut().zip(ojy.iter_mut()));
                     let cols = qix.iter().zip(qiy).zip(qjx.iter().zip(qjy));
                     for (((ix, iy), (jx, jy)), ((ax, ay), (bx, by))) in rows.zip(cols) {
@@ -603,20 +603,18 @@ impl<'a> Model<'a> {
                     }
                 }
                 (Some(fi), None) => {
-                    let (ox, oy) = out[row(2 * fi).start..row(2 * fi + 1).end].split_at_mut(m);
-                    for ((ix, iy), (ax, ay)) in
-                        ox.iter_mut().zip(oy.iter_mut()).zip(dq[row(2 * fi)].iter().zip(&dq[row(2 * fi + 1)]))
-                    {
+                    let (ox, oy) = out[disk(fi)].split_at_mut(m);
+                    let (qx, qy) = dq[disk(fi)].split_at(m);
+                    for ((ix, iy), (ax, ay)) in ox.iter_mut().zip(oy.iter_mut()).zip(qx.iter().zip(qy)) {
                         let (gx, gy) = force(*ax, *ay);
                         *ix += gx;
                         *iy += gy;
                     }
                 }
                 (None, Some(fj)) => {
-                    let (ox, oy) = out[row(2 * fj).start..row(2 * fj + 1).end].split_at_mut(m);
-                    for ((jx, jy), (bx, by)) in
-                        ox.iter_mut().zip(oy.iter_mut()).zip(dq[row(2 * fj)].iter().zip(&dq[row(2 * fj + 1)]))
-                    {
+                    let (ox, oy) = out[disk(fj)].split_at_mut(m);
+                    let (qx, qy) = dq[disk(fj)].split_at(m);
+                    for ((jx, jy), (bx, by)) in ox.iter_mut().zip(oy.iter_mut()).zip(qx.iter().zip(qy)) {
                         let (gx, gy) = force(-bx, -by);
                         *jx -= gx;
                         *jy -= gy;
@@ -1698,7 +1696,7 @@ mod tests {
         // folded into one matrix.
         let n = 6;
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-        let m = DMatrix::from_fn(n, n, |i, j| if i == j { 0.5 } else { 0.0 } + rng.random_range(-0.2..0.2));
+        let m = DMatrix::from_fn(n, n, |i, j| (if i == j { 0.5 } else { 0.0 }) + rng.random_range(-0.2..0.2));
         let mut chord = Chord::from_monodromy(&m);
         let mut h = (m.clone() - DMatrix::identity(n, n)).try_inverse().unwrap();
         for k in 0..MAX_TERMS + 10 {
