@@ -32,6 +32,38 @@ pub fn eigenvalues(a: &mut [f64], n: usize) -> Option<Vec<(f64, f64)>> {
     if a.iter().any(|v| !v.is_finite()) {
         return None;
     }
+    // The row updates run eight or four entries at a time where the CPU
+    // can (the same operations on each entry, so the same bits).
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU supports AVX-512F, checked just above.
+        return unsafe { eigenvalues_avx512(a, n) };
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { eigenvalues_avx2(a, n) };
+    }
+    eigenvalues_impl(a, n)
+}
+
+/// [`eigenvalues_impl`] compiled with AVX-512F (without FMA).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn eigenvalues_avx512(a: &mut [f64], n: usize) -> Option<Vec<(f64, f64)>> {
+    eigenvalues_impl(a, n)
+}
+
+/// [`eigenvalues_impl`] compiled with AVX2 (without FMA).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn eigenvalues_avx2(a: &mut [f64], n: usize) -> Option<Vec<(f64, f64)>> {
+    eigenvalues_impl(a, n)
+}
+
+/// [`eigenvalues`] of a finite matrix.
+#[inline(always)]
+fn eigenvalues_impl(a: &mut [f64], n: usize) -> Option<Vec<(f64, f64)>> {
     balance(a, n);
     hessenberg(a, n);
     quasi_triangular(a, n)
@@ -96,6 +128,7 @@ pub fn with_known_eigenvalues(
 /// Scale row i by 1/f and column i by f (f a power of 2) until every
 /// row's and column's off-diagonal norms are within a factor 2 of each
 /// other: a similarity, exact in binary.
+#[inline(always)]
 fn balance(a: &mut [f64], n: usize) {
     loop {
         let mut changed = false;
@@ -140,6 +173,7 @@ fn balance(a: &mut [f64], n: usize) {
 /// gains the same multiples of those rows' columns (the eliminations of
 /// one column commute, so they are applied together, each row's sum a
 /// contiguous dot product). Below the subdiagonal is cleared.
+#[inline(always)]
 fn hessenberg(a: &mut [f64], n: usize) {
     let mut y = vec![0.0; n];
     for m in 1..n.saturating_sub(1) {
@@ -186,6 +220,7 @@ fn hessenberg(a: &mut [f64], n: usize) {
 /// The dot product of `a` and `b`, summed in four interleaved partial
 /// sums (a fixed order, so the same bits everywhere; one running sum
 /// would wait on each add).
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let mut s = [0.0; 4];
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
@@ -199,6 +234,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `|a|` with the sign of `b`.
+#[inline(always)]
 fn with_sign(a: f64, b: f64) -> f64 {
     if b >= 0.0 {
         a.abs()
@@ -209,6 +245,7 @@ fn with_sign(a: f64, b: f64) -> f64 {
 
 /// The eigenvalues of an upper Hessenberg matrix by the implicit
 /// double-shift QR iteration, deflating from the bottom.
+#[inline(always)]
 fn quasi_triangular(a: &mut [f64], n: usize) -> Option<Vec<(f64, f64)>> {
     let mut out = vec![(0.0, 0.0); n];
     // The norm that stands in for a zero diagonal in the deflation test.
@@ -291,6 +328,7 @@ fn quasi_triangular(a: &mut [f64], n: usize) -> Option<Vec<(f64, f64)>> {
 /// `z^2 - (x + y) z + (x y - w)`: the bulge is started where two
 /// consecutive subdiagonal entries are small enough (row `m`), and chased
 /// down by 3 x 3 Householder reflections.
+#[inline(always)]
 fn sweep(a: &mut [f64], n: usize, lo: usize, e: usize, x: f64, y: f64, w: f64) {
     let at = |i: usize, j: usize| i * n + j;
     let (mut p, mut q, mut r);
@@ -350,6 +388,7 @@ fn sweep(a: &mut [f64], n: usize, lo: usize, e: usize, x: f64, y: f64, w: f64) {
 /// `k..k + 3` (columns `k..=e`) and columns `k..k + 3` (rows `lo..`), only
 /// two of each at the window's end (`last`).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn reflect(a: &mut [f64], n: usize, k: usize, lo: usize, e: usize, last: bool, p: f64, q: f64, r: f64, s: f64) {
     let p = p + s;
     let (x, y, z) = (p / s, q / s, r / s);
@@ -436,6 +475,29 @@ mod tests {
             let rho = spectral_radius(m.as_slice(), n).unwrap();
             let rho_want = want.iter().map(|w| w.0.hypot(w.1)).fold(0.0, f64::max);
             assert!((rho - rho_want).abs() < 1e-11, "n {n}: radius {rho} against {rho_want}");
+        }
+    }
+
+    #[test]
+    fn the_vector_builds_give_the_portable_builds_bits() {
+        let bits = |e: &[(f64, f64)]| e.iter().map(|(a, b)| (a.to_bits(), b.to_bits())).collect::<Vec<_>>();
+        for (n, seed) in [(7, 21), (112, 22), (113, 23)] {
+            let (m, _) = built(n, seed);
+            let portable = eigenvalues_impl(&mut m.as_slice().to_vec(), n).unwrap();
+            assert_eq!(bits(&eigenvalues(&mut m.as_slice().to_vec(), n).unwrap()), bits(&portable));
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2, checked just above.
+                    let e = unsafe { eigenvalues_avx2(&mut m.as_slice().to_vec(), n) }.unwrap();
+                    assert_eq!(bits(&e), bits(&portable));
+                }
+                if std::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU supports AVX-512F, checked just above.
+                    let e = unsafe { eigenvalues_avx512(&mut m.as_slice().to_vec(), n) }.unwrap();
+                    assert_eq!(bits(&e), bits(&portable));
+                }
+            }
         }
     }
 
