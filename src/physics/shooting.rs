@@ -560,16 +560,13 @@ impl<'a> Model<'a> {
         }
     }
 
-    /// `H dq` for the free rows: the Hessian of the conservative effects at
-    /// `x, y` applied to `m` columns of free-disk displacements (row-major,
-    /// row `2f + c`), added into `out`.
-    #[inline(always)]
-    fn hessian_apply(&self, x: &[f64], y: &[f64], dq: &[f64], m: usize, out: &mut [f64]) {
+    /// The Hessian of the conservative effects at `x, y` on the free rows,
+    /// as the terms [`apply_terms`] applies, appended to `terms`: each
+    /// contact's 2x2 block in the order of the list, then each free row's
+    /// own stiffness (walls, tether).
+    fn hessian_terms(&self, x: &[f64], y: &[f64], terms: &mut Vec<Term>) {
         let sys = self.p.sys;
         let b = &sys.boundary;
-        let row = |r: usize| r * m..(r + 1) * m;
-        // A free disk's x and y rows, together.
-        let disk = |f: usize| 2 * f * m..2 * (f + 1) * m;
         for p in &self.pairs {
             let (i, j) = (p.i, p.j);
             let dx = self.separation(x, p);
@@ -581,45 +578,10 @@ impl<'a> Model<'a> {
             if h == [0.0; 3] {
                 continue;
             }
-            // The force on i of each column, `g = h (dq_i - dq_j)` (an
-            // input's dq is 0), and on j its negative: one product a pair,
-            // the same bits as each disk's own (negation is exact).
-            let force = |ux: f64, uy: f64| (h[0] * ux + h[1] * uy, h[1] * ux + h[2] * uy);
             match (self.slot[i], self.slot[j]) {
-                (Some(fi), Some(fj)) => {
-                    let (oi, oj) = two_rows(out, fi, fj, m);
-                    let (oix, oiy) = oi.split_at_mut(m);
-                    let (ojx, ojy) = oj.split_at_mut(m);
-                    let (qix, qiy) = dq[disk(fi)].split_at(m);
-                    let (qjx, qjy) = dq[disk(fj)].split_at(m);
-                    let rows = oix.iter_mut().zip(oiy.iter_mut()).zip(ojx.iter_mut().zip(ojy.iter_mut()));
-                    let cols = qix.iter().zip(qiy).zip(qjx.iter().zip(qjy));
-                    for (((ix, iy), (jx, jy)), ((ax, ay), (bx, by))) in rows.zip(cols) {
-                        let (gx, gy) = force(ax - bx, ay - by);
-                        *ix += gx;
-                        *iy += gy;
-                        *jx -= gx;
-                        *jy -= gy;
-                    }
-                }
-                (Some(fi), None) => {
-                    let (ox, oy) = out[disk(fi)].split_at_mut(m);
-                    let (qx, qy) = dq[disk(fi)].split_at(m);
-                    for ((ix, iy), (ax, ay)) in ox.iter_mut().zip(oy.iter_mut()).zip(qx.iter().zip(qy)) {
-                        let (gx, gy) = force(*ax, *ay);
-                        *ix += gx;
-                        *iy += gy;
-                    }
-                }
-                (None, Some(fj)) => {
-                    let (ox, oy) = out[disk(fj)].split_at_mut(m);
-                    let (qx, qy) = dq[disk(fj)].split_at(m);
-                    for ((jx, jy), (bx, by)) in ox.iter_mut().zip(oy.iter_mut()).zip(qx.iter().zip(qy)) {
-                        let (gx, gy) = force(-bx, -by);
-                        *jx -= gx;
-                        *jy -= gy;
-                    }
-                }
+                (Some(fi), Some(fj)) => terms.push(Term::Pair(fi, fj, h)),
+                (Some(fi), None) => terms.push(Term::First(fi, h)),
+                (None, Some(fj)) => terms.push(Term::Second(fj, h)),
                 (None, None) => {}
             }
         }
@@ -636,9 +598,7 @@ impl<'a> Model<'a> {
             }
             for (c, dg) in diag.into_iter().enumerate() {
                 if dg != 0.0 {
-                    for (o, q) in out[row(2 * f + c)].iter_mut().zip(&dq[row(2 * f + c)]) {
-                        *o += dg * q;
-                    }
+                    terms.push(Term::Diagonal(2 * f + c, dg));
                 }
             }
         }
@@ -650,6 +610,11 @@ impl<'a> Model<'a> {
         // The tangent's loops run over its columns, which AVX2 takes four
         // at a time (1.5x less time in tangent periods than SSE2 on the
         // and-mass-steady bench, the same results bit for bit).
+        #[cfg(target_arch = "x86_64")]
+        if tangent && std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F, checked just above.
+            return unsafe { self.period_avx512(s, tangent) };
+        }
         #[cfg(target_arch = "x86_64")]
         if tangent && std::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
@@ -666,6 +631,14 @@ impl<'a> Model<'a> {
         self.period_impl(s, tangent)
     }
 
+    /// [`Model::period_impl`] compiled with AVX-512F (without FMA), eight
+    /// columns at a time.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn period_avx512(&mut self, s: &[f64], tangent: bool) -> Result<PeriodEnd, Error> {
+        self.period_impl(s, tangent)
+    }
+
     /// [`Model::period`]'s integration.
     #[inline(always)]
     fn period_impl(&mut self, s: &[f64], tangent: bool) -> Result<PeriodEnd, Error> {
@@ -676,12 +649,14 @@ impl<'a> Model<'a> {
         let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
         let mut out = Vec::with_capacity(self.p.steps * self.p.outputs.len());
         // The tangent: displacements, velocities and accelerations of the
-        // free rows, for m columns (row-major).
+        // free rows, for m columns (row-major), and the Hessian's terms at
+        // the step's end, worked out once and then applied to all columns.
         let mut tq = Vec::new();
         let mut tv = Vec::new();
         let mut ta = Vec::new();
         let mut hq = Vec::new();
         let mut tq0 = Vec::new();
+        let mut terms = Vec::new();
         if tangent {
             tq = vec![0.0; d * m];
             tv = vec![0.0; d * m];
@@ -690,7 +665,8 @@ impl<'a> Model<'a> {
                 tv[r * m + d + r] = 1.0;
             }
             hq = vec![0.0; d * m];
-            self.hessian_apply(&st.x, &st.y, &tq, m, &mut hq);
+            self.hessian_terms(&st.x, &st.y, &mut terms);
+            apply_terms(&terms, &tq, m, &mut hq);
             ta = vec![0.0; d * m];
             self.close_tangent(&hq, &tv, &mut ta, m);
         }
@@ -718,8 +694,10 @@ impl<'a> Model<'a> {
                     tq0.extend(tq.iter().zip(&tv).zip(&ta).map(|((q, v), a)| q - (v * dt + a * dt2h)));
                     self.crossing_tangent(&tq0, &tq, &mut tv, m);
                 }
+                terms.clear();
+                self.hessian_terms(&st.x, &st.y, &mut terms);
                 hq.fill(0.0);
-                self.hessian_apply(&st.x, &st.y, &tq, m, &mut hq);
+                apply_terms(&terms, &tq, m, &mut hq);
                 for (r, chunk) in hq.chunks_mut(m).enumerate() {
                     let i = self.free[r / 2];
                     let (im, c, bm) = (self.inv_m[i], self.implicit[i], self.b_over_m[i]);
@@ -768,6 +746,76 @@ fn two_rows(out: &mut [f64], a: usize, b: usize, m: usize) -> (&mut [f64], &mut 
     } else {
         let (lo, hi) = out.split_at_mut(a * w);
         (&mut hi[..w], &mut lo[b * w..(b + 1) * w])
+    }
+}
+
+/// A term of the Hessian on the free rows ([`Model::hessian_terms`]).
+#[derive(Clone, Copy)]
+enum Term {
+    /// A contact between free disks (their free indices) and its 2x2
+    /// block `[xx, xy, yy]`.
+    Pair(usize, usize, [f64; 3]),
+    /// A contact of a free disk, first of the pair, with an input.
+    First(usize, [f64; 3]),
+    /// A contact of an input with a free disk, second of the pair.
+    Second(usize, [f64; 3]),
+    /// A free row's own stiffness (walls, tether).
+    Diagonal(usize, f64),
+}
+
+/// `H dq` from the Hessian's `terms`, for `m` columns of free-disk
+/// displacements (row-major, row `2f + c`), added into `out`.
+#[inline(always)]
+fn apply_terms(terms: &[Term], dq: &[f64], m: usize, out: &mut [f64]) {
+    // A free disk's x and y rows, together.
+    let disk = |f: usize| 2 * f * m..2 * (f + 1) * m;
+    // The force on i of each column, `g = h (dq_i - dq_j)` (an input's dq
+    // is 0), and on j its negative: one product a pair, the same bits as
+    // each disk's own (negation is exact).
+    let force = |h: &[f64; 3], ux: f64, uy: f64| (h[0] * ux + h[1] * uy, h[1] * ux + h[2] * uy);
+    for t in terms {
+        match *t {
+            Term::Pair(fi, fj, h) => {
+                let (oi, oj) = two_rows(out, fi, fj, m);
+                let (oix, oiy) = oi.split_at_mut(m);
+                let (ojx, ojy) = oj.split_at_mut(m);
+                let (qix, qiy) = dq[disk(fi)].split_at(m);
+                let (qjx, qjy) = dq[disk(fj)].split_at(m);
+                let rows = oix.iter_mut().zip(oiy.iter_mut()).zip(ojx.iter_mut().zip(ojy.iter_mut()));
+                let cols = qix.iter().zip(qiy).zip(qjx.iter().zip(qjy));
+                for (((ix, iy), (jx, jy)), ((ax, ay), (bx, by))) in rows.zip(cols) {
+                    let (gx, gy) = force(&h, ax - bx, ay - by);
+                    *ix += gx;
+                    *iy += gy;
+                    *jx -= gx;
+                    *jy -= gy;
+                }
+            }
+            Term::First(fi, h) => {
+                let (ox, oy) = out[disk(fi)].split_at_mut(m);
+                let (qx, qy) = dq[disk(fi)].split_at(m);
+                for ((ix, iy), (ax, ay)) in ox.iter_mut().zip(oy.iter_mut()).zip(qx.iter().zip(qy)) {
+                    let (gx, gy) = force(&h, *ax, *ay);
+                    *ix += gx;
+                    *iy += gy;
+                }
+            }
+            Term::Second(fj, h) => {
+                let (ox, oy) = out[disk(fj)].split_at_mut(m);
+                let (qx, qy) = dq[disk(fj)].split_at(m);
+                for ((jx, jy), (bx, by)) in ox.iter_mut().zip(oy.iter_mut()).zip(qx.iter().zip(qy)) {
+                    let (gx, gy) = force(&h, -bx, -by);
+                    *jx -= gx;
+                    *jy -= gy;
+                }
+            }
+            Term::Diagonal(r, dg) => {
+                let row = r * m..(r + 1) * m;
+                for (o, q) in out[row.clone()].iter_mut().zip(&dq[row]) {
+                    *o += dg * q;
+                }
+            }
+        }
     }
 }
 
@@ -1620,19 +1668,34 @@ mod tests {
     }
 
     #[test]
-    fn the_tangent_period_gives_the_same_bits_with_and_without_avx2() {
+    fn the_tangent_period_gives_the_same_bits_with_and_without_avx2_or_avx512() {
         let (sys, x, y, scene) = relaxed("and-mass-steady", "101010100000000011101111011000");
         let p = problem(&sys, &x, &y, &scene, [0.01, 0.01], 135);
         let s = linear_response(&p).unwrap();
-        // The dispatched period (AVX2 where the CPU has it) against the
-        // portable build of the same code.
-        let (end, out, mono) = Model::new(&p).period(&s, true).unwrap();
-        let (end_p, out_p, mono_p) = Model::new(&p).period_impl(&s, true).unwrap();
+        // The dispatched period (AVX-512 or AVX2 where the CPU has them),
+        // and each of those builds the CPU can run, against the portable
+        // build of the same code.
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&end), bits(&end_p));
-        assert_eq!(bits(&out), bits(&out_p));
-        let (mono, mono_p) = (mono.unwrap(), mono_p.unwrap());
-        assert_eq!(bits(mono.as_slice()), bits(mono_p.as_slice()));
+        let (end_p, out_p, mono_p) = Model::new(&p).period_impl(&s, true).unwrap();
+        let mono_p = mono_p.unwrap();
+        let mut runs = vec![Model::new(&p).period(&s, true).unwrap()];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                runs.push(unsafe { Model::new(&p).period_avx2(&s, true) }.unwrap());
+            }
+            if std::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports AVX-512F, checked just above.
+                runs.push(unsafe { Model::new(&p).period_avx512(&s, true) }.unwrap());
+            }
+        }
+        for (end, out, mono) in &runs {
+            assert_eq!(bits(end), bits(&end_p));
+            assert_eq!(bits(out), bits(&out_p));
+            assert_eq!(bits(mono.as_ref().unwrap().as_slice()), bits(mono_p.as_slice()));
+        }
+        let mono = mono_p;
         // And it is a monodromy: not the identity, finite.
         assert!(mono.iter().all(|v| v.is_finite()));
         assert!((mono.clone() - DMatrix::identity(mono.nrows(), mono.ncols())).norm() > 0.1);
