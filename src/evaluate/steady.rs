@@ -237,7 +237,7 @@ pub fn measure(
             let w = &mut work[c];
             w.periods += stage;
             w.warm = (state.clone(), from_rest);
-            let o = shooting::solve(&problems[c], state, None)?;
+            let o = shooting::solve_for_stability(&problems[c], state)?;
             w.periods += o.orbit.periods;
             w.newton += o.orbit.newton;
             w.solved = o;
@@ -524,7 +524,7 @@ fn one_case(
         // The long run settled on a period-1 orbit: Newton from its end
         // reaches it to the residual tolerance, and it is refined like any
         // periodic case.
-        let o = shooting::solve(p, last, None)?;
+        let o = shooting::solve_for_stability(p, last)?;
         info.periods += o.orbit.periods;
         info.newton += o.orbit.newton;
         if o.orbit.converged {
@@ -551,8 +551,10 @@ enum Pending {
 }
 
 /// The monodromy at a converged orbit and its spectral radius: the last
-/// Newton monodromy if it was taken that close to the orbit, else one more
-/// tangent period at the orbit. (A monodromy taken even 1e-4 away, scaled,
+/// Newton monodromy if it was taken that close to the orbit (as it is where
+/// the step that reached the orbit carried the tangent,
+/// [`shooting::solve_for_stability`]), else one more tangent period at the
+/// orbit. (A monodromy taken even 1e-4 away, scaled,
 /// can have a radius 6e-3 off in a stiffness scene.)
 fn stability(
     p: &Problem<'_>,
@@ -560,7 +562,7 @@ fn stability(
     periods: &mut usize,
 ) -> Result<(nalgebra::DMatrix<f64>, f64), Error> {
     let m = match &solved.monodromy {
-        Some((m, s)) if shooting::distance(p, s, &solved.orbit.state) < 1e-8 => m.clone(),
+        Some((m, s)) if shooting::distance(p, s, &solved.orbit.state) < shooting::MONODROMY_REACH => m.clone(),
         _ => {
             *periods += 1;
             shooting::monodromy(p, &solved.orbit.state)?

@@ -1068,7 +1068,9 @@ impl Chord {
 pub struct Solved {
     /// The orbit.
     pub orbit: Orbit,
-    /// The last monodromy integrated, with the state it was taken at.
+    /// The last monodromy integrated, with the state it was taken at
+    /// (with [`solve_for_stability`], the orbit's own where the step
+    /// that reached it carried the tangent).
     pub monodromy: Option<(DMatrix<f64>, Vec<f64>)>,
     /// The Jacobian's inverse as the last step left it, for a finer solve.
     pub chord: Option<Chord>,
@@ -1081,7 +1083,40 @@ pub struct Solved {
 /// orbit found there may be one a long run approaches too slowly to be
 /// seen settling.
 pub fn solve(p: &Problem<'_>, start: Vec<f64>, chord: Option<Chord>) -> Result<Solved, Error> {
-    solve_within(p, start, chord, f64::INFINITY)
+    solve_within(p, start, chord, f64::INFINITY, false)
+}
+
+/// [`solve`] without a chord, for an orbit whose stability is examined
+/// next: a step expected to reach the orbit (its residual foreseen below
+/// the tolerance) integrates the tangent beside its period, so that when
+/// it does, the orbit's monodromy comes with the period that found the
+/// orbit instead of one more tangent period after it. (The trajectory is
+/// the same with or without the tangent, so the orbit and its monodromy
+/// have the same bits either way; a step that falls short wastes its
+/// tangent.)
+pub fn solve_for_stability(p: &Problem<'_>, start: Vec<f64>) -> Result<Solved, Error> {
+    solve_within(p, start, None, f64::INFINITY, true)
+}
+
+/// The scaled distance from an orbit within which a monodromy taken there
+/// serves as the orbit's own (for its stability, and the refinement's
+/// chord).
+pub const MONODROMY_REACH: f64 = 1e-8;
+
+/// Whether a Newton or chord step from the scaled residual `norm` is
+/// expected to leave less than `tol`: a Newton step (`contraction` none)
+/// leaves about the residual's square (10 `norm^2` is taken), a chord step
+/// about the last step's contraction (twice it is taken). Replayed on the
+/// Newton steps of 20 + 20 all-periodic designs and 40 + 40 random ones of
+/// `and-mass-steady`, `and-stiffness-steady`, `xor-mass-steady` and
+/// `xor-stiffness-steady`, this foresaw 191 of the 238 steps that reached
+/// an orbit, and wrongly 6 that did not; on the 20 all-periodic mass
+/// designs, 48 of the 49 steps that carried the tangent reached the orbit.
+fn reaches(norm: f64, contraction: Option<f64>, tol: f64) -> bool {
+    match contraction {
+        None => 10.0 * norm * norm < tol,
+        Some(c) => 2.0 * c * norm < tol,
+    }
 }
 
 /// Scaled residual of the linear response below which a case is weakly
@@ -1100,11 +1135,18 @@ pub const NEAR_LINEAR: f64 = 1e-2;
 /// finds an orbit for only about a third of the presets' cases, and some of
 /// those are not the one a run from rest settles on.
 pub fn solve_near_linear(p: &Problem<'_>) -> Result<Solved, Error> {
-    solve_within(p, linear_response(p)?, None, NEAR_LINEAR)
+    solve_within(p, linear_response(p)?, None, NEAR_LINEAR, true)
 }
 
-/// [`solve`], unless the start's residual is `limit` or more.
-fn solve_within(p: &Problem<'_>, start: Vec<f64>, chord: Option<Chord>, limit: f64) -> Result<Solved, Error> {
+/// [`solve`], unless the start's residual is `limit` or more; with
+/// `for_stability`, as [`solve_for_stability`].
+fn solve_within(
+    p: &Problem<'_>,
+    start: Vec<f64>,
+    chord: Option<Chord>,
+    limit: f64,
+    for_stability: bool,
+) -> Result<Solved, Error> {
     let mut model = Model::new(p);
     let mut s = start;
     let dim = s.len();
@@ -1137,18 +1179,31 @@ fn solve_within(p: &Problem<'_>, start: Vec<f64>, chord: Option<Chord>, limit: f
         // Chord steps with it, updated, while they contract well.
         let mut first = true;
         let mut stuck = false;
+        let mut contraction = None;
         loop {
             let j = jac.as_mut().expect("set");
             let delta = j.step(&f);
-            // Backtracking line search on the scaled residual.
+            // Backtracking line search on the scaled residual; the full
+            // step carries the tangent where it is expected to reach the
+            // orbit.
             let mut lambda = 1.0;
             let mut accepted = None;
-            for _ in 0..LINE_SEARCH_TRIALS {
+            for trial_no in 0..LINE_SEARCH_TRIALS {
                 let trial: Vec<f64> = s.iter().zip(&delta).map(|(s, d)| s + lambda * d).collect();
-                let (e, o, _) = model.period(&trial, false)?;
+                // (Not where the last monodromy already serves.)
+                let along = for_stability
+                    && trial_no == 0
+                    && reaches(norm, contraction, tol)
+                    && last_mono.as_ref().is_none_or(|(_, at)| distance(p, at, &trial) >= MONODROMY_REACH);
+                let (e, o, mono) = model.period(&trial, along)?;
                 periods += 1;
                 let (ft, nt) = p.residual(&e, &trial);
                 if descends(nt, norm, lambda) {
+                    if nt < tol {
+                        if let Some(m) = mono {
+                            last_mono = Some((m, trial.clone()));
+                        }
+                    }
                     accepted = Some((trial, o, ft, nt));
                     break;
                 }
@@ -1161,7 +1216,8 @@ fn solve_within(p: &Problem<'_>, start: Vec<f64>, chord: Option<Chord>, limit: f
                 break;
             };
             first = false;
-            let contraction = nt / norm;
+            let ratio = nt / norm;
+            contraction = Some(ratio);
             let ds: Vec<f64> = trial.iter().zip(&s).map(|(a, b)| a - b).collect();
             let df: Vec<f64> = ft.iter().zip(&f).map(|(a, b)| a - b).collect();
             (s, out, f, norm) = (trial, o, ft, nt);
@@ -1169,7 +1225,7 @@ fn solve_within(p: &Problem<'_>, start: Vec<f64>, chord: Option<Chord>, limit: f
                 break;
             }
             j.update(&ds, &df);
-            if contraction > enough || lambda < 1.0 {
+            if ratio > enough || lambda < 1.0 {
                 break;
             }
         }
@@ -1751,6 +1807,34 @@ mod tests {
             assert!(d < 1e-9, "case {:?}: warm-up {d:e} from the period map's run", p.amps);
             assert!(distance(p, w, &rest_state(p)) > 1e-2, "case {:?} did not move", p.amps);
         }
+    }
+
+    #[test]
+    fn a_solve_for_stability_finds_the_same_orbit_with_its_own_monodromy() {
+        let (sys, x, y, scene) = relaxed("and-mass-steady", "001011011101000001111101101001");
+        let cases = [[0.01, 0.0], [0.0, 0.01], [0.01, 0.01]];
+        let problems: Vec<Problem<'_>> = cases.iter().map(|&a| problem(&sys, &x, &y, &scene, a, 134)).collect();
+        let warm = warm_up(&problems, 100).unwrap();
+        let mut own = 0;
+        for (p, w) in problems.iter().zip(warm) {
+            let usual = solve(p, w.clone(), None).unwrap();
+            let found = solve_for_stability(p, w).unwrap();
+            let (a, b) = (&usual.orbit, &found.orbit);
+            assert!(b.converged, "{:?}", p.amps);
+            // The same steps: the tangent beside the last changes nothing
+            // of the trajectory.
+            assert_eq!((&a.state, &a.output, a.residual, a.newton), (&b.state, &b.output, b.residual, b.newton));
+            assert_eq!(a.periods, b.periods, "{:?}", p.amps);
+            let (m, at) = found.monodromy.as_ref().expect("a monodromy");
+            if *at == b.state {
+                // Taken with the step that reached the orbit: the orbit's
+                // own, as a tangent period there gives it.
+                assert_eq!(*m, monodromy(p, &b.state).unwrap(), "{:?}", p.amps);
+                own += 1;
+            }
+        }
+        // The step that reached the orbit carried the tangent in these cases.
+        assert!(own >= 2, "{own} of {} cases", cases.len());
     }
 
     #[test]
