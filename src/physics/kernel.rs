@@ -22,6 +22,12 @@ use crate::scene::{Effect, NeighborList, PairRule};
 /// Positions or velocities of `L` lanes: `v[i][l]` is particle i in lane l.
 pub type Lanes<const L: usize> = Vec<[f64; L]>;
 
+/// The number of particles below which a lane's list build tests every
+/// pair rather than binning them into cells: on the 30-disk presets the
+/// cell list's binning and neighbour-cell walk (integer divisions among
+/// them) took longer than the 435 tests.
+const ALL_PAIRS_BELOW: usize = 64;
+
 /// A candidate contact in the neighbour list.
 #[derive(Debug, Clone, Copy)]
 pub struct Pair<const L: usize> {
@@ -74,8 +80,8 @@ pub struct Neighbors<const L: usize> {
     /// a pair of neighbours; `mask` holds which lanes list a pair.
     all: Vec<Group<L>>,
     /// Per particle i, the particles j > i of its pairs in `all` (a few):
-    /// a lane's build looks for its other pairs through the cell list and
-    /// skips these.
+    /// a lane's build looks for its other pairs (among all pairs of a small
+    /// system, else through the cell list) and skips these.
     grouped: Vec<Vec<u32>>,
     /// Per lane, the other pairs its list holds (`(i, j)`, `i < j`,
     /// sorted), which a lane lists only when its packing is strongly
@@ -232,16 +238,29 @@ impl<const L: usize> Neighbors<L> {
                 p.set_listed(l, within(p.i as usize, p.j as usize, l, x, y, b, cutoff));
             }
         }
-        // The other pairs within the cutoff, through the cell list.
-        let xl: Vec<f64> = x[..self.n].iter().map(|v| v[l]).collect();
-        let yl: Vec<f64> = y[..self.n].iter().map(|v| v[l]).collect();
+        // The other pairs within the cutoff: every pair where there are
+        // few particles, else through the cell list.
         let (grouped, far) = (&self.grouped, &mut self.far_listed[l]);
         far.clear();
-        cells::close_pairs(&xl, &yl, b, cutoff.0, |i, j| {
-            if within(i, j, l, x, y, b, cutoff) && !grouped[i].contains(&(j as u32)) {
-                far.push((i as u32, j as u32));
+        if self.n < ALL_PAIRS_BELOW {
+            // (The test written out: as a closure it was not inlined, and
+            // took twice the time.)
+            for (i, mine) in grouped[..self.n].iter().enumerate() {
+                for j in i + 1..self.n {
+                    if within(i, j, l, x, y, b, cutoff) && !mine.contains(&(j as u32)) {
+                        far.push((i as u32, j as u32));
+                    }
+                }
             }
-        });
+        } else {
+            let xl: Vec<f64> = x[..self.n].iter().map(|v| v[l]).collect();
+            let yl: Vec<f64> = y[..self.n].iter().map(|v| v[l]).collect();
+            cells::close_pairs(&xl, &yl, b, cutoff.0, |i, j| {
+                if within(i, j, l, x, y, b, cutoff) && !grouped[i].contains(&(j as u32)) {
+                    far.push((i as u32, j as u32));
+                }
+            });
+        }
         far.sort_unstable();
         for i in 0..sys.n {
             self.saved_x[i][l] = x[i][l];
