@@ -1093,7 +1093,10 @@ pub fn solve(p: &Problem<'_>, start: Vec<f64>, chord: Option<Chord>) -> Result<S
 /// orbit instead of one more tangent period after it. (The trajectory is
 /// the same with or without the tangent, so the orbit and its monodromy
 /// have the same bits either way; a step that falls short wastes its
-/// tangent.)
+/// tangent.) The first period, from `start`, carries the tangent too: it
+/// is the orbit's monodromy where the start is already on the orbit (a
+/// warm-up that settled), and otherwise the first Newton step's Jacobian,
+/// which is taken at the start all the same.
 pub fn solve_for_stability(p: &Problem<'_>, start: Vec<f64>) -> Result<Solved, Error> {
     solve_within(p, start, None, f64::INFINITY, true)
 }
@@ -1153,11 +1156,15 @@ fn solve_within(
     let tol = p.tolerance();
     let mut periods = 0;
     let mut newton = 0;
-    let (end, mut out, _) = model.period(&s, false)?;
+    let mut jac = chord.filter(|c| c.dim == dim);
+    // Without a chord and with no residual limit, the first fresh
+    // Jacobian (or the orbit's monodromy) is taken at the start: the
+    // first period carries the tangent.
+    let carry = for_stability && jac.is_none() && limit.is_infinite();
+    let (end, mut out, mut first_mono) = model.period(&s, carry)?;
     periods += 1;
     let (mut f, mut norm) = p.residual(&end, &s);
     let mut last_mono = None;
-    let mut jac = chord.filter(|c| c.dim == dim);
     // With a chord from a coarser step (a refinement, started near its
     // orbit) the chord steps go on while they contract at all well: a
     // fresh monodromy at a fine step costs as many periods as the state
@@ -1166,12 +1173,18 @@ fn solve_within(
     let mut fresh = false;
     while norm >= tol && norm < limit && newton < MAX_NEWTON {
         if jac.is_none() {
-            // A fresh Jacobian: the monodromy at the current state.
-            let (_, o2, mono) = model.period(&s, true)?;
-            periods += 1;
+            // A fresh Jacobian: the monodromy at the current state (the
+            // first period's, at the start, where it carried the tangent).
+            let mono = match first_mono.take() {
+                Some(m) => m,
+                None => {
+                    let (_, o2, mono) = model.period(&s, true)?;
+                    periods += 1;
+                    out = o2;
+                    mono.expect("asked for")
+                }
+            };
             newton += 1;
-            out = o2;
-            let mono = mono.expect("asked for");
             jac = Some(Chord::from_monodromy(&mono));
             last_mono = Some((mono, s.clone()));
             fresh = true;
@@ -1236,6 +1249,10 @@ fn solve_within(
             // The next pass integrates a fresh Jacobian.
             jac = None;
         }
+    }
+    if let Some(m) = first_mono {
+        // The start was on the orbit: its monodromy.
+        last_mono = Some((m, s.clone()));
     }
     let converged = norm < tol;
     Ok(Solved {
@@ -1821,10 +1838,12 @@ mod tests {
             let found = solve_for_stability(p, w).unwrap();
             let (a, b) = (&usual.orbit, &found.orbit);
             assert!(b.converged, "{:?}", p.amps);
-            // The same steps: the tangent beside the last changes nothing
-            // of the trajectory.
+            // The same steps: the tangent beside the first and the last
+            // changes nothing of the trajectory, and the first period
+            // gives the first Newton step's Jacobian, a period less.
             assert_eq!((&a.state, &a.output, a.residual, a.newton), (&b.state, &b.output, b.residual, b.newton));
-            assert_eq!(a.periods, b.periods, "{:?}", p.amps);
+            assert!(a.newton >= 1, "{:?}: the warm-up did not settle it", p.amps);
+            assert_eq!(a.periods, b.periods + 1, "{:?}", p.amps);
             let (m, at) = found.monodromy.as_ref().expect("a monodromy");
             if *at == b.state {
                 // Taken with the step that reached the orbit: the orbit's
@@ -1832,6 +1851,13 @@ mod tests {
                 assert_eq!(*m, monodromy(p, &b.state).unwrap(), "{:?}", p.amps);
                 own += 1;
             }
+            // From the orbit itself: no Newton step, one period, and that
+            // period's monodromy the orbit's.
+            let again = solve_for_stability(p, b.state.clone()).unwrap();
+            assert!(again.orbit.converged && again.orbit.newton == 0 && again.orbit.periods == 1, "{:?}", p.amps);
+            assert_eq!(again.orbit.state, b.state);
+            let (m, at) = again.monodromy.as_ref().expect("the orbit's monodromy");
+            assert_eq!((m, at), (&monodromy(p, &b.state).unwrap(), &b.state), "{:?}", p.amps);
         }
         // The step that reached the orbit carried the tangent in these cases.
         assert!(own >= 2, "{own} of {} cases", cases.len());
