@@ -216,11 +216,17 @@ pub fn measure(
     for p in &problems {
         let solved = shooting::solve_near_linear(p)?;
         let (periods, newton) = (solved.orbit.periods, solved.orbit.newton);
-        work.push(Work { solved, periods, newton, warm: (shooting::rest_state(p), 0) });
+        work.push(Work { solved, periods, newton, warm: (shooting::rest_state(p), 0), checked: None });
     }
     let mut from_rest = 0;
     for stage in WARM_STAGES {
-        let open: Vec<usize> = (0..work.len()).filter(|&c| !work[c].solved.orbit.converged).collect();
+        for (w, p) in work.iter_mut().zip(&problems) {
+            w.check(p)?;
+        }
+        // The cases without a stable orbit run on: Newton tries again
+        // where it has found none (an unstable orbit is not the response,
+        // and the run goes on to be examined).
+        let open: Vec<usize> = (0..work.len()).filter(|&c| !work[c].stable()).collect();
         if open.is_empty() {
             break;
         }
@@ -237,16 +243,23 @@ pub fn measure(
             let w = &mut work[c];
             w.periods += stage;
             w.warm = (state.clone(), from_rest);
-            let o = shooting::solve_for_stability(&problems[c], state)?;
-            w.periods += o.orbit.periods;
-            w.newton += o.orbit.newton;
-            w.solved = o;
+            if !w.solved.orbit.converged {
+                let o = shooting::solve_for_stability(&problems[c], state)?;
+                w.periods += o.orbit.periods;
+                w.newton += o.orbit.newton;
+                w.solved = o;
+            }
         }
     }
+    for (w, p) in work.iter_mut().zip(&problems) {
+        w.check(p)?;
+    }
+    // The cases still without a stable orbit run long, together as lanes.
+    let mut long = long_runs(&problems, &work)?;
     let reads: Vec<Reading> = problems.iter().map(|p| Reading::new(scene, &harmonics, &p.amps)).collect();
     let mut pending = Vec::with_capacity(cases.len());
-    for ((w, p), read) in work.into_iter().zip(&problems).zip(&reads) {
-        pending.push(one_case(p, n, read, tolerance, w, keep)?);
+    for (((w, p), read), run) in work.into_iter().zip(&problems).zip(&reads).zip(long.iter_mut()) {
+        pending.push(one_case(p, n, read, tolerance, w, run.take(), keep)?);
     }
     // The stable orbits refine together, each with its case's drive and
     // reading.
@@ -415,6 +428,45 @@ struct Work {
     newton: usize,
     /// Where a run from rest has got to: its state and periods.
     warm: (Vec<f64>, usize),
+    /// The converged orbit's monodromy and spectral radius, once checked.
+    checked: Option<(nalgebra::DMatrix<f64>, f64)>,
+}
+
+impl Work {
+    /// Check a converged orbit's stability, if not yet done.
+    fn check(&mut self, p: &Problem<'_>) -> Result<(), Error> {
+        if self.solved.orbit.converged && self.checked.is_none() {
+            self.checked = Some(stability(p, &self.solved, &mut self.periods)?);
+        }
+        Ok(())
+    }
+
+    /// Whether the case has a stable orbit (checked).
+    fn stable(&self) -> bool {
+        self.checked.as_ref().is_some_and(|(_, rho)| *rho < 1.0)
+    }
+}
+
+/// The long runs of the cases without a stable orbit ([`Work::stable`]):
+/// each on from where its run from rest has got to, to [`WARM_UP`]
+/// periods and [`SPREAD_PERIODS`] more, the cases of equal length together
+/// as lanes; none for the others.
+fn long_runs(problems: &[Problem<'_>], work: &[Work]) -> Result<Vec<Option<shooting::LongRun>>, Error> {
+    let total = |w: &Work| WARM_UP.saturating_sub(w.warm.1) + SPREAD_PERIODS;
+    let mut runs: Vec<Option<shooting::LongRun>> = work.iter().map(|_| None).collect();
+    let mut lengths: Vec<usize> = work.iter().filter(|w| !w.stable()).map(total).collect();
+    lengths.sort_unstable();
+    lengths.dedup();
+    for periods in lengths {
+        let these: Vec<usize> = (0..work.len()).filter(|&c| !work[c].stable() && total(&work[c]) == periods).collect();
+        let ps: Vec<&Problem<'_>> = these.iter().map(|&c| &problems[c]).collect();
+        let states: Vec<&[f64]> = these.iter().map(|&c| work[c].warm.0.as_slice()).collect();
+        let done = shooting::long_runs_in_lanes(&ps, &states, periods, SPREAD_PERIODS, MAX_ORDER + 1)?;
+        for (&c, run) in these.iter().zip(done) {
+            runs[c] = Some(run);
+        }
+    }
+    Ok(runs)
 }
 
 /// What one case's steady state gave: its gain at each of the drive's
@@ -503,21 +555,30 @@ fn one_case(
     read: &Reading,
     tolerance: Option<f64>,
     work: Work,
+    run: Option<shooting::LongRun>,
     keep: bool,
 ) -> Result<Pending, Error> {
-    let Work { solved, mut periods, newton, warm } = work;
     let mut unstable = None;
-    if solved.orbit.converged {
-        let (mono, rho) = stability(p, &solved, &mut periods)?;
-        if rho < 1.0 {
+    if let Some((mono, rho)) = &work.checked {
+        if *rho < 1.0 {
+            let Work { solved, periods, newton, .. } = work;
             return Ok(Pending::Refining(
-                Refining::new(n, solved.orbit, &mono, rho, (periods, newton), tolerance, read).keeping(keep),
+                Refining::new(n, solved.orbit, mono, *rho, (periods, newton), tolerance, read).keeping(keep),
             ));
         }
-        // An unstable orbit is not the response: run long from rest.
-        unstable = Some(rho);
+        // An unstable orbit is not the response: the run from rest goes on.
+        unstable = Some(*rho);
     }
-    let (Outcome { gains: g, mut info, steps, signal, levels, start }, last) = long_run(p, read, n, warm, keep)?;
+    let Work { periods, newton, warm, .. } = work;
+    let run = match run {
+        Some(r) => r,
+        None => {
+            let total = WARM_UP.saturating_sub(warm.1) + SPREAD_PERIODS;
+            let mut one = shooting::long_runs_in_lanes(&[p], &[&warm.0], total, SPREAD_PERIODS, MAX_ORDER + 1)?;
+            one.pop().expect("one run")
+        }
+    };
+    let (Outcome { gains: g, mut info, steps, signal, levels, start }, last) = examine(read, p, n, warm.1, run, keep);
     info.periods += periods;
     info.newton = newton;
     if info.status == "periodic" {
@@ -773,19 +834,21 @@ fn refine<'p>(
     }
 }
 
-/// A case that shooting did not settle: a long run from rest, examined.
-/// `warm` is the state a run from rest has reached and after how many
-/// periods; the run goes on from there to [`WARM_UP`] periods and then
-/// [`SPREAD_PERIODS`] more. Returns what it gives and the run's last state.
-fn long_run(
-    p: &Problem<'_>,
+/// A case that shooting did not settle, examined by its long run from rest
+/// (`run`, [`long_runs`]; `from` the periods its run from rest had
+/// before): periodic or subharmonic where its state repeats after one to
+/// [`MAX_ORDER`] periods, else aperiodic with its last [`SPREAD_PERIODS`]
+/// spread. Returns what it gives and the run's last state.
+fn examine(
     read: &Reading,
+    p: &Problem<'_>,
     n: usize,
-    warm: (Vec<f64>, usize),
+    from: usize,
+    run: shooting::LongRun,
     keep: bool,
-) -> Result<(Outcome, Vec<f64>), Error> {
-    let total = WARM_UP.saturating_sub(warm.1) + SPREAD_PERIODS;
-    let (ends, signal) = shooting::long_run(p, &warm.0, total, SPREAD_PERIODS)?;
+) -> (Outcome, Vec<f64>) {
+    let total = WARM_UP.saturating_sub(from) + SPREAD_PERIODS;
+    let shooting::LongRun { mut ends, start: spread_start, signal } = run;
     let last = ends.len() - 1;
     // What a recording keeps: the signal read, and the state it starts at
     // (the run's `periods` last periods).
@@ -794,10 +857,10 @@ fn long_run(
             return (Vec::new(), Vec::new());
         }
         let level = Level { steps_per_period: n, periods, converged, residual, signal: signal.to_vec() };
-        let start = if periods <= last { ends[last - periods].clone() } else { warm.0.clone() };
+        let start = if periods <= last { ends[last - periods].clone() } else { spread_start.clone() };
         (vec![level], start)
     };
-    for k in 1..=MAX_ORDER {
+    for k in 1..=MAX_ORDER.min(last) {
         let d = shooting::distance(p, &ends[last], &ends[last - k]);
         if d < REPEAT {
             let tail = &signal[signal.len() - k * n * read.outputs..];
@@ -816,7 +879,7 @@ fn long_run(
             };
             let (levels, start) = kept(k, tail, true, d);
             let outcome = Outcome { gains: g, info, steps: total * n, signal: tail.to_vec(), levels, start };
-            return Ok((outcome, ends[last].clone()));
+            return (outcome, ends.swap_remove(last));
         }
     }
     let (mean, errors) = read.spread(&signal, n);
@@ -834,7 +897,7 @@ fn long_run(
         errors,
         within_tolerance: None,
     };
-    Ok((Outcome { gains: mean, info, steps: total * n, signal, levels, start }, ends[last].clone()))
+    (Outcome { gains: mean, info, steps: total * n, signal, levels, start }, ends.swap_remove(last))
 }
 
 /// The fitness of an evaluation's gains, `steady` its cases' entries when
@@ -1029,8 +1092,9 @@ mod tests {
             periods: 0,
             newton: 0,
             warm: (rest, 0),
+            checked: None,
         };
-        let Pending::Refining(r) = one_case(&p, n, &read, None, work, false).unwrap() else {
+        let Pending::Refining(r) = one_case(&p, n, &read, None, work, None, false).unwrap() else {
             panic!("the long run from rest settles on a stable orbit")
         };
         let o = r.finish();

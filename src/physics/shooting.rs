@@ -1583,6 +1583,62 @@ pub fn long_run(
     Ok((ends, kept))
 }
 
+/// A long run of a problem ([`long_runs_in_lanes`]).
+pub struct LongRun {
+    /// The states at the ends of its last periods, oldest first.
+    pub ends: Vec<Vec<f64>>,
+    /// The state at the start of its kept periods.
+    pub start: Vec<f64>,
+    /// Its outputs over them (interleaved as [`Orbit::output`]).
+    pub signal: Vec<f64>,
+}
+
+/// [`long_run`] of several problems (cases of one packing at the same
+/// steps per period) from their states, `periods` periods each, as lanes
+/// of the driven dynamics, four at a time (as [`periods_in_lanes`]: about
+/// the cost of one problem's run alone): the states at the ends of each
+/// one's last `ends` periods and its outputs over its last `keep` (at most
+/// `periods`, and `ends` at most `keep`).
+pub fn long_runs_in_lanes(
+    problems: &[&Problem<'_>],
+    states: &[&[f64]],
+    periods: usize,
+    keep: usize,
+    ends: usize,
+) -> Result<Vec<LongRun>, Error> {
+    let keep = keep.min(periods);
+    let ends = ends.min(keep);
+    let labels = vec!["long run"; problems.len()];
+    let mut now: Vec<Vec<f64>> = states.iter().map(|s| s.to_vec()).collect();
+    // `stretch` periods on from `now`: each one's outputs over them.
+    let run = |now: &mut Vec<Vec<f64>>, stretch: usize| -> Result<Vec<Vec<f64>>, Error> {
+        let from: Vec<&[f64]> = now.iter().map(|s| s.as_slice()).collect();
+        let done = from_states(problems, &from, &labels, stretch, None)?;
+        let (ends, outs) = done.into_iter().unzip();
+        *now = ends;
+        Ok(outs)
+    };
+    // The periods before those kept, the kept ones before the last
+    // `ends`, and those one at a time.
+    if periods > keep {
+        run(&mut now, periods - keep)?;
+    }
+    let mut runs: Vec<LongRun> =
+        now.iter().map(|s| LongRun { ends: Vec::with_capacity(ends), start: s.clone(), signal: Vec::new() }).collect();
+    if keep > ends {
+        for (r, out) in runs.iter_mut().zip(run(&mut now, keep - ends)?) {
+            r.signal = out;
+        }
+    }
+    for _ in 0..ends {
+        for ((r, out), end) in runs.iter_mut().zip(run(&mut now, 1)?).zip(&now) {
+            r.signal.extend(out);
+            r.ends.push(end.clone());
+        }
+    }
+    Ok(runs)
+}
+
 /// The scaled distance between two states of a problem.
 pub fn distance(p: &Problem<'_>, a: &[f64], b: &[f64]) -> f64 {
     let amp = p.amps.iter().cloned().fold(0.0, f64::max).max(f64::MIN_POSITIVE);
@@ -1823,6 +1879,37 @@ mod tests {
             let d = distance(p, w, by_map);
             assert!(d < 1e-9, "case {:?}: warm-up {d:e} from the period map's run", p.amps);
             assert!(distance(p, w, &rest_state(p)) > 1e-2, "case {:?} did not move", p.amps);
+        }
+    }
+
+    #[test]
+    fn long_runs_in_lanes_follow_the_period_map_and_keep_their_last_periods() {
+        let (sys, x, y, scene) = relaxed("and-mass-steady", "111111111101000100101111100100");
+        // Five cases (two runs of lanes, the second padded), from rest.
+        let cases = [[0.01, 0.0], [0.0, 0.01], [0.01, 0.01], [0.005, 0.01], [0.01, 0.002]];
+        let problems: Vec<Problem<'_>> = cases.iter().map(|&a| problem(&sys, &x, &y, &scene, a, 136)).collect();
+        let refs: Vec<&Problem<'_>> = problems.iter().collect();
+        let rests: Vec<Vec<f64>> = problems.iter().map(rest_state).collect();
+        let starts: Vec<&[f64]> = rests.iter().map(|s| s.as_slice()).collect();
+        let (periods, keep, last) = (12, 6, 3);
+        let runs = long_runs_in_lanes(&refs, &starts, periods, keep, last).unwrap();
+        assert_eq!(runs.len(), cases.len());
+        for ((p, rest), run) in problems.iter().zip(&rests).zip(&runs) {
+            let (ends, out) = long_run(p, rest, periods, keep).unwrap();
+            // The same scheme; only the rounding of fused multiply-adds
+            // differs (the response is of order 1 in these units).
+            let d = distance(p, &run.start, &ends[periods - keep - 1]);
+            assert!(d < 1e-9, "case {:?}: the kept periods' start {d:e} off", p.amps);
+            assert_eq!(run.ends.len(), last);
+            for (k, end) in run.ends.iter().enumerate() {
+                let d = distance(p, end, &ends[periods - last + k]);
+                assert!(d < 1e-9, "case {:?}: end {k} {d:e} off", p.amps);
+            }
+            assert!(distance(p, &run.ends[last - 1], &run.ends[last - 2]) > 1e-3, "case {:?} settled", p.amps);
+            assert_eq!(run.signal.len(), out.len());
+            let amp = p.amps.iter().cloned().fold(0.0, f64::max);
+            let worst = run.signal.iter().zip(&out).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(worst < 1e-9 * amp, "case {:?}: outputs {worst:e} off", p.amps);
         }
     }
 
