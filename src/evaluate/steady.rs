@@ -31,6 +31,9 @@ use std::collections::BTreeMap;
 /// tried after each) before a case that shooting did not settle is
 /// examined.
 pub const WARM_STAGES: [usize; 2] = [100, 200];
+/// The first warm-up stage looks at whether every case has settled from
+/// this period on, every so many periods ([`shooting::warm_up_settling`]).
+pub const SETTLE_CHECKS: (usize, usize) = (50, 10);
 /// Periods run from rest before a case that shooting did not settle at
 /// all is examined for a subharmonic or aperiodic response.
 pub const WARM_UP: usize = 300;
@@ -231,17 +234,18 @@ pub fn measure(
             break;
         }
         let some: Vec<Problem<'_>> = open.iter().map(|&c| problems[c].clone()).collect();
-        // The first stage from rest, a later one from where the last left off.
-        let states = if from_rest == 0 {
-            shooting::warm_up(&some, stage)?
+        // The first stage from rest (ended where every case has settled),
+        // a later one from where the last left off.
+        let (states, ran) = if from_rest == 0 {
+            shooting::warm_up_settling(&some, stage, SETTLE_CHECKS.0, SETTLE_CHECKS.1)?
         } else {
             let starts: Vec<&[f64]> = open.iter().map(|&c| work[c].warm.0.as_slice()).collect();
-            shooting::warm_up_from(&some, &starts, stage)?
+            (shooting::warm_up_from(&some, &starts, stage)?, stage)
         };
-        from_rest += stage;
+        from_rest += ran;
         for (&c, state) in open.iter().zip(states) {
             let w = &mut work[c];
-            w.periods += stage;
+            w.periods += ran;
             w.warm = (state.clone(), from_rest);
             if !w.solved.orbit.converged {
                 let o = shooting::solve_for_stability(&problems[c], state)?;

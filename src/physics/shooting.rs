@@ -1303,6 +1303,49 @@ pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>
     Ok(states)
 }
 
+/// [`warm_up`] for at most `periods` periods, ended early where every
+/// problem's run has settled: from period `first` on, every `every`
+/// periods, each run's change over its last period (the period map's
+/// scaled residual) is looked at, and the warm-up ends once all are below
+/// the residual's tolerance. A run that has settled stays on its orbit, so
+/// going on would only repeat it (the basin is the same); the design's
+/// slowest case decides. The states each reached, and the periods run.
+pub fn warm_up_settling(
+    problems: &[Problem<'_>],
+    periods: usize,
+    first: usize,
+    every: usize,
+) -> Result<(Vec<Vec<f64>>, usize), Error> {
+    let (first, every) = (first.max(1), every.max(1));
+    if first >= periods {
+        return Ok((warm_up(problems, periods)?, periods));
+    }
+    let mut states = warm_up(problems, first - 1)?;
+    let mut ran = first - 1;
+    let go_on = |states: &[Vec<f64>], n: usize| {
+        let from: Vec<&[f64]> = states.iter().map(|s| s.as_slice()).collect();
+        warm_up_from(problems, &from, n)
+    };
+    loop {
+        // The check's period.
+        let next = go_on(&states, 1)?;
+        ran += 1;
+        let settled = problems.iter().zip(&next).zip(&states).all(|((p, e), s)| p.residual(e, s).1 < p.tolerance());
+        states = next;
+        if settled || ran >= periods {
+            return Ok((states, ran));
+        }
+        let n = (every - 1).min(periods - ran);
+        if n > 0 {
+            states = go_on(&states, n)?;
+            ran += n;
+        }
+        if ran >= periods {
+            return Ok((states, ran));
+        }
+    }
+}
+
 /// [`warm_up`] continued: each problem's run from `states` (where an
 /// earlier warm-up left it, at the drive's phase 0) for `periods` more
 /// periods, as lanes; the state each reaches.
@@ -1880,6 +1923,41 @@ mod tests {
             assert!(d < 1e-9, "case {:?}: warm-up {d:e} from the period map's run", p.amps);
             assert!(distance(p, w, &rest_state(p)) > 1e-2, "case {:?} did not move", p.amps);
         }
+    }
+
+    #[test]
+    fn a_warm_up_ends_once_every_case_has_settled_and_not_before() {
+        let cases = [[0.01, 0.0], [0.0, 0.01], [0.01, 0.01]];
+        // A stiffness design whose three orbits attract fast (spectral
+        // radii 0.67 to 0.74): its runs settle within 100 periods.
+        let (sys, x, y, scene) = relaxed("and-stiffness-steady", "010001010111001110001000001001");
+        let problems: Vec<Problem<'_>> = cases.iter().map(|&a| problem(&sys, &x, &y, &scene, a, 330)).collect();
+        let (states, ran) = warm_up_settling(&problems, 100, 50, 10).unwrap();
+        assert!(ran < 100 && (ran - 50) % 10 == 0, "ran {ran} periods");
+        let full = warm_up(&problems, 100).unwrap();
+        for ((p, s), f) in problems.iter().zip(&states).zip(&full) {
+            // Settled: a period more moves it by less than the tolerance
+            // (the period map's rounding aside), and the full warm-up ends
+            // on the same orbit.
+            let (end, _, _) = Model::new(p).period(s, false).unwrap();
+            assert!(distance(p, &end, s) < 2.0 * p.tolerance(), "case {:?}", p.amps);
+            assert!(distance(p, f, s) < 1e-9, "case {:?}: {:e} from the full warm-up", p.amps, distance(p, f, s));
+        }
+        // Not before: at the check before, some case had not settled.
+        if ran > 50 {
+            let before = warm_up(&problems, ran - 11).unwrap();
+            let from: Vec<&[f64]> = before.iter().map(|s| s.as_slice()).collect();
+            let next = warm_up_from(&problems, &from, 1).unwrap();
+            let open = problems.iter().zip(&next).zip(&before).any(|((p, e), s)| distance(p, e, s) >= p.tolerance());
+            assert!(open, "every case had settled by period {}", ran - 10);
+        }
+        // A mass design's heavy disks ring for longer: its warm-up runs
+        // all 100 periods, the same bits as in one run.
+        let (sys, x, y, scene) = relaxed("and-mass-steady", "111111111101000100101111100100");
+        let problems: Vec<Problem<'_>> = cases.iter().map(|&a| problem(&sys, &x, &y, &scene, a, 136)).collect();
+        let (states, ran) = warm_up_settling(&problems, 100, 50, 10).unwrap();
+        assert_eq!(ran, 100);
+        assert_eq!(states, warm_up(&problems, 100).unwrap());
     }
 
     #[test]
