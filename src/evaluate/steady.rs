@@ -216,8 +216,7 @@ pub fn measure(
     // basin of the orbit a long run settles on; where it finds no orbit,
     // the run goes on and Newton tries again.
     let mut work = Vec::with_capacity(cases.len());
-    for p in &problems {
-        let solved = shooting::solve_near_linear(p)?;
+    for (p, solved) in problems.iter().zip(shooting::solve_near_linear_all(&problems)?) {
         let (periods, newton) = (solved.orbit.periods, solved.orbit.newton);
         work.push(Work { solved, periods, newton, warm: (shooting::rest_state(p), 0), checked: None });
     }

@@ -827,39 +827,48 @@ fn apply_terms(terms: &[Term], dq: &[f64], m: usize, out: &mut [f64]) {
 /// components, the sum of each one's response (a linear system's
 /// responses superpose).
 pub fn linear_response(p: &Problem<'_>) -> Result<Vec<f64>, Error> {
+    Ok(linear_responses(std::slice::from_ref(p))?.remove(0))
+}
+
+/// [`linear_response`] of several problems of one packing (the cases of a
+/// design: the same system, rest positions, inputs, direction and
+/// waveform, `problems[0]`'s, with their own amplitudes): the Hessian is
+/// assembled and each drive component's matrix factored once for all of
+/// them (each problem's solve is the same, bit for bit, as alone).
+pub fn linear_responses(problems: &[Problem<'_>]) -> Result<Vec<Vec<f64>>, Error> {
+    let Some(p) = problems.first() else { return Ok(Vec::new()) };
     let sys = p.sys;
     let k = sys.hessian(p.x0, p.y0, sys.dynamic_effects());
     let free = p.free();
     let nf = free.len();
     let d = 2 * nf;
-    let mut s = rest_state(p);
+    let mut states: Vec<Vec<f64>> = problems.iter().map(rest_state).collect();
     for &(w, weight) in p.waveform.components() {
-        let amps = p.amps.map(|a| a * weight);
-        let u = response_at(p, &k, &free, w, amps)?;
-        // x(0) = Re(u), v(0) = Re(i w u) = -w Im(u).
-        for fa in 0..nf {
-            s[2 * fa] += u[2 * fa];
-            s[2 * fa + 1] += u[2 * fa + 1];
-            s[d + 2 * fa] += -w * u[d + 2 * fa];
-            s[d + 2 * fa + 1] += -w * u[d + 2 * fa + 1];
+        let lu = response_matrix(p, &k, &free, w).lu();
+        for (q, s) in problems.iter().zip(states.iter_mut()) {
+            let amps = q.amps.map(|a| a * weight);
+            let u = lu.solve(&response_rhs(p, &k, &free, amps)).ok_or_else(|| Error::Numerical {
+                context: "steady state".into(),
+                message: "the linear response's matrix is singular (a free disk with no stiffness?)".into(),
+            })?;
+            // x(0) = Re(u), v(0) = Re(i w u) = -w Im(u).
+            for fa in 0..nf {
+                s[2 * fa] += u[2 * fa];
+                s[2 * fa + 1] += u[2 * fa + 1];
+                s[d + 2 * fa] += -w * u[d + 2 * fa];
+                s[d + 2 * fa + 1] += -w * u[d + 2 * fa + 1];
+            }
         }
     }
-    Ok(s)
+    Ok(states)
 }
 
-/// The complex amplitude `u` (as `[Re u; Im u]`) of the free disks'
-/// linear response to the inputs driven with `amps sin(w t)`.
-fn response_at(
-    p: &Problem<'_>,
-    k: &DMatrix<f64>,
-    free: &[usize],
-    w: f64,
-    amps: crate::physics::dynamics::Amplitudes,
-) -> Result<DVector<f64>, Error> {
+/// The real form of the free disks' linear response matrix at `w`,
+/// `K - w^2 M + i w B`, unknowns `[Re u; Im u]`.
+fn response_matrix(p: &Problem<'_>, k: &DMatrix<f64>, free: &[usize], w: f64) -> DMatrix<f64> {
     let sys = p.sys;
     let d = 2 * free.len();
     let b = sys.damping().unwrap_or(0.0);
-    // Real form of the complex system, unknowns [Re u; Im u].
     let mut a = DMatrix::<f64>::zeros(2 * d, 2 * d);
     for (fa, &i) in free.iter().enumerate() {
         for c in 0..2 {
@@ -878,6 +887,18 @@ fn response_at(
             a[(d + r, r)] = w * b;
         }
     }
+    a
+}
+
+/// The right-hand side of the linear response to the inputs driven with
+/// `amps sin(w t)` ([`response_matrix`]).
+fn response_rhs(
+    p: &Problem<'_>,
+    k: &DMatrix<f64>,
+    free: &[usize],
+    amps: crate::physics::dynamics::Amplitudes,
+) -> DVector<f64> {
+    let d = 2 * free.len();
     // The drive `amps sin(w t) = Im(amps e^{iwt})`: the force on the free
     // dofs is `-K_fi amps`, in the imaginary part of the complex
     // amplitude's convention `x = Re(u e^{iwt})` with `u = -i amps`.
@@ -896,10 +917,7 @@ fn response_at(
             rhs[d + 2 * fa + c] = -f;
         }
     }
-    a.lu().solve(&rhs).ok_or_else(|| Error::Numerical {
-        context: "steady state".into(),
-        message: "the linear response's matrix is singular (a free disk with no stiffness?)".into(),
-    })
+    rhs
 }
 
 /// An approximate inverse of the shooting Jacobian `M - I`, from a
@@ -1139,6 +1157,32 @@ pub const NEAR_LINEAR: f64 = 1e-2;
 /// those are not the one a run from rest settles on.
 pub fn solve_near_linear(p: &Problem<'_>) -> Result<Solved, Error> {
     solve_within(p, linear_response(p)?, None, NEAR_LINEAR, true)
+}
+
+/// [`solve_near_linear`] for the cases of a design ([`linear_responses`]):
+/// their linear responses' periods run together as lanes first, and only a
+/// weakly nonlinear case is solved (as alone, from its first period
+/// again, which is counted twice); each other case's outcome is its linear response, not
+/// converged, after that one period.
+pub fn solve_near_linear_all(problems: &[Problem<'_>]) -> Result<Vec<Solved>, Error> {
+    let starts = linear_responses(problems)?;
+    let refs: Vec<&Problem<'_>> = problems.iter().collect();
+    let from: Vec<&[f64]> = starts.iter().map(|s| s.as_slice()).collect();
+    let probes = periods_in_lanes(&refs, &from)?;
+    let mut out = Vec::with_capacity(problems.len());
+    for ((p, start), (end, output)) in problems.iter().zip(starts).zip(probes) {
+        let (_, residual) = p.residual(&end, &start);
+        out.push(if residual < NEAR_LINEAR {
+            let mut solved = solve_within(p, start, None, NEAR_LINEAR, true)?;
+            // The probe's period is counted too.
+            solved.orbit.periods += 1;
+            solved
+        } else {
+            let orbit = Orbit { state: start, output, residual, newton: 0, periods: 1, converged: false };
+            Solved { orbit, monodromy: None, chord: None }
+        });
+    }
+    Ok(out)
 }
 
 /// [`solve`], unless the start's residual is `limit` or more; with
@@ -1923,6 +1967,25 @@ mod tests {
             assert!(d < 1e-9, "case {:?}: warm-up {d:e} from the period map's run", p.amps);
             assert!(distance(p, w, &rest_state(p)) > 1e-2, "case {:?} did not move", p.amps);
         }
+    }
+
+    #[test]
+    fn a_designs_linear_responses_are_each_cases_own_and_superpose() {
+        let (sys, x, y, scene) = relaxed("and-mass-steady", "111111111101000100101111100100");
+        let cases = [[0.01, 0.0], [0.0, 0.01], [0.01, 0.01]];
+        let problems: Vec<Problem<'_>> = cases.iter().map(|&a| problem(&sys, &x, &y, &scene, a, 136)).collect();
+        let shared = linear_responses(&problems).unwrap();
+        for (p, s) in problems.iter().zip(&shared) {
+            assert_eq!(s, &linear_response(p).unwrap(), "case {:?}", p.amps);
+        }
+        // Both inputs driven: the sum of each alone (about the rest).
+        let rest = rest_state(&problems[0]);
+        for k in 0..rest.len() {
+            let sum = (shared[0][k] - rest[k]) + (shared[1][k] - rest[k]);
+            let both = shared[2][k] - rest[k];
+            assert!((both - sum).abs() < 1e-15, "entry {k}: {both:e} against {sum:e}");
+        }
+        assert!(shared[2].iter().zip(&rest).any(|(s, r)| (s - r).abs() > 1e-4), "no response");
     }
 
     #[test]
