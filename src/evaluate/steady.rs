@@ -450,12 +450,18 @@ impl Work {
     }
 }
 
+/// The periods of a long run from where a run from rest has got to after
+/// `from` periods: on to [`WARM_UP`], and [`SPREAD_PERIODS`] more.
+fn long_run_periods(from: usize) -> usize {
+    WARM_UP.saturating_sub(from) + SPREAD_PERIODS
+}
+
 /// The long runs of the cases without a stable orbit ([`Work::stable`]):
 /// each on from where its run from rest has got to, to [`WARM_UP`]
 /// periods and [`SPREAD_PERIODS`] more, the cases of equal length together
 /// as lanes; none for the others.
 fn long_runs(problems: &[Problem<'_>], work: &[Work]) -> Result<Vec<Option<shooting::LongRun>>, Error> {
-    let total = |w: &Work| WARM_UP.saturating_sub(w.warm.1) + SPREAD_PERIODS;
+    let total = |w: &Work| long_run_periods(w.warm.1);
     let mut runs: Vec<Option<shooting::LongRun>> = work.iter().map(|_| None).collect();
     let mut lengths: Vec<usize> = work.iter().filter(|w| !w.stable()).map(total).collect();
     lengths.sort_unstable();
@@ -572,15 +578,13 @@ fn one_case(
         // An unstable orbit is not the response: the run from rest goes on.
         unstable = Some(*rho);
     }
-    let Work { periods, newton, warm, .. } = work;
+    // The long run [`measure`] ran with the design's other cases, or
+    // else this case's alone.
     let run = match run {
         Some(r) => r,
-        None => {
-            let total = WARM_UP.saturating_sub(warm.1) + SPREAD_PERIODS;
-            let mut one = shooting::long_runs_in_lanes(&[p], &[&warm.0], total, SPREAD_PERIODS, MAX_ORDER + 1)?;
-            one.pop().expect("one run")
-        }
+        None => long_runs(std::slice::from_ref(p), std::slice::from_ref(&work))?.pop().flatten().expect("not stable"),
     };
+    let Work { periods, newton, warm, .. } = work;
     let (Outcome { gains: g, mut info, steps, signal, levels, start }, last) = examine(read, p, n, warm.1, run, keep);
     info.periods += periods;
     info.newton = newton;
@@ -850,7 +854,7 @@ fn examine(
     run: shooting::LongRun,
     keep: bool,
 ) -> (Outcome, Vec<f64>) {
-    let total = WARM_UP.saturating_sub(from) + SPREAD_PERIODS;
+    let total = long_run_periods(from);
     let shooting::LongRun { mut ends, start: spread_start, signal } = run;
     let last = ends.len() - 1;
     // What a recording keeps: the signal read, and the state it starts at

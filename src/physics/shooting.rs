@@ -1147,23 +1147,18 @@ fn reaches(norm: f64, contraction: Option<f64>, tol: f64) -> bool {
 /// about 1e-3 at the presets' steps; the presets' drive leaves 0.07 to 1.)
 pub const NEAR_LINEAR: f64 = 1e-2;
 
-/// Newton from the linear response where the case is weakly nonlinear
-/// (the linear response's residual below [`NEAR_LINEAR`]), as at a small
-/// drive: there it reaches the orbit in a step or two, and to the
-/// rounding of the linear solution. Otherwise nothing is solved (the
-/// returned orbit is the linear response, not converged, after its one
-/// period): a strong drive opens and closes contacts, Newton from there
-/// finds an orbit for only about a third of the presets' cases, and some of
-/// those are not the one a run from rest settles on.
-pub fn solve_near_linear(p: &Problem<'_>) -> Result<Solved, Error> {
-    solve_within(p, linear_response(p)?, None, NEAR_LINEAR, true)
-}
-
-/// [`solve_near_linear`] for the cases of a design ([`linear_responses`]):
-/// their linear responses' periods run together as lanes first, and only a
-/// weakly nonlinear case is solved (as alone, from its first period
-/// again, which is counted twice); each other case's outcome is its linear response, not
-/// converged, after that one period.
+/// Newton from the linear response for each case of a design that is
+/// weakly nonlinear (the linear response's residual below
+/// [`NEAR_LINEAR`]), as at a small drive: there it reaches the orbit in a
+/// step or two, and to the rounding of the linear solution. Otherwise
+/// nothing is solved (the case's outcome is its linear response, not
+/// converged, after its one period): a strong drive opens and closes
+/// contacts, Newton from there finds an orbit for only about a third of
+/// the presets' cases, and some of those are not the one a run from rest
+/// settles on. The linear responses share their factors
+/// ([`linear_responses`]) and their periods run together as lanes; a
+/// weakly nonlinear case is then solved as alone, from its first period
+/// again (counted twice, as it is run twice).
 pub fn solve_near_linear_all(problems: &[Problem<'_>]) -> Result<Vec<Solved>, Error> {
     let starts = linear_responses(problems)?;
     let refs: Vec<&Problem<'_>> = problems.iter().collect();
@@ -1996,7 +1991,8 @@ mod tests {
         let (sys, x, y, scene) = relaxed("and-stiffness-steady", "010001010111001110001000001001");
         let problems: Vec<Problem<'_>> = cases.iter().map(|&a| problem(&sys, &x, &y, &scene, a, 330)).collect();
         let (states, ran) = warm_up_settling(&problems, 100, 50, 10).unwrap();
-        assert!(ran < 100 && (ran - 50) % 10 == 0, "ran {ran} periods");
+        // (It settles at 80: the check at 70 is looked at below.)
+        assert!(ran > 50 && ran < 100 && (ran - 50) % 10 == 0, "ran {ran} periods");
         let full = warm_up(&problems, 100).unwrap();
         for ((p, s), f) in problems.iter().zip(&states).zip(&full) {
             // Settled: a period more moves it by less than the tolerance
@@ -2007,13 +2003,11 @@ mod tests {
             assert!(distance(p, f, s) < 1e-9, "case {:?}: {:e} from the full warm-up", p.amps, distance(p, f, s));
         }
         // Not before: at the check before, some case had not settled.
-        if ran > 50 {
-            let before = warm_up(&problems, ran - 11).unwrap();
-            let from: Vec<&[f64]> = before.iter().map(|s| s.as_slice()).collect();
-            let next = warm_up_from(&problems, &from, 1).unwrap();
-            let open = problems.iter().zip(&next).zip(&before).any(|((p, e), s)| distance(p, e, s) >= p.tolerance());
-            assert!(open, "every case had settled by period {}", ran - 10);
-        }
+        let before = warm_up(&problems, ran - 11).unwrap();
+        let from: Vec<&[f64]> = before.iter().map(|s| s.as_slice()).collect();
+        let next = warm_up_from(&problems, &from, 1).unwrap();
+        let open = problems.iter().zip(&next).zip(&before).any(|((p, e), s)| distance(p, e, s) >= p.tolerance());
+        assert!(open, "every case had settled by period {}", ran - 10);
         // A mass design's heavy disks ring for longer: its warm-up runs
         // all 100 periods, the same bits as in one run.
         let (sys, x, y, scene) = relaxed("and-mass-steady", "111111111101000100101111100100");
