@@ -152,10 +152,20 @@ pub struct CaseOrbit {
 /// Drive periods of a periodic response kept as its trace.
 pub const TRACE_PERIODS: usize = 8;
 
-/// Steps per period for a time step of at most `dt`.
+/// Steps per period for a time step of at most `dt`: the fewest, rounded
+/// up to a step of a ladder of 16 a doubling (a multiple of 8 from 128 to
+/// 255, of 16 from 256 to 511, ...; every count below 16), at most 1/16
+/// more steps. A scene's designs differ in their automatic step (in the
+/// presets 133 to 136 steps a period for the mass-contrast designs, 307 to
+/// 334 for the stiffness ones), and the lanes of a run share one step: on
+/// the ladder most of a scene's designs take the same steps, so that the
+/// evaluations of a search can share their runs
+/// ([`crate::physics::share`]).
 pub fn steps_per_period(omega: f64, dt: f64) -> usize {
     let t = 2.0 * std::f64::consts::PI / omega;
-    ((t / dt).ceil() as usize).max(8)
+    let n = ((t / dt).ceil() as usize).max(8);
+    let rung = (1usize << (n.ilog2().saturating_sub(4))).max(1);
+    n.div_ceil(rung) * rung
 }
 
 /// The steady state of every case. With a drive of several components
@@ -1050,6 +1060,32 @@ mod tests {
     use crate::evaluate::gains::Gains;
     use crate::scene::objective::Objective;
     use crate::scene::CaseSet;
+
+    /// The step never exceeds the one asked for, costs at most a sixteenth
+    /// more steps than the fewest, and the step counts the presets' designs
+    /// ask for fall on the same few rungs.
+    #[test]
+    fn steps_per_period_are_the_fewest_for_the_step_rounded_up_onto_the_ladder() {
+        let omega = 7.0;
+        let t = 2.0 * std::f64::consts::PI / omega;
+        // A step for which `fewest` steps a period are just enough.
+        let step = |fewest: usize| t / (fewest as f64 - 0.5);
+        for fewest in 8..5000 {
+            let n = steps_per_period(omega, step(fewest));
+            assert!(n >= fewest && t / n as f64 <= step(fewest), "{fewest}: {n}");
+            assert!(16 * n <= 17 * fewest, "{fewest}: {n}, more than a sixteenth over");
+            // Counts below 16 as they are; above, 16 rungs a doubling.
+            let power = 1 << fewest.ilog2();
+            let rung = if fewest < 16 { 1 } else { power / 16 };
+            assert_eq!(n % rung, 0, "{fewest}: {n} is not a multiple of {rung}");
+            assert!(n - fewest < rung, "{fewest}: {n} skips a rung");
+        }
+        for (fewest, rung) in [(133..=136, 136), (307..=320, 320), (321..=334, 336)] {
+            for f in fewest {
+                assert_eq!(steps_per_period(omega, step(f)), rung, "{f}");
+            }
+        }
+    }
 
     /// A case that shooting has not settled goes to the long run from rest;
     /// where that settles after one period, Newton from the run's end
