@@ -289,8 +289,13 @@ fn evaluating_genomes_together_gives_each_one_its_own_result_bit_for_bit() {
     // the G11 variant simulates one case, so four genomes fill one run.
     let mut g11 = Scene::load("and-stiffness").unwrap();
     g11.scene.fitness.kind = grainlogic::scene::FitnessKind::G11;
+    // The steady presets' evaluations go on side by side and share their
+    // runs of lanes.
     let mut scenes: Vec<_> =
-        ["and-mass", "and-stiffness", "xor-mass", "xor-stiffness"].iter().map(|n| Scene::load(n).unwrap()).collect();
+        ["and-mass", "and-stiffness", "xor-mass", "xor-stiffness", "and-mass-steady", "and-stiffness-steady"]
+            .iter()
+            .map(|n| Scene::load(n).unwrap())
+            .collect();
     scenes.push(g11);
     for loaded in scenes {
         let name = loaded.scene.name.clone();

@@ -1,9 +1,11 @@
 //! Evaluations of several genomes of one scene together: their cases share
-//! four-lane runs and, where the genome moves the equilibrium, their
-//! relaxations share four-lane force loops; each result is the one a lone
-//! evaluation gives, bit for bit.
+//! four-lane runs (the steady estimator's evaluations go on side by side
+//! and share theirs, [`crate::physics::share`]) and, where the genome moves
+//! the equilibrium, their relaxations share four-lane force loops; each
+//! result is the one a lone evaluation gives, bit for bit.
 
 use super::*;
+use crate::physics::share::{self, Share};
 
 impl Evaluator {
     /// [`Evaluator::relaxed`] for each of `systems`, with the work each
@@ -38,7 +40,10 @@ impl Evaluator {
     /// Evaluate genomes of this scene together, in their order, each with
     /// default [`Options`]: the input cases of all of them are integrated as
     /// the lanes of as few runs as possible (four lanes each, where one
-    /// evaluation of three cases leaves a lane idle), and where the genome
+    /// evaluation of three cases leaves a lane idle; the steady estimator's
+    /// evaluations go on side by side, each on a thread of its own and one
+    /// computing at a time, and share the runs they ask for, as
+    /// [`crate::physics::share`] says), and where the genome
     /// moves the equilibrium they relax four at a time in the same way
     /// ([`relax::relax_together`]). Every result is the
     /// one [`Evaluator::evaluate`] gives, bit for bit, except `seconds`,
@@ -49,6 +54,7 @@ impl Evaluator {
         // The evaluations that can share runs: cases to simulate, the
         // scene's fixed-length run, the same time step.
         let mut batch: Vec<(usize, Setup)> = Vec::new();
+        let mut steady: Vec<(usize, Setup)> = Vec::new();
         let mut systems = Vec::new();
         for (k, g) in genomes.iter().enumerate() {
             // A genome that places its own ports is evaluated in its own
@@ -75,10 +81,32 @@ impl Evaluator {
                         && batch.first().is_none_or(|(_, f)| joins(f));
                     if fits {
                         batch.push((k, s));
+                    } else if s.est.estimator == crate::scene::Estimator::Steady && !s.cases.is_empty() {
+                        steady.push((k, s));
                     } else {
                         out[k] = Some(self.complete(g, s, Options::default()));
                     }
                 }
+            }
+        }
+        // The steady evaluations go on side by side, sharing their runs
+        // of lanes.
+        if steady.len() > 1 {
+            let tasks: Vec<share::Task<'_, _>> = steady
+                .into_iter()
+                .map(|(k, s)| -> share::Task<'_, _> {
+                    let g = &genomes[k];
+                    Box::new(move |share: Share<'_>| {
+                        (k, self.complete(g, s, Options { share: Some(share), ..Options::default() }))
+                    })
+                })
+                .collect();
+            for (k, r) in share::side_by_side(tasks).0 {
+                out[k] = Some(r);
+            }
+        } else {
+            for (k, s) in steady {
+                out[k] = Some(self.complete(&genomes[k], s, Options::default()));
             }
         }
         let jobs: Vec<(usize, usize)> =

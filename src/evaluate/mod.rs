@@ -46,6 +46,9 @@ pub struct Options<'a> {
     pub keep_traces: bool,
     /// Receives every frame of every case.
     pub observer: Option<&'a mut dyn Observer>,
+    /// Share the steady estimator's runs of lanes with the evaluations
+    /// beside this one ([`crate::physics::share`]; the same result).
+    pub share: Option<crate::physics::share::Share<'a>>,
 }
 
 /// An evaluation up to its runs (see `Evaluator::setup`).
@@ -316,7 +319,7 @@ impl Evaluator {
                 ));
             }
             let observer = opts.observer.take();
-            let st = steady::measure(scene, sys, &relaxed.x, &relaxed.y, dt, cases, observer)?;
+            let st = steady::measure(scene, sys, &relaxed.x, &relaxed.y, dt, cases, observer, opts.share)?;
             work.cases += cases.len();
             work.steps += st.steps;
             cfg.dt = st.dt;

@@ -21,6 +21,7 @@ use crate::evaluate::gains::AtFrequency;
 use crate::evaluate::{fitness, gains};
 use crate::physics::dynamics::Observer;
 use crate::physics::modes::BandGap;
+use crate::physics::share::Share;
 use crate::physics::shooting::{self, Problem};
 use crate::physics::system::System;
 use crate::scene::{Case, FitnessKind, Scene};
@@ -177,6 +178,10 @@ pub fn steps_per_period(omega: f64, dt: f64) -> usize {
 /// once more for the observer to see (a period of a periodic orbit, the
 /// periods of a subharmonic one, an aperiodic case's last
 /// [`SPREAD_PERIODS`]), as lanes of the driven dynamics.
+///
+/// With a `share`, the runs of lanes are made with those of the
+/// evaluations beside this one ([`crate::physics::share`]): the same
+/// result, bit for bit.
 #[allow(clippy::too_many_arguments)]
 pub fn measure(
     scene: &Scene,
@@ -186,6 +191,7 @@ pub fn measure(
     dt: f64,
     cases: &[Case],
     observer: Option<&mut dyn Observer>,
+    share: Option<Share<'_>>,
 ) -> Result<Steady, Error> {
     let keep = observer.is_some();
     let (base, harmonics) = scene.drive.common_period().ok_or_else(|| {
@@ -218,6 +224,7 @@ pub fn measure(
         waveform: waveform.clone(),
         amps,
         steps,
+        share,
     };
     let problems: Vec<Problem<'_>> = amps.iter().map(|&a| problem(a, n)).collect();
     // A weakly nonlinear case (a small drive) from the linear response;
@@ -1119,6 +1126,7 @@ mod tests {
             waveform: scene.drive.waveform(),
             amps: scene.ports.amplitudes(Case::C01, scene.drive.amplitude),
             steps: n,
+            share: None,
         };
         let read = Reading::new(&scene, &harmonics, &p.amps);
         let rest = shooting::rest_state(&p);

@@ -28,7 +28,7 @@ pub fn padded(a: &[f64]) -> Amplitudes {
 }
 
 /// What a run integrates.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RunConfig {
     /// Time step.
     pub dt: f64,

@@ -12,7 +12,8 @@
 //! Hessian's eigenproblem, by the band solver of [`band`] for its
 //! frequencies; [`shooting`] finds the driven packing's periodic orbits,
 //! and [`eigenvalues`] the spectral radius that says whether one is
-//! stable.
+//! stable; [`share`] lets evaluations that go on side by side share their
+//! runs of lanes.
 
 pub mod band;
 pub(crate) mod cells;
@@ -22,6 +23,7 @@ pub mod eigenvalues;
 pub(crate) mod kernel;
 pub mod modes;
 pub mod relax;
+pub mod share;
 pub mod shooting;
 pub(crate) mod simd;
 pub mod system;

@@ -23,6 +23,7 @@
 use crate::error::Error;
 use crate::physics::dynamics::{run_lanes, LaneSpec, Observer, RunConfig, RunInfo};
 use crate::physics::effects;
+use crate::physics::share::{self, Lane, LaneEnd, Share};
 use crate::physics::system::System;
 use crate::scene::{Direction, Effect};
 use nalgebra::{DMatrix, DVector};
@@ -52,6 +53,10 @@ pub struct Problem<'a> {
     pub amps: crate::physics::dynamics::Amplitudes,
     /// Steps per drive period.
     pub steps: usize,
+    /// Where the problem's evaluation shares its runs of lanes with others
+    /// that go on beside it ([`share`](crate::physics::share)); `None`
+    /// runs them here.
+    pub share: Option<Share<'a>>,
 }
 
 impl Problem<'_> {
@@ -1326,20 +1331,24 @@ pub fn warm_up(problems: &[Problem<'_>], periods: usize) -> Result<Vec<Vec<f64>>
     let Some(p) = problems.first() else { return Ok(Vec::new()) };
     let cfg = lane_config(p, periods, false);
     let free = p.free();
-    let mut states = Vec::with_capacity(problems.len());
-    for group in problems.chunks(4) {
-        let labels: Vec<String> =
-            group.iter().map(|q| format!("warm-up of the case {:?}", &q.amps[..q.driven.len()])).collect();
-        let specs: [LaneSpec<'_>; 4] = std::array::from_fn(|l| match group.get(l) {
-            Some(q) => LaneSpec { sys: q.sys, x0: q.x0, y0: q.y0, amps: q.amps, label: &labels[l], v0: None },
-            None => at_rest(p),
-        });
-        let run = run_lanes(specs, &cfg, None)?;
-        for [x, y, vx, vy] in run.final_states.iter().take(group.len()) {
-            states.push(pack_free(&free, x, y, vx, vy));
-        }
+    let labels: Vec<String> =
+        problems.iter().map(|q| format!("warm-up of the case {:?}", &q.amps[..q.driven.len()])).collect();
+    let specs: Vec<LaneSpec<'_>> = problems
+        .iter()
+        .zip(&labels)
+        .map(|(q, label)| LaneSpec { sys: q.sys, x0: q.x0, y0: q.y0, amps: q.amps, label, v0: None })
+        .collect();
+    let ends = run_all(p, cfg, &specs)?;
+    Ok(ends.iter().map(|e| pack_free(&free, &e.state[0], &e.state[1], &e.state[2], &e.state[3])).collect())
+}
+
+/// `lanes` run under `cfg`, four at a time, a short run filled with `p`'s
+/// packing at rest: through `p`'s share where it has one, else here.
+fn run_all(p: &Problem<'_>, cfg: RunConfig, lanes: &[LaneSpec<'_>]) -> Result<Vec<LaneEnd>, Error> {
+    match p.share {
+        Some(s) => s.pool.run(s.me, cfg, lanes.iter().map(Lane::of).collect(), Lane::of(&at_rest(p))),
+        None => share::run_in_fours(&cfg, lanes, at_rest(p)),
     }
-    Ok(states)
 }
 
 /// [`warm_up`] for at most `periods` periods, ended early where every
@@ -1487,47 +1496,59 @@ fn from_states(
     states: &[&[f64]],
     labels: &[&str],
     periods: usize,
-    mut observer: Option<&mut dyn Observer>,
+    observer: Option<&mut dyn Observer>,
 ) -> Result<Vec<PeriodRun>, Error> {
     let Some(p) = problems.first() else { return Ok(Vec::new()) };
     let cfg = lane_config(p, periods, true);
     let free = p.free();
-    let mut ends = Vec::with_capacity(problems.len());
-    for ((group, starts), names) in problems.chunks(4).zip(states.chunks(4)).zip(labels.chunks(4)) {
-        // Each lane's starting positions and velocities: the relaxed
-        // packing with the free disks where its state has them (the
-        // driven disks at their drive's phase 0, their rest).
-        let full: Vec<[Vec<f64>; 4]> =
-            group.iter().zip(starts).map(|(q, s)| unpack_free(&free, s, q.x0, q.y0)).collect();
-        let specs: [LaneSpec<'_>; 4] = std::array::from_fn(|l| match (group.get(l), full.get(l)) {
-            (Some(q), Some([x, y, vx, vy])) => {
-                let v0 = Some((vx.as_slice(), vy.as_slice()));
-                LaneSpec { sys: q.sys, x0: x, y0: y, amps: q.amps, label: names[l], v0 }
+    // Each lane's starting positions and velocities: the relaxed packing
+    // with the free disks where its state has them (the driven disks at
+    // their drive's phase 0, their rest).
+    let full: Vec<[Vec<f64>; 4]> =
+        problems.iter().zip(states).map(|(q, s)| unpack_free(&free, s, q.x0, q.y0)).collect();
+    let specs: Vec<LaneSpec<'_>> = problems
+        .iter()
+        .zip(&full)
+        .zip(labels)
+        .map(|((q, [x, y, vx, vy]), label)| {
+            let v0 = Some((vx.as_slice(), vy.as_slice()));
+            LaneSpec { sys: q.sys, x0: x, y0: y, amps: q.amps, label, v0 }
+        })
+        .collect();
+    let ends = match observer {
+        Some(inner) => {
+            let mut ends = Vec::with_capacity(specs.len());
+            for group in specs.chunks(4) {
+                let lanes: [LaneSpec<'_>; 4] = std::array::from_fn(|l| group.get(l).copied().unwrap_or(at_rest(p)));
+                let mut first = FirstLanes { inner: &mut *inner, lanes: group.len(), rest: (p.x0, p.y0) };
+                let mut run = run_lanes(lanes, &cfg, Some(&mut first))?;
+                for (lane, state) in run.lanes.iter_mut().zip(run.final_states.iter_mut()).take(group.len()) {
+                    let (output, more_outputs) =
+                        (std::mem::take(&mut lane.output), std::mem::take(&mut lane.more_outputs));
+                    ends.push(LaneEnd { state: std::mem::take(state), output, more_outputs });
+                }
             }
-            _ => at_rest(p),
-        });
-        let run = match observer.as_deref_mut() {
-            Some(inner) => {
-                let mut first = FirstLanes { inner, lanes: group.len(), rest: (p.x0, p.y0) };
-                run_lanes(specs, &cfg, Some(&mut first))?
-            }
-            None => run_lanes(specs, &cfg, None)?,
-        };
-        for (lane, [x, y, vx, vy]) in run.lanes.iter().zip(&run.final_states).take(group.len()) {
-            let k = p.outputs.len();
-            let mut out = vec![0.0; lane.output.len() * k];
-            for (n, v) in lane.output.iter().enumerate() {
+            ends
+        }
+        None => run_all(p, cfg, &specs)?,
+    };
+    let k = p.outputs.len();
+    Ok(ends
+        .into_iter()
+        .map(|e| {
+            let mut out = vec![0.0; e.output.len() * k];
+            for (n, v) in e.output.iter().enumerate() {
                 out[n * k] = *v;
             }
-            for (j, more) in lane.more_outputs.iter().enumerate() {
+            for (j, more) in e.more_outputs.iter().enumerate() {
                 for (n, v) in more.iter().enumerate() {
                     out[n * k + j + 1] = *v;
                 }
             }
-            ends.push((pack_free(&free, x, y, vx, vy), out));
-        }
-    }
-    Ok(ends)
+            let [x, y, vx, vy] = &e.state;
+            (pack_free(&free, x, y, vx, vy), out)
+        })
+        .collect())
 }
 
 /// The orbits of several problems (cases of one packing at one level of
@@ -1782,6 +1803,7 @@ mod tests {
             waveform: crate::physics::dynamics::Waveform::single(scene.drive.omega),
             amps: crate::physics::dynamics::padded(&amps),
             steps,
+            share: None,
         }
     }
 
@@ -1981,6 +2003,40 @@ mod tests {
             assert!((both - sum).abs() < 1e-15, "entry {k}: {both:e} against {sum:e}");
         }
         assert!(shared[2].iter().zip(&rest).any(|(s, r)| (s - r).abs() > 1e-4), "no response");
+    }
+
+    #[test]
+    fn designs_side_by_side_share_their_runs_and_each_keeps_its_bits() {
+        // Four designs of one scene (the same packing, their masses
+        // differ), three cases each: a warm-up and a period from its end,
+        // each design alone, then the four side by side.
+        let genomes = [
+            "111111111101000100101111100100",
+            "001011011101000001111101101001",
+            "010011001101011111111001011001",
+            "101101110001100010011110001100",
+        ];
+        let designs: Vec<_> = genomes.iter().map(|g| relaxed("and-mass-steady", g)).collect();
+        let cases = [[0.01, 0.0], [0.0, 0.01], [0.01, 0.01]];
+        let work = |(sys, x, y, scene): &(System, Vec<f64>, Vec<f64>, Scene), share: Option<Share<'_>>| {
+            let problems: Vec<Problem<'_>> =
+                cases.iter().map(|&a| Problem { share, ..problem(sys, x, y, scene, a, 136) }).collect();
+            let warm = warm_up(&problems, 3).unwrap();
+            let refs: Vec<&Problem<'_>> = problems.iter().collect();
+            let next = periods_in_lanes(&refs, &warm.iter().map(|s| s.as_slice()).collect::<Vec<_>>()).unwrap();
+            (warm, next)
+        };
+        let alone: Vec<_> = designs.iter().map(|d| work(d, None)).collect();
+        let tasks: Vec<share::Task<'_, _>> =
+            designs.iter().map(|d| -> share::Task<'_, _> { Box::new(move |s| work(d, Some(s))) }).collect();
+        let (together, runs) = share::side_by_side(tasks);
+        for ((a, t), g) in alone.iter().zip(&together).zip(genomes) {
+            assert!(a == t, "{g}: another result side by side");
+        }
+        // Twelve lanes a round in three runs, where alone each design
+        // takes one (its fourth lane idle): two rounds.
+        assert_eq!(runs, 6);
+        assert!(alone[0].0 != alone[1].0, "the designs differ");
     }
 
     #[test]
