@@ -91,23 +91,17 @@ impl Evaluator {
         }
         // The steady evaluations go on side by side, sharing their runs
         // of lanes.
-        if steady.len() > 1 {
-            let tasks: Vec<share::Task<'_, _>> = steady
-                .into_iter()
-                .map(|(k, s)| -> share::Task<'_, _> {
-                    let g = &genomes[k];
-                    Box::new(move |share: Share<'_>| {
-                        (k, self.complete(g, s, Options { share: Some(share), ..Options::default() }))
-                    })
+        let tasks: Vec<share::Task<'_, _>> = steady
+            .into_iter()
+            .map(|(k, s)| -> share::Task<'_, _> {
+                let g = &genomes[k];
+                Box::new(move |share: Share<'_>| {
+                    (k, self.complete(g, s, Options { share: Some(share), ..Options::default() }))
                 })
-                .collect();
-            for (k, r) in share::side_by_side(tasks).0 {
-                out[k] = Some(r);
-            }
-        } else {
-            for (k, s) in steady {
-                out[k] = Some(self.complete(&genomes[k], s, Options::default()));
-            }
+            })
+            .collect();
+        for (k, r) in share::side_by_side(tasks).0 {
+            out[k] = Some(r);
         }
         let jobs: Vec<(usize, usize)> =
             batch.iter().enumerate().flat_map(|(b, (_, s))| (0..s.cases.len()).map(move |c| (b, c))).collect();

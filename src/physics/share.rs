@@ -17,13 +17,13 @@
 //! computes at a time, so they take one core between them.
 
 use crate::error::Error;
-use crate::physics::dynamics::{run_lanes, Amplitudes, LaneSpec, RunConfig};
+use crate::physics::dynamics::{run_lanes, Amplitudes, LaneSpec, RunConfig, RunResult};
 use crate::physics::kernel::same_particles;
 use crate::physics::system::System;
 use std::sync::{Condvar, Mutex, MutexGuard};
 
 /// Lanes of a run.
-const LANES: usize = 4;
+pub const LANES: usize = 4;
 
 /// One lane of a run asked for, owned (the run is made on another
 /// evaluation's turn).
@@ -84,11 +84,22 @@ pub struct LaneEnd {
 /// run's idle lanes filled with `filler` (a relaxed packing at rest, which
 /// never moves): the end of each lane. The first failing run's error.
 pub fn run_in_fours(cfg: &RunConfig, lanes: &[LaneSpec<'_>], filler: LaneSpec<'_>) -> Result<Vec<LaneEnd>, Error> {
+    run_in_fours_by(lanes, filler, |specs, _| run_lanes(specs, cfg, None))
+}
+
+/// [`run_in_fours`] with each four-lane run made by `run`, which is told
+/// how many of its lanes are `lanes`' (the rest fill it): for a run shown
+/// to an observer.
+pub fn run_in_fours_by(
+    lanes: &[LaneSpec<'_>],
+    filler: LaneSpec<'_>,
+    mut run: impl FnMut([LaneSpec<'_>; LANES], usize) -> Result<RunResult, Error>,
+) -> Result<Vec<LaneEnd>, Error> {
     let mut ends = Vec::with_capacity(lanes.len());
     for group in lanes.chunks(LANES) {
         let specs: [LaneSpec<'_>; LANES] = std::array::from_fn(|l| group.get(l).copied().unwrap_or(filler));
-        let mut run = run_lanes(specs, cfg, None)?;
-        for (lane, state) in run.lanes.iter_mut().zip(run.final_states.iter_mut()).take(group.len()) {
+        let mut done = run(specs, group.len())?;
+        for (lane, state) in done.lanes.iter_mut().zip(done.final_states.iter_mut()).take(group.len()) {
             ends.push(LaneEnd {
                 state: std::mem::take(state),
                 output: std::mem::take(&mut lane.output),

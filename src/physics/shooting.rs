@@ -1516,20 +1516,10 @@ fn from_states(
         })
         .collect();
     let ends = match observer {
-        Some(inner) => {
-            let mut ends = Vec::with_capacity(specs.len());
-            for group in specs.chunks(4) {
-                let lanes: [LaneSpec<'_>; 4] = std::array::from_fn(|l| group.get(l).copied().unwrap_or(at_rest(p)));
-                let mut first = FirstLanes { inner: &mut *inner, lanes: group.len(), rest: (p.x0, p.y0) };
-                let mut run = run_lanes(lanes, &cfg, Some(&mut first))?;
-                for (lane, state) in run.lanes.iter_mut().zip(run.final_states.iter_mut()).take(group.len()) {
-                    let (output, more_outputs) =
-                        (std::mem::take(&mut lane.output), std::mem::take(&mut lane.more_outputs));
-                    ends.push(LaneEnd { state: std::mem::take(state), output, more_outputs });
-                }
-            }
-            ends
-        }
+        Some(inner) => share::run_in_fours_by(&specs, at_rest(p), |lanes, used| {
+            let mut first = FirstLanes { inner: &mut *inner, lanes: used, rest: (p.x0, p.y0) };
+            run_lanes(lanes, &cfg, Some(&mut first))
+        })?,
         None => run_all(p, cfg, &specs)?,
     };
     let k = p.outputs.len();
