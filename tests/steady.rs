@@ -448,3 +448,44 @@ fn a_two_output_design_keeps_and_draws_every_outputs_trace() {
     assert!(grainlogic::output::plot::response(&d, "x", 2).is_err(), "no third output");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_steady_evaluations_stage_clock_changes_nothing_and_covers_the_stages_it_went_through() {
+    use grainlogic::evaluate::steady::StageSeconds;
+    // One design whose cases are all periodic, one with an aperiodic case
+    // (which runs long).
+    let scene = Scene::load("and-mass-steady").unwrap().scene;
+    // A fresh evaluator each time: each one relaxes the design anew.
+    let ev = || Evaluator::new(loaded(scene.clone()));
+    let without_seconds = |e: &grainlogic::Evaluation| {
+        let mut v = serde_json::to_value(e).unwrap();
+        v.as_object_mut().unwrap().remove("seconds");
+        v
+    };
+    for (genome, runs_long) in [("001011011101000001111101101001", false), ("111111111101000100101111100100", true)] {
+        let g = Genome::parse(genome, &scene).unwrap();
+        let plain = ev().evaluate(&g, Options::default()).unwrap();
+        let clock = std::sync::Mutex::new(StageSeconds::default());
+        let timed = ev().evaluate(&g, Options { stages: Some(&clock), ..Options::default() }).unwrap();
+        assert_eq!(without_seconds(&plain), without_seconds(&timed), "{genome}: the clock moved a result");
+        let st = clock.into_inner().unwrap();
+        let info = timed.steady.as_ref().unwrap();
+        assert_eq!(info.values().any(|c| c.status == "aperiodic"), runs_long, "{genome}: {info:?}");
+        assert!(st.stages().iter().all(|(_, s)| s.is_finite() && *s >= 0.0), "{genome}: {st:?}");
+        // Every stage the design went through took time, and the stages
+        // lie within the evaluation.
+        assert!(st.probe > 0.0 && st.warm_up > 0.0 && st.newton > 0.0 && st.stability > 0.0, "{genome}: {st:?}");
+        assert!(st.refinement > 0.0, "{genome}: a periodic case refined: {st:?}");
+        assert!(
+            st.total() <= timed.seconds,
+            "{genome}: stages {} s of an evaluation of {} s",
+            st.total(),
+            timed.seconds
+        );
+        // A second evaluation with the same clock adds its own.
+        let clock = std::sync::Mutex::new(st);
+        ev().evaluate(&g, Options { stages: Some(&clock), ..Options::default() }).unwrap();
+        let twice = clock.into_inner().unwrap();
+        assert!(twice.warm_up > st.warm_up && twice.refinement > st.refinement, "{genome}: {twice:?} after {st:?}");
+    }
+}

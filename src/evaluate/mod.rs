@@ -49,6 +49,9 @@ pub struct Options<'a> {
     /// Share the steady estimator's runs of lanes with the evaluations
     /// beside this one ([`crate::physics::share`]; the same result).
     pub share: Option<crate::physics::share::Share<'a>>,
+    /// Add the steady estimator's time in each of its stages here
+    /// ([`steady::StageSeconds`]; the same result).
+    pub stages: Option<&'a std::sync::Mutex<steady::StageSeconds>>,
 }
 
 /// An evaluation up to its runs (see `Evaluator::setup`).
@@ -319,7 +322,7 @@ impl Evaluator {
                 ));
             }
             let observer = opts.observer.take();
-            let st = steady::measure(scene, sys, &relaxed.x, &relaxed.y, dt, cases, observer, opts.share)?;
+            let st = steady::measure(scene, sys, &relaxed.x, &relaxed.y, dt, cases, observer, opts.share, opts.stages)?;
             work.cases += cases.len();
             work.steps += st.steps;
             cfg.dt = st.dt;

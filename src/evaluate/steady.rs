@@ -153,6 +153,87 @@ pub struct CaseOrbit {
 /// Drive periods of a periodic response kept as its trace.
 pub const TRACE_PERIODS: usize = 8;
 
+/// Seconds a steady evaluation spent in each of its stages (`bench
+/// steady`), added up over the evaluations timed with one
+/// ([`crate::evaluate::Options::stages`]): wall time on the evaluation's
+/// thread, so that with shared runs a stage's waits for the others count.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StageSeconds {
+    /// The linear-response probe: the design's Hessian factored once and
+    /// a period from each case's linear response.
+    pub probe: f64,
+    /// The warm-ups from rest, the cases of the design as lanes.
+    pub warm_up: f64,
+    /// Newton after each warm-up stage (its tangent periods included).
+    pub newton: f64,
+    /// The stability checks: a tangent period at the orbit where the
+    /// solve did not carry one, and the monodromy's spectral radius.
+    pub stability: f64,
+    /// The long runs of the cases without a stable orbit, as lanes.
+    pub long_runs: f64,
+    /// Each case's outcome: a stable orbit's chord for the refinement
+    /// (`M - I` factored), or a long run examined (and a periodic one's
+    /// orbit polished by Newton).
+    pub outcomes: f64,
+    /// Richardson extrapolation's refinements.
+    pub refinement: f64,
+}
+
+impl StageSeconds {
+    /// Each stage's name (as `bench steady` prints it) and seconds, in
+    /// the order an evaluation goes through them.
+    pub fn stages(&self) -> [(&'static str, f64); 7] {
+        [
+            ("probe", self.probe),
+            ("warm-up", self.warm_up),
+            ("Newton", self.newton),
+            ("stability", self.stability),
+            ("long runs", self.long_runs),
+            ("outcomes", self.outcomes),
+            ("refinement", self.refinement),
+        ]
+    }
+
+    /// A record from each stage's seconds, in the order of [`Self::stages`].
+    fn from_seconds([probe, warm_up, newton, stability, long_runs, outcomes, refinement]: [f64; 7]) -> StageSeconds {
+        StageSeconds { probe, warm_up, newton, stability, long_runs, outcomes, refinement }
+    }
+
+    /// The stages' sum.
+    pub fn total(&self) -> f64 {
+        self.stages().iter().map(|(_, s)| s).sum()
+    }
+
+    /// Each stage's seconds scaled by `f`.
+    pub fn scaled(&self, f: f64) -> StageSeconds {
+        StageSeconds::from_seconds(self.stages().map(|(_, s)| s * f))
+    }
+
+    /// The sum of two records, stage by stage.
+    pub fn plus(&self, o: &StageSeconds) -> StageSeconds {
+        let (a, b) = (self.stages(), o.stages());
+        StageSeconds::from_seconds(std::array::from_fn(|k| a[k].1 + b[k].1))
+    }
+}
+
+/// The clock a steady evaluation's stages are timed by, where one is
+/// given: `f` run, its seconds added to the stage `at` picks.
+fn timed<T>(
+    clock: Option<&std::sync::Mutex<StageSeconds>>,
+    at: fn(&mut StageSeconds) -> &mut f64,
+    f: impl FnOnce() -> T,
+) -> T {
+    let Some(clock) = clock else { return f() };
+    let t = std::time::Instant::now();
+    let out = f();
+    let secs = t.elapsed().as_secs_f64();
+    // A poisoned clock (a panic elsewhere) only loses the timing.
+    if let Ok(mut c) = clock.lock() {
+        *at(&mut c) += secs;
+    }
+    out
+}
+
 /// Steps per period for a time step of at most `dt`: the fewest, rounded
 /// up to a step of a ladder of 16 a doubling (a multiple of 8 from 128 to
 /// 255, of 16 from 256 to 511, ...; every count below 16), at most 1/16
@@ -181,7 +262,8 @@ pub fn steps_per_period(omega: f64, dt: f64) -> usize {
 ///
 /// With a `share`, the runs of lanes are made with those of the
 /// evaluations beside this one ([`crate::physics::share`]): the same
-/// result, bit for bit.
+/// result, bit for bit. With a `clock`, each stage's seconds are added to
+/// it ([`StageSeconds`]).
 #[allow(clippy::too_many_arguments)]
 pub fn measure(
     scene: &Scene,
@@ -192,6 +274,7 @@ pub fn measure(
     cases: &[Case],
     observer: Option<&mut dyn Observer>,
     share: Option<Share<'_>>,
+    clock: Option<&std::sync::Mutex<StageSeconds>>,
 ) -> Result<Steady, Error> {
     let keep = observer.is_some();
     let (base, harmonics) = scene.drive.common_period().ok_or_else(|| {
@@ -233,15 +316,14 @@ pub fn measure(
     // basin of the orbit a long run settles on; where it finds no orbit,
     // the run goes on and Newton tries again.
     let mut work = Vec::with_capacity(cases.len());
-    for (p, solved) in problems.iter().zip(shooting::solve_near_linear_all(&problems)?) {
+    let near_linear = timed(clock, |c| &mut c.probe, || shooting::solve_near_linear_all(&problems))?;
+    for (p, solved) in problems.iter().zip(near_linear) {
         let (periods, newton) = (solved.orbit.periods, solved.orbit.newton);
         work.push(Work { solved, periods, newton, warm: (shooting::rest_state(p), 0), checked: None });
     }
     let mut from_rest = 0;
     for stage in WARM_STAGES {
-        for (w, p) in work.iter_mut().zip(&problems) {
-            w.check(p)?;
-        }
+        timed(clock, |c| &mut c.stability, || work.iter_mut().zip(&problems).try_for_each(|(w, p)| w.check(p)))?;
         // The cases without a stable orbit run on: Newton tries again
         // where it has found none (an unstable orbit is not the response,
         // and the run goes on to be examined).
@@ -252,34 +334,38 @@ pub fn measure(
         let some: Vec<Problem<'_>> = open.iter().map(|&c| problems[c].clone()).collect();
         // The first stage from rest (ended where every case has settled),
         // a later one from where the last left off.
-        let (states, ran) = if from_rest == 0 {
-            shooting::warm_up_settling(&some, stage, SETTLE_CHECKS.0, SETTLE_CHECKS.1)?
-        } else {
-            let starts: Vec<&[f64]> = open.iter().map(|&c| work[c].warm.0.as_slice()).collect();
-            (shooting::warm_up_from(&some, &starts, stage)?, stage)
-        };
+        let (states, ran) = timed(
+            clock,
+            |c| &mut c.warm_up,
+            || {
+                if from_rest == 0 {
+                    shooting::warm_up_settling(&some, stage, SETTLE_CHECKS.0, SETTLE_CHECKS.1)
+                } else {
+                    let starts: Vec<&[f64]> = open.iter().map(|&c| work[c].warm.0.as_slice()).collect();
+                    Ok((shooting::warm_up_from(&some, &starts, stage)?, stage))
+                }
+            },
+        )?;
         from_rest += ran;
         for (&c, state) in open.iter().zip(states) {
             let w = &mut work[c];
             w.periods += ran;
             w.warm = (state.clone(), from_rest);
             if !w.solved.orbit.converged {
-                let o = shooting::solve_for_stability(&problems[c], state)?;
+                let o = timed(clock, |c| &mut c.newton, || shooting::solve_for_stability(&problems[c], state))?;
                 w.periods += o.orbit.periods;
                 w.newton += o.orbit.newton;
                 w.solved = o;
             }
         }
     }
-    for (w, p) in work.iter_mut().zip(&problems) {
-        w.check(p)?;
-    }
+    timed(clock, |c| &mut c.stability, || work.iter_mut().zip(&problems).try_for_each(|(w, p)| w.check(p)))?;
     // The cases still without a stable orbit run long, together as lanes.
-    let mut long = long_runs(&problems, &work)?;
+    let mut long = timed(clock, |c| &mut c.long_runs, || long_runs(&problems, &work))?;
     let reads: Vec<Reading> = problems.iter().map(|p| Reading::new(scene, &harmonics, &p.amps)).collect();
     let mut pending = Vec::with_capacity(cases.len());
     for (((w, p), read), run) in work.into_iter().zip(&problems).zip(&reads).zip(long.iter_mut()) {
-        pending.push(one_case(p, n, read, tolerance, w, run.take(), keep)?);
+        pending.push(timed(clock, |c| &mut c.outcomes, || one_case(p, n, read, tolerance, w, run.take(), keep))?);
     }
     // The stable orbits refine together, each with its case's drive and
     // reading.
@@ -292,7 +378,7 @@ pub fn measure(
             reads_of.push(read);
         }
     }
-    refine(&mut refining, &|k, steps| problem(amps_of[k], steps), &reads_of)?;
+    timed(clock, |c| &mut c.refinement, || refine(&mut refining, &|k, steps| problem(amps_of[k], steps), &reads_of))?;
     for (((&case, c), read), p) in cases.iter().zip(pending).zip(&reads).zip(&problems) {
         let Outcome { gains: g, mut info, steps, signal, levels, start } = match c {
             Pending::Done(o) => o,

@@ -1,6 +1,7 @@
 //! Benchmarks: `grainlogic bench ...`. Speed is measured here, never in tests.
 
 use crate::error::Error;
+use crate::evaluate::steady::StageSeconds;
 use crate::evaluate::{Evaluator, Options};
 use crate::scene::genome::Genome;
 use crate::scene::{LoadedScene, Scene, PRESETS};
@@ -398,6 +399,12 @@ pub struct SteadyBench {
     /// Seconds per evaluation under the paper preset, same genomes (each
     /// run right after the genome's steady evaluation, on its thread).
     pub paper_seconds: crate::search::Stats,
+    /// Mean milliseconds per evaluation in each stage of the steady
+    /// estimator, over all genomes (the rest of an evaluation, its
+    /// relaxation and set-up, is `seconds` less their sum).
+    pub stages_ms: StageSeconds,
+    /// The same over the genomes whose cases are all periodic.
+    pub stages_ms_all_periodic: StageSeconds,
     /// Mean steady cost over mean paper cost, over all genomes.
     pub ratio: f64,
     /// The same over the all-periodic designs (and the paper preset's
@@ -505,32 +512,44 @@ fn steady_one(name: &str, count: usize, seed: u64) -> Result<SteadyBench, Error>
     let gs = genomes(ev.scene(), count, seed);
     ev.evaluate(first(&gs)?, Options::default())?;
     paper.evaluate(first(&gs)?, Options::default())?;
-    let timed = |e: &Evaluator, g: &Genome| {
+    let timed = |e: &Evaluator, g: &Genome, stages: Option<&std::sync::Mutex<StageSeconds>>| {
         let t = Instant::now();
-        let r = e.evaluate(g, Options::default());
+        let r = e.evaluate(g, Options { stages, ..Options::default() });
         (r, t.elapsed().as_secs_f64())
     };
     // Each genome under both presets back to back, so that the machine's
-    // drifts in speed fall on both sides of the ratio alike.
-    let runs: Vec<_> = gs.par_iter().map(|g| (timed(&ev, g), timed(&paper, g).1)).collect();
+    // drifts in speed fall on both sides of the ratio alike; the steady
+    // evaluation's stages timed as it goes.
+    let runs: Vec<_> = gs
+        .par_iter()
+        .map(|g| {
+            let clock = std::sync::Mutex::new(StageSeconds::default());
+            let steady = timed(&ev, g, Some(&clock));
+            let stages = clock.into_inner().unwrap_or_default();
+            (steady, timed(&paper, g, None).1, stages)
+        })
+        .collect();
     let paper_secs: Vec<f64> = runs.iter().map(|r| r.1).collect();
     let mut paper_periodic = Vec::new();
     let mut cases = std::collections::BTreeMap::new();
     let (mut periods, mut periods_periodic, mut newton, mut rho) = (vec![], vec![], vec![], vec![]);
     let (mut secs, mut secs_periodic, mut failures, mut all_periodic) = (vec![], vec![], 0, 0);
     let (mut within, mut beyond) = (0, Vec::new());
-    for ((r, s), paper_s) in runs {
+    let (mut stages, mut stages_periodic) = (StageSeconds::default(), StageSeconds::default());
+    for ((r, s), paper_s, st_s) in runs {
         let Ok(e) = r else {
             failures += 1;
             continue;
         };
         secs.push(s);
+        stages = stages.plus(&st_s);
         let st = e.steady.unwrap_or_default();
         let periodic = st.values().all(|c| c.status == "periodic");
         if periodic {
             all_periodic += 1;
             secs_periodic.push(s);
             paper_periodic.push(paper_s);
+            stages_periodic = stages_periodic.plus(&st_s);
         }
         for (label, c) in &st {
             match c.within_tolerance {
@@ -566,6 +585,8 @@ fn steady_one(name: &str, count: usize, seed: u64) -> Result<SteadyBench, Error>
         within_tolerance: within,
         beyond_tolerance: beyond.len(),
         beyond_relative_error: (!beyond.is_empty()).then(|| Stats::of(&beyond).median),
+        stages_ms: stages.scaled(1e3 / secs.len().max(1) as f64),
+        stages_ms_all_periodic: stages_periodic.scaled(1e3 / all_periodic.max(1) as f64),
         ratio: sa.mean / pa.mean,
         ratio_all_periodic: sp.mean / Stats::of(&paper_periodic).mean,
         seconds: sa,

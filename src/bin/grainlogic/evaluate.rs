@@ -78,7 +78,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
                 twin: a.twin,
                 keep_traces: recorder.is_some(),
                 observer: recorder.as_mut().map(|r| r as &mut dyn Observer),
-                share: None,
+                ..Options::default()
             };
             let mut e =
                 ev.evaluate(&genome, opts).with_context(|| format!("evaluating {genome} in {}", ev.loaded.origin))?;
