@@ -161,9 +161,6 @@ pub struct Orbit {
     pub converged: bool,
 }
 
-/// The largest number of Newton iterations.
-const MAX_NEWTON: usize = 8;
-
 /// A refinement's chord steps go on while each leaves at most this
 /// fraction of the residual.
 const CHORD_CONTRACTION: f64 = 0.7;

@@ -4,9 +4,12 @@
 
 use super::period::Model;
 use super::{descends, distance, linear_responses, periods_in_lanes, Orbit, Problem};
-use super::{CHORD_CONTRACTION, LINE_SEARCH_TRIALS, MAX_NEWTON};
+use super::{CHORD_CONTRACTION, LINE_SEARCH_TRIALS};
 use crate::error::Error;
 use nalgebra::{DMatrix, DVector};
+
+/// The largest number of Newton iterations (fresh Jacobians) of a solve.
+const MAX_NEWTON: usize = 8;
 
 /// An approximate inverse of the shooting Jacobian `M - I`, from a
 /// monodromy `M`, improved by Broyden's ("good") rank-one updates as the
