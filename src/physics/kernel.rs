@@ -361,21 +361,17 @@ impl<const L: usize> Neighbors<L> {
         // Most steps have no contact that engages or lets go.
         let none = touching.is_some_and(|(a, b)| a == b);
         if self.contacts && !none {
-            let groups = 4 * self.groups.len();
-            let pair = |k: usize| {
-                if k < groups {
-                    let g = &self.groups[k / 4];
-                    (&g.pairs[k % 4], g.wrap)
-                } else {
-                    let (p, wrap) = &self.singles[k - groups];
-                    (p, *wrap)
+            match touching {
+                Some((before, after)) => {
+                    for (k, (a, z)) in before.iter().zip(after).enumerate() {
+                        if a ^ z != 0 {
+                            self.pair_excess(k, a ^ z, b, (x0, y0), (x, y), &mut excess);
+                        }
+                    }
                 }
-            };
-            for k in 0..slots {
-                let changed = match touching {
-                    Some((before, after)) => before[k] ^ after[k],
-                    None => {
-                        let (p, wrap) = pair(k);
+                None => {
+                    for k in 0..slots {
+                        let (p, wrap) = self.slot(k);
                         // SAFETY: every pair of the merged list has both
                         // particles below n, the length of each position
                         // array.
@@ -388,41 +384,32 @@ impl<const L: usize> Neighbors<L> {
                         };
                         let d = 1.0 / p.inv_d;
                         let d2 = V::splat(d * d);
-                        r20.at_least(d2) ^ r21.at_least(d2)
+                        let changed = r20.at_least(d2) ^ r21.at_least(d2);
+                        if changed != 0 {
+                            self.pair_excess(k, changed, b, (x0, y0), (x, y), &mut excess);
+                        }
                     }
-                };
-                if changed == 0 {
-                    continue;
-                }
-                let (p, wrap) = pair(k);
-                let (i, j) = (p.i as usize, p.j as usize);
-                let d = 1.0 / p.inv_d;
-                for l in (0..L).filter(|&l| changed & (1 << l) != 0 && p.mask[l] != 0.0) {
-                    let at = |x: &Lanes<L>, y: &Lanes<L>| {
-                        let dx = x[i][l] - x[j][l];
-                        let dx = if wrap { b.wrap(dx) } else { dx };
-                        let dy = y[i][l] - y[j][l];
-                        (dx, dy, (dx * dx + dy * dy).sqrt())
-                    };
-                    let (s0, s1) = (at(x0, y0), at(x, y));
-                    let Some((e, _, _)) = effects::crossing_excess(d - s0.2, d - s1.2) else { continue };
-                    // Along the line of centres where the disks overlap.
-                    let (dx, dy, r) = if s1.2 < d { s1 } else { s0 };
-                    let se = p.k_over_d[l] * p.inv_d * e;
-                    let (gx, gy) = (se * dx / r, se * dy / r);
-                    excess(i, l, gx, gy);
-                    excess(j, l, -gx, -gy);
                 }
             }
         }
         if walls {
+            // At most steps none did (89% to 96% in the `-steady` presets'
+            // runs): all the disks near a wall are tested first, without a
+            // branch apiece.
+            // (A loop, not a closure: a closure compiled apart from the
+            // vector build would call its vector operations out of line.)
+            let mut any = 0;
             for &i in &self.near_walls {
-                let r = self.radius[i];
-                let (below, top) = (V::splat(r), V::splat(b.ly - r));
-                let (ya, yb) = (V::load(&y0[i]), V::load(&y[i]));
-                if ya.at_least(below) == yb.at_least(below) && top.at_least(ya) == top.at_least(yb) {
+                any |= self.wall_flips::<V>(i, y0, y, b.ly);
+            }
+            if any == 0 {
+                return;
+            }
+            for &i in &self.near_walls {
+                if self.wall_flips::<V>(i, y0, y, b.ly) == 0 {
                     continue;
                 }
+                let r = self.radius[i];
                 for l in 0..L {
                     for (g0, g1, up) in [(y0[i][l], y[i][l], 1.0), (b.ly - y0[i][l], b.ly - y[i][l], -1.0)] {
                         if let Some((e, _, _)) = effects::crossing_excess(r - g0, r - g1) {
@@ -433,6 +420,64 @@ impl<const L: usize> Neighbors<L> {
                 }
             }
         }
+    }
+
+    /// The pair in slot `k` of the touching masks (the groups' four slots,
+    /// padding included, then the pairs taken alone), and whether its x
+    /// separation wraps.
+    #[inline(always)]
+    fn slot(&self, k: usize) -> (&Pair<L>, bool) {
+        let groups = 4 * self.groups.len();
+        if k < groups {
+            let g = &self.groups[k / 4];
+            (&g.pairs[k % 4], g.wrap)
+        } else {
+            let (p, wrap) = &self.singles[k - groups];
+            (p, *wrap)
+        }
+    }
+
+    /// [`Neighbors::crossings`] for the pair in slot `k`, in its lanes
+    /// `changed` (those that engaged or let go).
+    #[inline(always)]
+    fn pair_excess(
+        &self,
+        k: usize,
+        changed: u32,
+        b: &Boundary,
+        (x0, y0): (&Lanes<L>, &Lanes<L>),
+        (x, y): (&Lanes<L>, &Lanes<L>),
+        excess: &mut impl FnMut(usize, usize, f64, f64),
+    ) {
+        let (p, wrap) = self.slot(k);
+        let (i, j) = (p.i as usize, p.j as usize);
+        let d = 1.0 / p.inv_d;
+        for l in (0..L).filter(|&l| changed & (1 << l) != 0 && p.mask[l] != 0.0) {
+            let at = |x: &Lanes<L>, y: &Lanes<L>| {
+                let dx = x[i][l] - x[j][l];
+                let dx = if wrap { b.wrap(dx) } else { dx };
+                let dy = y[i][l] - y[j][l];
+                (dx, dy, (dx * dx + dy * dy).sqrt())
+            };
+            let (s0, s1) = (at(x0, y0), at(x, y));
+            let Some((e, _, _)) = effects::crossing_excess(d - s0.2, d - s1.2) else { continue };
+            // Along the line of centres where the disks overlap.
+            let (dx, dy, r) = if s1.2 < d { s1 } else { s0 };
+            let se = p.k_over_d[l] * p.inv_d * e;
+            let (gx, gy) = (se * dx / r, se * dy / r);
+            excess(i, l, gx, gy);
+            excess(j, l, -gx, -gy);
+        }
+    }
+
+    /// Disk i's lanes whose contact with a wall may have engaged or let go
+    /// between `y0` and `y` (it crossed `r` or `ly - r`).
+    #[inline(always)]
+    fn wall_flips<V: Lane<L>>(&self, i: usize, y0: &Lanes<L>, y: &Lanes<L>, ly: f64) -> u32 {
+        let r = self.radius[i];
+        let (below, top) = (V::splat(r), V::splat(ly - r));
+        let (ya, yb) = (V::load(&y0[i]), V::load(&y[i]));
+        (ya.at_least(below) ^ yb.at_least(below)) | (top.at_least(ya) ^ top.at_least(yb))
     }
 
     /// Whether, as long as the lists are in use, every particle of every
