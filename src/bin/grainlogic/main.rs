@@ -79,21 +79,6 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    // No transparent huge pages for this process. mimalloc advises the
-    // kernel to back its large regions with 2 MiB pages, and a search's
-    // steady evaluations run on threads of their own, started anew for
-    // every four genomes (`physics::share`): each new thread takes fresh
-    // pages, which then fault in as 2 MiB pages zeroed in the kernel.
-    // Paired `random-search` runs: 0.93 of the time for `and-mass-steady`
-    // (one thread; the kernel's time 0.16 s to 0.08 s) and for
-    // `and-stiffness-steady` (two threads; 0.51 s to 0.12 s), 0.98 for the
-    // paper preset `and-mass`; the results are the same bit for bit.
-    #[cfg(target_os = "linux")]
-    // SAFETY: a flag of the process's memory map, set before any thread
-    // exists; nothing of the program's own state is touched.
-    unsafe {
-        libc::prctl(libc::PR_SET_THP_DISABLE, 1, 0, 0, 0);
-    }
     match run() {
         Ok(code) => code,
         Err(err) => {
