@@ -488,9 +488,11 @@ pub fn steady_bench(rows: &[crate::studies::bench::SteadyBench]) -> String {
             "  cost / paper       {:.1}x (mean over all designs), {:.1}x (all-periodic designs)",
             r.ratio, r.ratio_all_periodic
         );
-        // Each stage's mean time, and in paper evaluations.
-        let paper_ms = r.paper_seconds.mean * 1e3;
-        let stages = |st: &crate::evaluate::steady::StageSeconds, total_ms: f64| {
+        // Each stage's mean time, and in paper evaluations of the same
+        // designs (so that a line's stages add up to its cost ratio; the
+        // all-periodic designs' paper mean is their steady mean over
+        // that ratio).
+        let stages = |st: &crate::evaluate::steady::StageSeconds, total_ms: f64, paper_ms: f64| {
             let rest = ("rest", (total_ms - st.total()).max(0.0));
             let cell = |(name, v): (&str, f64)| format!("{name} {v:.1} ({:.2})", v / paper_ms.max(1e-12));
             st.stages().into_iter().chain([rest]).map(cell).collect::<Vec<_>>().join(", ")
@@ -498,13 +500,14 @@ pub fn steady_bench(rows: &[crate::studies::bench::SteadyBench]) -> String {
         let _ = writeln!(
             s,
             "  ms by stage        {} (mean; in paper evaluations)",
-            stages(&r.stages_ms, r.seconds.mean * 1e3)
+            stages(&r.stages_ms, r.seconds.mean * 1e3, r.paper_seconds.mean * 1e3)
         );
         if r.all_periodic > 0 {
+            let total_ms = r.seconds_all_periodic.mean * 1e3;
             let _ = writeln!(
                 s,
                 "    all-periodic     {}",
-                stages(&r.stages_ms_all_periodic, r.seconds_all_periodic.mean * 1e3)
+                stages(&r.stages_ms_all_periodic, total_ms, total_ms / r.ratio_all_periodic)
             );
         }
     }

@@ -402,19 +402,18 @@ impl<const L: usize> Neighbors<L> {
             for &i in &self.near_walls {
                 any |= self.wall_flips::<V>(i, y0, y, b.ly);
             }
-            if any == 0 {
-                return;
-            }
-            for &i in &self.near_walls {
-                if self.wall_flips::<V>(i, y0, y, b.ly) == 0 {
-                    continue;
-                }
-                let r = self.radius[i];
-                for l in 0..L {
-                    for (g0, g1, up) in [(y0[i][l], y[i][l], 1.0), (b.ly - y0[i][l], b.ly - y[i][l], -1.0)] {
-                        if let Some((e, _, _)) = effects::crossing_excess(r - g0, r - g1) {
-                            let k = self.stiffness[i][l];
-                            excess(i, l, 0.0, up * effects::wall_normal_stiffness(k, r) * e);
+            if any != 0 {
+                for &i in &self.near_walls {
+                    if self.wall_flips::<V>(i, y0, y, b.ly) == 0 {
+                        continue;
+                    }
+                    let r = self.radius[i];
+                    for l in 0..L {
+                        for (g0, g1, up) in [(y0[i][l], y[i][l], 1.0), (b.ly - y0[i][l], b.ly - y[i][l], -1.0)] {
+                            if let Some((e, _, _)) = effects::crossing_excess(r - g0, r - g1) {
+                                let k = self.stiffness[i][l];
+                                excess(i, l, 0.0, up * effects::wall_normal_stiffness(k, r) * e);
+                            }
                         }
                     }
                 }
